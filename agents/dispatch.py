@@ -1,0 +1,35 @@
+"""How a node reacts to one arrival: shared by the process shell and the in-process engine."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from comms.link import Arrival, Link
+
+
+class Stop(Exception):
+    """RUN_CONTROL STOP received."""
+
+    def __init__(self, reason: int):
+        self.reason = reason
+
+
+def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
+    """Feed ``arr`` to ``node``; send what it answers. Returns True when it was the node's
+    observation (a new tick began). Raises :class:`Stop` on RUN_CONTROL STOP."""
+    key = arr.key
+    if key.endswith(f"/obs/{node.name}"):
+        for k, msgs in node.on_obs(arr.delivered):
+            link.send(k, msgs)
+        if hasattr(node, "on_delayed"):
+            for _key, sender, m in link.release(node.tick):
+                node.on_delayed(sender, m)
+        return True
+    if "/nbr/" in key and hasattr(node, "on_peer"):
+        node.on_peer(arr.sender, arr.tick, arr.delivered)
+        return False
+    if key.endswith("/ctl"):
+        for m in arr.delivered:
+            if m.get_type() == "RUN_CONTROL" and m.command == 1:
+                raise Stop(m.reason)
+    return False

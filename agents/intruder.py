@@ -1,0 +1,71 @@
+"""The intruder node: its observation in, its policy's velocity out. Transport-agnostic."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from agents.intruders import IntruderContext, IntruderObs, make_policy
+from comms import keys
+from comms.mavlink import mav
+from picket import nodes
+from picket.scenario import Scenario
+
+
+class IntruderNode:
+    def __init__(self, sc: Scenario, run_id: str, index: int, telemetry: Any = None):
+        self.sc = sc
+        self.run_id = run_id
+        self.j = index
+        self.name = nodes.intruder(index)
+        spec = sc.intruders[index - 1]
+        self.spec = spec
+        self.ctx = IntruderContext(index=index, seed=sc.seed, curve=sc.build_curve(), v_i=spec.v_max,
+                                   v_r=sc.robots.v_max, eps=sc.robots.eps, k=sc.robots.k, dt=sc.dt,
+                                   params=dict(spec.params))
+        self.policy = make_policy(spec.policy, self.ctx, spec.plugin, spec.plugin_class)
+        self.tel = telemetry
+        self.tick = -1
+        self.policy_errors = 0
+
+    def subscriptions(self) -> list[tuple[str, bool]]:
+        return [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
+
+    def on_obs(self, msgs: list[Any]) -> list[tuple[str, list[Any]]]:
+        n = self.sc.robots.n
+        rc = np.zeros(n)
+        rxy = np.zeros((n, 2))
+        pos = np.asarray(self.spec.start, float) if isinstance(self.spec.start, tuple) else np.zeros(2)
+        visible = False
+        t = 0.0
+        for m in msgs:
+            typ = m.get_type()
+            if typ == "PICKET_TICK":
+                self.tick = m.tick
+                t = m.time_us * 1e-6
+                visible = bool(m.flags & 1)
+            elif typ == "INTRUDER_SIGHTING" and m.intruder == self.j:
+                pos = np.asarray([m.x, m.y], float)
+            elif typ == "ROBOT_TRUTH" and 1 <= m.index <= n:
+                rc[m.index - 1] = m.c
+                rxy[m.index - 1] = (m.x, m.y)
+        obs = IntruderObs(self.tick, t, pos, rc, rxy, visible)
+        try:
+            vx, vy = self.policy.act(obs)
+            vx, vy = float(vx), float(vy)
+            if not (math.isfinite(vx) and math.isfinite(vy)):
+                raise ValueError("non-finite velocity")
+        except Exception:  # a broken plug-in must not stall the lock-step: it stands still
+            self.policy_errors += 1
+            if self.policy_errors == 1:
+                import traceback
+
+                traceback.print_exc()
+            vx = vy = 0.0
+        return [(keys.cmd(self.run_id, self.name), [mav.MAVLink_velocity_cmd_message(self.tick, vx, vy)])]
+
+    def result(self) -> dict[str, Any]:
+        return {"node": self.name, "policy": self.spec.policy, "policy_errors": self.policy_errors,
+                "last_tick": self.tick}

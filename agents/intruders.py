@@ -1,0 +1,183 @@
+"""Intruder policies, registered by name. Pure decision logic: no Zenoh, no simulator.
+
+A policy is a class with ``__init__(self, ctx: IntruderContext)`` and
+``act(self, obs: IntruderObs) -> (vx, vy)`` in m/s; the world clips the speed to V_I (eq. 3.1).
+The plug-in interface (a Python file and class named in the scenario) is the same; see
+docs/plugins.md.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from picket import rng
+from picket.geometry import Curve, threat
+from picket.registry import Registry
+
+
+@dataclass(frozen=True)
+class IntruderContext:
+    """What an intruder knows of the game. Units: m, m/s, s."""
+
+    index: int  # 1-based
+    seed: int
+    curve: Curve
+    v_i: float  # its own speed bound V_I
+    v_r: float  # the robots' speed bound V_R
+    eps: float
+    k: int
+    dt: float
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class IntruderObs:
+    """One tick of observation: its own position (2,), the robots' arc lengths (n,) and planar
+    positions (n, 2) (the adversary knows the robots), and whether the robots see it (t >= t0)."""
+
+    tick: int
+    t: float
+    position: np.ndarray
+    robots_c: np.ndarray
+    robots_xy: np.ndarray
+    visible: bool
+
+
+class IntruderPolicy(Protocol):
+    def __init__(self, ctx: IntruderContext) -> None: ...
+    def act(self, obs: IntruderObs) -> tuple[float, float]: ...
+
+
+POLICIES: Registry[type] = Registry("intruder policy")
+
+
+def _towards(p: np.ndarray, target: np.ndarray, v: float) -> tuple[float, float]:
+    d = np.asarray(target, float) - p
+    n = float(np.hypot(*d))
+    if n < 1e-12:
+        return (0.0, 0.0)
+    return (float(d[0] / n * v), float(d[1] / n * v))
+
+
+def _past(curve: Curve, s: float, p: np.ndarray, extra: float = 1.0) -> np.ndarray:
+    """A point a little beyond F(s) on the line from p, so that a dash really crosses S."""
+    q = curve.point(s)
+    d = q - p
+    n = float(np.hypot(*d))
+    return q if n < 1e-12 else q + d / n * extra
+
+
+@POLICIES.register("dash")
+class OptimalDash:
+    """The optimal intruder of the proof of Thm 3.1 (and 4.1): at the first tick it is visible
+    (t0) it takes the arg-sup point P* of (3.7)/(4.9) and runs straight to it at V_I."""
+
+    def __init__(self, ctx: IntruderContext):
+        self.ctx = ctx
+        self.target: np.ndarray | None = None
+        self.step = float(ctx.params.get("sup_step", 0.01))
+
+    def act(self, obs: IntruderObs) -> tuple[float, float]:
+        if self.target is None:
+            if not obs.visible:
+                return (0.0, 0.0)
+            _, s = threat(self.ctx.curve, obs.robots_c, obs.position, self.ctx.v_r / self.ctx.v_i,
+                          self.ctx.k, self.step)
+            self.target = _past(self.ctx.curve, s, obs.position)
+        return _towards(obs.position, self.target, self.ctx.v_i)
+
+
+@POLICIES.register("prober")
+class GreedyProber:
+    """Re-targets the currently most dangerous point (arg-sup of W, eq. 3.9/4.11) every tick."""
+
+    def __init__(self, ctx: IntruderContext):
+        self.ctx = ctx
+        self.step = float(ctx.params.get("sup_step", 0.02))
+
+    def act(self, obs: IntruderObs) -> tuple[float, float]:
+        if not obs.visible:
+            return (0.0, 0.0)
+        _, s = threat(self.ctx.curve, obs.robots_c, obs.position, self.ctx.v_r / self.ctx.v_i,
+                      self.ctx.k, self.step)
+        return _towards(obs.position, _past(self.ctx.curve, s, obs.position), self.ctx.v_i)
+
+
+@POLICIES.register("random_walk")
+class RandomWalk:
+    """A correlated random walk at V_I: the heading turns by a N(0, sigma·sqrt(dt)) angle each tick,
+    drawn from (seed, intruder, tick) only. It starts heading at the nearest point of S.
+    params: sigma (rad/sqrt(s), default 1.0)."""
+
+    def __init__(self, ctx: IntruderContext):
+        self.ctx = ctx
+        self.sigma = float(ctx.params.get("sigma", 1.0))
+        self.heading: float | None = None
+
+    def act(self, obs: IntruderObs) -> tuple[float, float]:
+        if self.heading is None:
+            q = self.ctx.curve.point(self.ctx.curve.project(obs.position))
+            d = q - obs.position
+            self.heading = math.atan2(d[1], d[0])
+        g = rng.generator(self.ctx.seed, "random_walk", self.ctx.index, obs.tick)
+        self.heading += float(g.normal(0.0, self.sigma * math.sqrt(self.ctx.dt)))
+        v = self.ctx.v_i
+        return (v * math.cos(self.heading), v * math.sin(self.heading))
+
+
+@POLICIES.register("waypoints")
+class Waypoints:
+    """Scripted: visits params.points ([[x, y], ...], m) in turn at params.speed (default V_I),
+    then keeps its last heading."""
+
+    def __init__(self, ctx: IntruderContext):
+        pts = ctx.params.get("points")
+        if not pts:
+            raise ValueError("waypoints policy needs params.points")
+        self.points = [np.asarray(p, float) for p in pts]
+        self.speed = float(ctx.params.get("speed", ctx.v_i))
+        self.i = 0
+        self.ctx = ctx
+        self.last = (0.0, 0.0)
+
+    def act(self, obs: IntruderObs) -> tuple[float, float]:
+        reach = self.speed * self.ctx.dt + 1e-9  # a waypoint within one step is reached
+        while self.i < len(self.points) and float(np.hypot(*(self.points[self.i] - obs.position))) <= reach:
+            self.i += 1
+        if self.i >= len(self.points):
+            return self.last
+        self.last = _towards(obs.position, self.points[self.i], self.speed)
+        return self.last
+
+
+def load_plugin(path: str, cls_name: str) -> type:
+    """Load class ``cls_name`` from the Python file ``path`` (the plug-in policy)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"plug-in file not found: {path}")
+    name = f"picket_plugin_{abs(hash(str(p.resolve())))}"
+    spec = importlib.util.spec_from_file_location(name, p)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load plug-in {path}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    cls = getattr(mod, cls_name, None)
+    if cls is None:
+        raise AttributeError(f"plug-in {path} has no class {cls_name!r}")
+    if not callable(getattr(cls, "act", None)):
+        raise TypeError(f"plug-in class {cls_name!r} has no act(obs) method")
+    return cls
+
+
+def make_policy(name: str, ctx: IntruderContext, plugin_path: str = "", plugin_class: str = "") -> Any:
+    if name == "plugin":
+        return load_plugin(plugin_path, plugin_class)(ctx)
+    return POLICIES.get(name)(ctx)

@@ -1,0 +1,22 @@
+"""Control laws by name. Each entry: ``fn(inp: InterceptInput, curve, dt) -> LawOutput``."""
+
+from __future__ import annotations
+
+from picket.registry import Registry
+
+from agents.laws import intercept
+
+LAWS: Registry = Registry("control law")
+LAWS.add("eps_general", lambda inp, curve, dt: intercept.eps_general(inp, curve))
+LAWS.add("eps_simplified", lambda inp, curve, dt: intercept.eps_simplified(inp, curve))
+LAWS.add("k_general", lambda inp, curve, dt: intercept.k_general(inp, curve))
+LAWS.add("k_simplified", lambda inp, curve, dt: intercept.k_simplified(inp, curve))
+LAWS.add("balanced", lambda inp, curve, dt: intercept.balanced(inp, curve, dt))
+LAWS.add("cell_guard", intercept.cell_guard)
+
+#: Laws that need V_I >= V_R (Assumptions 3.1 / 4.2).
+NEEDS_FAST_INTRUDER = {"eps_simplified", "k_simplified"}
+#: Laws defined for k = 1 only.
+K1_ONLY = {"eps_general", "eps_simplified", "cell_guard"}
+#: Laws that keep the cell each robot had at t0 (the robot node fixes it at the first sighting).
+NEEDS_CELL = {"cell_guard"}

@@ -1,0 +1,153 @@
+"""The agent process: a thin shell that moves one node's frames over Zenoh.
+
+    python -m agents robot    --run-dir DIR --node r3
+    python -m agents intruder --run-dir DIR --node x1
+
+Start-up handshake: the node declares its subscriptions, then sends HEARTBEATs every 50 ms on its
+command key (and, for robots, on its neighbour-state key). A robot reports ``MAV_STATE_STANDBY``
+once it has heard every neighbour, i.e. once its own subscriptions carry traffic; the world starts
+tick 0 when every node is on standby. Then, each tick: observation in -> (robots) state out,
+neighbours' states in, with a deadline -> command out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from agents.dispatch import Stop, dispatch
+from comms import keys
+from comms.link import Link, ZenohTransport
+from comms.mavlink import mav
+from comms.session import ZenohEndpoints, open_session
+from comms.telemetry import Telemetry, install_exit_handlers
+from picket import nodes, runinfo
+from picket.runinfo import RunInfo, write_json_atomic
+from picket.scenario import loads
+
+#: Exit codes
+EXIT_OK, EXIT_ERROR, EXIT_STARTUP, EXIT_WORLD_LOST = 0, 1, 3, 4
+
+
+def heartbeat(ready: bool) -> Any:
+    return mav.MAVLink_heartbeat_message(
+        mav.MAV_TYPE_GROUND_ROVER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+        mav.MAV_STATE_STANDBY if ready else mav.MAV_STATE_BOOT, 3)
+
+
+def run(kind: str, run_dir: Path, node_name: str) -> int:
+    install_exit_handlers()
+    info = RunInfo.read(run_dir)
+    sc = loads((run_dir / runinfo.SCENARIO).read_text())
+    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    idx = nodes.index_of(node_name)
+    tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
+                    info.grpc_url, info.telemetry and sc.telemetry.enabled)
+    ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
+    session = open_session(ep)
+    transport = ZenohTransport(session)
+    node: Any = None
+    link: Link | None = None
+    status = "error"
+    stats = {"neighbour_timeouts": 0, "ticks": 0}
+    code = EXIT_ERROR
+    try:
+        if kind == "robot":
+            from agents.robot import RobotNode
+
+            node = RobotNode(sc, info.run_id, idx, tel)
+        else:
+            from agents.intruder import IntruderNode
+
+            node = IntruderNode(sc, info.run_id, idx, tel)
+        link = Link(transport, node_name, nodes.sysid_of(table, node_name), table)
+        for key, faulty in node.subscriptions():
+            link.subscribe(key, faulty)
+        cmd_key = keys.cmd(info.run_id, node_name)
+        peers = {nodes.robot(j) for j in getattr(node, "neighbours", [])}
+        heard: set[str] = set()
+        # ---- start-up handshake
+        deadline = time.monotonic() + sc.runtime.startup_timeout
+        next_hb = 0.0
+        started = False
+        while not started:
+            now = time.monotonic()
+            if now > deadline:
+                print(f"{node_name}: no start from the world within {sc.runtime.startup_timeout} s",
+                      file=sys.stderr)
+                code = EXIT_STARTUP
+                return code
+            if now >= next_hb:
+                ready = peers <= heard
+                link.send(cmd_key, [heartbeat(ready)])
+                if kind == "robot":
+                    link.send(node.state_key(), [heartbeat(ready)])
+                next_hb = now + 0.05
+            arr = link.recv(0.01)
+            if arr is None:
+                continue
+            if "/nbr/" in arr.key:
+                heard.add(arr.sender)
+            started = dispatch(node, link, arr)
+        # ---- lock-step
+        idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0
+        while True:
+            if kind == "robot":
+                wait_until = time.monotonic() + sc.runtime.neighbour_deadline
+                while node.waiting_for():
+                    left = wait_until - time.monotonic()
+                    if left <= 0:
+                        stats["neighbour_timeouts"] += 1
+                        break
+                    a = link.recv(left)
+                    if a is not None:
+                        dispatch(node, link, a)
+                for key, msgs in node.decide():
+                    link.send(key, msgs)
+            stats["ticks"] += 1
+            # wait for the next observation
+            t_idle = time.monotonic() + idle
+            while True:
+                a = link.recv(max(0.0, t_idle - time.monotonic()))
+                if a is None:
+                    print(f"{node_name}: nothing from the world for {idle:.0f} s, stopping", file=sys.stderr)
+                    code = EXIT_WORLD_LOST
+                    return code
+                if dispatch(node, link, a):
+                    break
+    except Stop:
+        status = "stopped"
+        code = EXIT_OK
+        return code
+    except SystemExit as e:
+        status = "signalled"
+        code = int(e.code) if isinstance(e.code, int) else EXIT_ERROR
+        return code
+    except Exception:
+        traceback.print_exc()
+        code = EXIT_ERROR
+        return code
+    finally:
+        try:
+            res = node.result() if node is not None else {"node": node_name}
+            res.update({"status": status, "exit_code": code, **stats})
+            if link is not None:
+                res["link"] = link.report()
+            write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
+        finally:
+            tel.close()
+            transport.close()
+            session.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents", description="Run one picket agent process.")
+    ap.add_argument("kind", choices=["robot", "intruder"])
+    ap.add_argument("--run-dir", required=True, type=Path)
+    ap.add_argument("--node", required=True, help="r<i> or x<j>")
+    a = ap.parse_args(argv)
+    return run(a.kind, a.run_dir, a.node)

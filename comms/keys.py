@@ -1,0 +1,83 @@
+"""The key-expression scheme. Everything of one run lives under ``picket/<run_id>/``.
+
+================================================  ===========================================
+key                                               what
+================================================  ===========================================
+``picket/<run>/obs/<node>``                       world -> node: observation batch of a tick
+``picket/<run>/cmd/<node>``                       node -> world: command batch of a tick
+``picket/<run>/nbr/idx/<i>``                      robot i -> its index neighbours (Ch. 3-6, 8-9)
+``picket/<run>/nbr/cell/<cx>/<cy>/<node>``        robot -> spatial neighbours (IGD, Ch. 7, 10-11)
+``picket/<run>/ctl``                              world/launcher -> all: run control
+``picket/<run>/fault``                            CLI -> world: runtime fault injection
+``picket/<run>/alive/<node>``                     liveliness token of every process
+================================================  ===========================================
+
+A robot subscribes only to the keys of its neighbours: ``nbr/idx/<j>`` for each ``|j - i| <= k``,
+or the ``nbr/cell/...`` keys of the cells around its own. Nobody subscribes to ``nbr/**``, so the
+messages per tick grow with the neighbourhood, not with the square of the swarm.
+Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-based).
+"""
+
+from __future__ import annotations
+
+import re
+
+_RUN_RE = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+
+
+def check_run_id(run_id: str) -> str:
+    if not _RUN_RE.match(run_id):
+        raise ValueError(f"run id must match {_RUN_RE.pattern}: {run_id!r}")
+    return run_id
+
+
+def root(run_id: str) -> str:
+    return f"picket/{check_run_id(run_id)}"
+
+
+def obs(run_id: str, node: str) -> str:
+    return f"{root(run_id)}/obs/{node}"
+
+
+def cmd(run_id: str, node: str) -> str:
+    return f"{root(run_id)}/cmd/{node}"
+
+
+def cmd_all(run_id: str) -> str:
+    return f"{root(run_id)}/cmd/*"
+
+
+def nbr_idx(run_id: str, index: int) -> str:
+    return f"{root(run_id)}/nbr/idx/{int(index)}"
+
+
+def nbr_cell(run_id: str, cx: int, cy: int, node: str) -> str:
+    return f"{root(run_id)}/nbr/cell/{int(cx)}/{int(cy)}/{node}"
+
+
+def nbr_cell_sub(run_id: str, cx: int, cy: int) -> str:
+    return f"{root(run_id)}/nbr/cell/{int(cx)}/{int(cy)}/*"
+
+
+def ctl(run_id: str) -> str:
+    return f"{root(run_id)}/ctl"
+
+
+def fault(run_id: str) -> str:
+    return f"{root(run_id)}/fault"
+
+
+def alive(run_id: str, node: str) -> str:
+    return f"{root(run_id)}/alive/{node}"
+
+
+def alive_all(run_id: str) -> str:
+    return f"{root(run_id)}/alive/*"
+
+
+def robot_node(i: int) -> str:
+    return f"r{int(i)}"
+
+
+def intruder_node(j: int) -> str:
+    return f"x{int(j)}"

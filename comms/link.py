@@ -1,0 +1,331 @@
+"""The link layer: send and receive MAVLink batches over a transport, with per-link sequence
+numbers, per-link counters and a fault model between sender and receiver.
+
+Transports
+    ``ZenohTransport`` (real sessions between processes) and ``MemoryTransport`` (one process, used
+    by the in-process engine and unit tests). Both carry opaque byte batches on key expressions.
+
+Per-link accounting (receiver side, per (sender, receiver) pair)
+    ``sent``      frames the sender emitted on the streams this receiver hears, from the MAVLink
+                  sequence numbers (arrivals + gaps);
+    ``delivered`` frames handed to the node;
+    ``dropped``   frames cut by the fault model, by fault name;
+    ``lost``      frames lost in transport (sequence gaps);
+    ``delayed``   frames held back by a latency fault (released later, then counted delivered).
+    Invariant: sent == delivered + sum(dropped) + lost + in_flight.
+
+Fault model
+    Anything with ``verdict(sender, receiver, msg_id, ordinal, tick) -> Verdict``. It must be a pure
+    function of the seed it was built with and those arguments (see comms/faults.py, issue #3).
+"""
+
+from __future__ import annotations
+
+import heapq
+import queue
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+from comms import mavlink as M
+
+
+@dataclass(frozen=True)
+class Verdict:
+    deliver: bool = True
+    delay: int = 0  # ticks
+    reason: str = ""  # fault name when not delivered
+
+
+DELIVER = Verdict()
+
+
+class FaultModel(Protocol):
+    def verdict(self, sender: str, receiver: str, msg_id: int, ordinal: int, tick: int) -> Verdict: ...
+
+
+class NoFaults:
+    """The perfect channel."""
+
+    name = "none"
+
+    def verdict(self, sender: str, receiver: str, msg_id: int, ordinal: int, tick: int) -> Verdict:
+        return DELIVER
+
+
+@dataclass
+class LinkCounters:
+    sent: int = 0
+    delivered: int = 0
+    lost: int = 0
+    delayed: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"sent": self.sent, "delivered": self.delivered, "lost": self.lost,
+                "delayed": self.delayed, "dropped": dict(self.dropped),
+                "dropped_total": sum(self.dropped.values())}
+
+
+# --------------------------------------------------------------------------- transports
+
+
+class Transport(Protocol):
+    def publish(self, key: str, payload: bytes) -> None: ...
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any: ...
+    def close(self) -> None: ...
+
+
+class ZenohTransport:
+    """Zenoh pub/sub. Publishers are declared once per key (reliable, blocking congestion
+    control: the lock-step must not lose frames to congestion)."""
+
+    def __init__(self, session: Any):
+        import zenoh
+
+        self._z = zenoh
+        self.session = session
+        self._pubs: dict[str, Any] = {}
+        self._subs: list[Any] = []
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key, congestion_control=self._z.CongestionControl.BLOCK,
+                priority=self._z.Priority.REAL_TIME, express=True)
+            self._pubs[key] = pub
+        pub.put(payload)
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
+        def _cb(sample: Any) -> None:
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception:  # a callback must never kill the network thread
+                pass
+
+        sub = self.session.declare_subscriber(keyexpr, _cb)
+        self._subs.append(sub)
+        return sub
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass
+        self._subs.clear()
+        for p in self._pubs.values():
+            try:
+                p.undeclare()
+            except Exception:
+                pass
+        self._pubs.clear()
+
+
+def keyexpr_matches(expr: str, key: str) -> bool:
+    """Zenoh-style matching for ``*`` (one chunk) and ``**`` (any chunks)."""
+    e, k = expr.split("/"), key.split("/")
+
+    def rec(i: int, j: int) -> bool:
+        if i == len(e):
+            return j == len(k)
+        if e[i] == "**":
+            return any(rec(i + 1, jj) for jj in range(j, len(k) + 1))
+        if j == len(k):
+            return False
+        return (e[i] == "*" or e[i] == k[j]) and rec(i + 1, j + 1)
+
+    return rec(0, 0)
+
+
+class MemoryBus:
+    """An in-process bus shared by several ``MemoryTransport``s. Delivery is synchronous."""
+
+    def __init__(self) -> None:
+        self._subs: list[tuple[str, Callable[[str, bytes], None]]] = []
+        self._route: dict[str, list[Callable[[str, bytes], None]]] = {}
+
+    def publish(self, key: str, payload: bytes) -> None:
+        cbs = self._route.get(key)
+        if cbs is None:
+            cbs = self._route[key] = [cb for expr, cb in self._subs if keyexpr_matches(expr, key)]
+        for cb in cbs:
+            cb(key, payload)
+
+    def subscribe(self, expr: str, cb: Callable[[str, bytes], None]) -> None:
+        self._subs.append((expr, cb))
+        self._route.clear()
+
+
+class MemoryTransport:
+    def __init__(self, bus: MemoryBus):
+        self.bus = bus
+
+    def publish(self, key: str, payload: bytes) -> None:
+        self.bus.publish(key, payload)
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
+        self.bus.subscribe(keyexpr, callback)
+
+    def close(self) -> None:
+        pass
+
+
+# --------------------------------------------------------------------------- the link
+
+
+@dataclass
+class Arrival:
+    """One received batch after the fault model: who sent it, on which key, and what got through."""
+
+    key: str
+    sender: str
+    tick: int  # tick of the first frame
+    delivered: list[Any]
+    dropped: int
+    held: int  # frames held back by latency
+
+
+class Link:
+    """A node's link layer.
+
+    ``sysids`` maps MAVLink system ids to node names; frames from an unknown system id are
+    counted (``stats.unknown_sender``) and dropped. The fault model acts only on the streams
+    marked ``faulty=True`` at subscription (robot-to-robot links); world/node traffic is the
+    simulator's own plumbing and is never faulted.
+    """
+
+    def __init__(self, transport: Transport, node: str, sysid: int, sysids: dict[int, str],
+                 fault_model: FaultModel | None = None, signing_key: bytes | None = None):
+        self.transport = transport
+        self.node = node
+        self.sysid = sysid
+        self.sysids = dict(sysids)
+        self.fault_model: FaultModel = fault_model or NoFaults()
+        self._signing_key = signing_key
+        self._encoders: dict[str, M.Encoder] = {}
+        self._decoder = M.Decoder(signing_key)
+        self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self.links: dict[str, LinkCounters] = {}  # sender -> counters (this node receiving)
+        self.published: dict[str, int] = {}  # key -> frames published by this node
+        self._last_seq: dict[tuple[int, int, str], int] = {}
+        self._held: list[tuple[int, int, str, str, Any]] = []  # (release_tick, order, key, sender, msg)
+        self._held_n = 0
+        self.unknown_sender = 0
+
+    # ---- sending
+    def send(self, key: str, msgs: list[Any]) -> None:
+        enc = self._encoders.get(key)
+        if enc is None:
+            enc = self._encoders[key] = M.Encoder(self.sysid, 1, self._signing_key)
+        payload = enc.batch(msgs)
+        self.published[key] = self.published.get(key, 0) + len(msgs)
+        self.transport.publish(key, payload)
+
+    # ---- receiving
+    def subscribe(self, keyexpr: str, faulty: bool = False) -> None:
+        def cb(key: str, payload: bytes) -> None:
+            self._inbox.put((key, payload, faulty))
+
+        self.transport.subscribe(keyexpr, cb)
+
+    @property
+    def decode_stats(self) -> M.DecodeStats:
+        return self._decoder.stats
+
+    def counters(self, sender: str) -> LinkCounters:
+        c = self.links.get(sender)
+        if c is None:
+            c = self.links[sender] = LinkCounters()
+        return c
+
+    def recv(self, timeout: float | None) -> Arrival | None:
+        """Wait up to ``timeout`` s for one batch; decode it and apply the fault model.
+
+        Returns None on timeout. Malformed batches are counted and skipped (the wait goes on).
+        """
+        import time
+
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            try:
+                if deadline is None:
+                    key, payload, faulty = self._inbox.get()
+                else:
+                    remaining = deadline - time.monotonic()
+                    if remaining > 0:
+                        key, payload, faulty = self._inbox.get(timeout=remaining)
+                    else:  # past the deadline: still take what is already queued
+                        key, payload, faulty = self._inbox.get_nowait()
+            except queue.Empty:
+                return None
+            arr = self._process(key, payload, faulty)
+            if arr is not None:
+                return arr
+
+    def _process(self, key: str, payload: bytes, faulty: bool) -> Arrival | None:
+        msgs = self._decoder.decode(payload)
+        if not msgs:
+            return None
+        sysid = msgs[0].get_srcSystem()
+        sender = self.sysids.get(sysid)
+        if sender is None or any(m.get_srcSystem() != sysid for m in msgs):
+            self.unknown_sender += 1
+            return None
+        c = self.counters(sender)
+        sk = (sysid, msgs[0].get_srcComponent(), key)
+        last = self._last_seq.get(sk)
+        first = msgs[0].get_seq()
+        gap = 0 if last is None else (first - last - 1) % 256
+        self._last_seq[sk] = msgs[-1].get_seq()
+        c.lost += gap
+        c.sent += gap + len(msgs)
+        delivered: list[Any] = []
+        dropped = held = 0
+        ordinals: dict[int, int] = {}
+        tick0 = int(getattr(msgs[0], "tick", -1))
+        for m in msgs:
+            mid = m.get_msgId()
+            tick = int(getattr(m, "tick", tick0))  # heartbeats carry no tick
+            o = ordinals.get(mid, 0)
+            ordinals[mid] = o + 1
+            v = self.fault_model.verdict(sender, self.node, mid, o, tick) if faulty else DELIVER
+            if not v.deliver:
+                dropped += 1
+                c.dropped[v.reason or "fault"] = c.dropped.get(v.reason or "fault", 0) + 1
+            elif v.delay > 0:
+                held += 1
+                c.delayed += 1
+                self._held_n += 1
+                heapq.heappush(self._held, (tick + v.delay, self._held_n, key, sender, m))
+            else:
+                c.delivered += 1
+                delivered.append(m)
+        return Arrival(key, sender, tick0, delivered, dropped, held)
+
+    def release(self, tick: int) -> list[tuple[str, str, Any]]:
+        """Frames held by latency whose release tick is <= ``tick``: (key, sender, msg), in order."""
+        out = []
+        while self._held and self._held[0][0] <= tick:
+            _, _, key, sender, m = heapq.heappop(self._held)
+            self.counters(sender).delivered += 1
+            out.append((key, sender, m))
+        return out
+
+    def in_flight(self) -> int:
+        return len(self._held)
+
+    def report(self) -> dict[str, Any]:
+        """Counters for summary.json: per incoming link, what this node published, decode stats."""
+        st = self._decoder.stats
+        return {
+            "links_in": {s: c.as_dict() for s, c in sorted(self.links.items())},
+            "published": dict(sorted(self.published.items())),
+            "in_flight": self.in_flight(),
+            "decode": {"frames_ok": st.frames_ok, "bad_frames": st.bad_frames,
+                       "unknown_ids": st.unknown_ids, "oversize": st.oversize,
+                       "bad_values": st.bad_values, "by_reason": dict(st.by_reason),
+                       "unknown_sender": self.unknown_sender},
+        }

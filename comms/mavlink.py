@@ -1,0 +1,230 @@
+"""The picket MAVLink v2 dialect: generation with mavgen, encoding and robust decoding.
+
+The dialect lives in ``comms/dialect/picket.xml``. On first import it is generated into Python
+with pymavlink's ``mavgen`` (wire protocol 2.0) and cached under ``comms/_generated/`` (or the user
+cache directory when the package directory is read-only), keyed by a hash of the XML files, so an
+edited dialect is regenerated. Generation is atomic (write to a temporary file, then rename), so
+many processes starting at once are safe. Nothing here packs bytes by hand.
+
+One Zenoh sample carries a *batch*: one or more whole MAVLink v2 frames, concatenated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+_DIALECT_DIR = Path(__file__).with_name("dialect")
+_XML = _DIALECT_DIR / "picket.xml"
+_MODULE_NAME = "picket_mavlink_dialect"
+
+#: MAVLink v2 max frame: 10 header + 255 payload + 2 crc + 13 signature.
+MAX_FRAME = 280
+#: A batch larger than this is refused without parsing (hostile input).
+MAX_BATCH = 64 * 1024
+
+
+def _dialect_hash() -> str:
+    h = hashlib.sha256()
+    for p in sorted(_DIALECT_DIR.glob("*.xml")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    import pymavlink
+
+    h.update(getattr(pymavlink, "__version__", "?").encode())
+    return h.hexdigest()[:16]
+
+
+def _cache_dirs() -> list[Path]:
+    dirs = [Path(__file__).with_name("_generated")]
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    dirs.append(Path(xdg) / "picket")
+    dirs.append(Path(tempfile.gettempdir()) / f"picket-{os.getuid()}")
+    return dirs
+
+
+def _generate(target: Path) -> None:
+    from pymavlink.generator import mavgen, mavparse
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".gen-", suffix=".py")
+    os.close(fd)
+    try:
+        opts = mavgen.Opts(
+            tmp, wire_protocol=mavparse.PROTOCOL_2_0, language="Python3", validate=True
+        )
+        # mavgen prints progress to stdout; keep our processes' stdout clean.
+        saved = sys.stdout
+        sys.stdout = open(os.devnull, "w")
+        try:
+            ok = mavgen.mavgen(opts, [str(_XML)])
+        finally:
+            sys.stdout.close()
+            sys.stdout = saved
+        if ok is False:
+            raise RuntimeError(f"mavgen failed on {_XML}")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _load() -> ModuleType:
+    if _MODULE_NAME in sys.modules:
+        return sys.modules[_MODULE_NAME]
+    name = f"picket_{_dialect_hash()}.py"
+    last_err: Exception | None = None
+    for d in _cache_dirs():
+        path = d / name
+        try:
+            if not path.exists():
+                _generate(path)
+            spec = importlib.util.spec_from_file_location(_MODULE_NAME, path)
+            assert spec and spec.loader
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[_MODULE_NAME] = mod
+            spec.loader.exec_module(mod)
+            return mod
+        except OSError as e:  # read-only directory: try the next one
+            sys.modules.pop(_MODULE_NAME, None)
+            last_err = e
+    raise RuntimeError(f"cannot generate the picket MAVLink dialect: {last_err}")
+
+
+#: The generated dialect module (``MAVLink``, ``MAVLink_*_message`` classes, enums).
+mav: Any = _load()
+
+#: Message ids of our own dialect, name -> id.
+MSG_IDS: dict[str, int] = {
+    cls.msgname: cls.id for cls in mav.mavlink_map.values() if cls.id >= 52000
+}
+
+
+class _NullFile:
+    def write(self, _b: bytes) -> None:  # pragma: no cover - never used for I/O
+        pass
+
+
+def new_mavlink(sysid: int, compid: int = 1, signing_key: bytes | None = None) -> Any:
+    """A MAVLink v2 endpoint object for one stream. ``sysid`` in 1..255."""
+    if not 1 <= sysid <= 255:
+        raise ValueError(f"MAVLink system id out of range: {sysid}")
+    m = mav.MAVLink(_NullFile(), srcSystem=sysid, srcComponent=compid)
+    m.robust_parsing = True
+    if signing_key is not None:
+        m.signing.secret_key = signing_key
+        m.signing.sign_outgoing = True
+        m.signing.link_id = 0
+    return m
+
+
+class Encoder:
+    """Encodes messages of one stream (one key expression) with its own 8-bit MAVLink sequence.
+
+    ``pack(msg)`` returns the frame bytes and advances the sequence (pymavlink's ``pack`` alone
+    does not).
+    """
+
+    def __init__(self, sysid: int, compid: int = 1, signing_key: bytes | None = None):
+        self._m = new_mavlink(sysid, compid, signing_key)
+
+    @property
+    def seq(self) -> int:
+        return self._m.seq
+
+    def pack(self, msg: Any) -> bytes:
+        frame = msg.pack(self._m)
+        self._m.seq = (self._m.seq + 1) % 256
+        if self._m.signing.sign_outgoing:
+            pass  # pymavlink advances the signing timestamp inside pack()
+        return bytes(frame)
+
+    def batch(self, msgs: list[Any]) -> bytes:
+        return b"".join(self.pack(m) for m in msgs)
+
+
+@dataclass
+class DecodeStats:
+    """Counters of what a decoder saw. Every input byte string ends in exactly one bucket per frame."""
+
+    frames_ok: int = 0
+    bad_frames: int = 0  # bad CRC, bad magic, truncated, garbage
+    unknown_ids: int = 0
+    oversize: int = 0  # batches over MAX_BATCH, refused whole
+    bad_values: int = 0  # decoded but rejected by a value check (NaN, inf, out of range)
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+    def count(self, reason: str) -> None:
+        self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
+
+
+class Decoder:
+    """Stateless-per-batch robust decoder: garbage never raises, it is counted.
+
+    Each call parses one batch from scratch (parser state is reset), so a truncated frame at the
+    end of one sample never corrupts the next.
+    """
+
+    def __init__(self, signing_key: bytes | None = None):
+        self._m = mav.MAVLink(_NullFile(), srcSystem=255, srcComponent=0)
+        self._m.robust_parsing = True
+        if signing_key is not None:
+            self._m.signing.secret_key = signing_key
+        self.stats = DecodeStats()
+
+    def _reset(self) -> None:
+        m = self._m
+        m.buf = bytearray()
+        m.buf_index = 0
+        m.expected_length = mav.HEADER_LEN_V1 + 2 if hasattr(mav, "HEADER_LEN_V1") else 8
+        m.have_prefix_error = False
+
+    def decode(self, payload: bytes) -> list[Any]:
+        """Parse one batch; return the good messages. Bad input is counted in ``stats``."""
+        st = self.stats
+        if len(payload) > MAX_BATCH:
+            st.oversize += 1
+            st.count("oversize")
+            return []
+        self._reset()
+        before = st.bad_frames + st.unknown_ids
+        out: list[Any] = []
+        try:
+            msgs = self._m.parse_buffer(bytes(payload)) or []
+        except Exception as e:  # pymavlink raises on some malformed inputs even when robust
+            st.bad_frames += 1
+            st.count(type(e).__name__)
+            msgs = []
+        for msg in msgs:
+            t = msg.get_type()
+            if t == "BAD_DATA":
+                reason = getattr(msg, "reason", "bad data") or "bad data"
+                if "unknown" in reason.lower() and "message" in reason.lower():
+                    st.unknown_ids += 1
+                    st.count("unknown_id")
+                else:
+                    st.bad_frames += 1
+                    st.count("bad_frame")
+                continue
+            if t == "UNKNOWN" or msg.get_msgId() < 0:
+                st.unknown_ids += 1
+                st.count("unknown_id")
+                continue
+            st.frames_ok += 1
+            out.append(msg)
+        # Leftover bytes (a truncated final frame) are bad data too.
+        if len(self._m.buf) - self._m.buf_index > 0:
+            st.bad_frames += 1
+            st.count("truncated")
+        if payload and not out and st.bad_frames + st.unknown_ids == before:
+            st.bad_frames += 1  # bytes with no frame in them at all
+            st.count("garbage")
+        self._reset()
+        return out

@@ -1,0 +1,60 @@
+"""The one place that opens Zenoh sessions.
+
+Peer mode, multicast and gossip scouting off, explicit endpoints only, loopback by default.
+Several hosts: give ``connect`` endpoints of a router (``picket router``, or ``zenohd``) and/or
+``listen`` endpoints on a routable address; see docs/deployment in docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import zenoh
+
+#: Default lease (ms) of every session: a frozen process is declared gone after about this long.
+DEFAULT_LEASE_MS = 1000
+
+
+@dataclass(frozen=True)
+class ZenohEndpoints:
+    """Endpoints of one session. Strings like ``tcp/127.0.0.1:7447``."""
+
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    mode: str = "peer"
+    lease_ms: int = DEFAULT_LEASE_MS
+
+    def to_json(self) -> str:
+        return json.dumps(
+            {"listen": list(self.listen), "connect": list(self.connect), "mode": self.mode,
+             "lease_ms": self.lease_ms}
+        )
+
+    @staticmethod
+    def from_json(s: str) -> "ZenohEndpoints":
+        d = json.loads(s)
+        return ZenohEndpoints(tuple(d.get("listen", ())), tuple(d.get("connect", ())),
+                              d.get("mode", "peer"), int(d.get("lease_ms", DEFAULT_LEASE_MS)))
+
+
+def make_config(ep: ZenohEndpoints) -> zenoh.Config:
+    """A Zenoh config with no scouting and the given explicit endpoints."""
+    if ep.mode not in ("peer", "client", "router"):
+        raise ValueError(f"zenoh mode must be peer, client or router, not {ep.mode!r}")
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps(ep.mode))
+    c.insert_json5("listen/endpoints", json.dumps(list(ep.listen)))
+    c.insert_json5("connect/endpoints", json.dumps(list(ep.connect)))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("scouting/gossip/enabled", "false")
+    c.insert_json5("transport/link/tx/lease", str(int(ep.lease_ms)))
+    # Keep retrying a connect endpoint that is not up yet (children start before the hub listens).
+    c.insert_json5("connect/timeout_ms", "-1")
+    c.insert_json5("connect/exit_on_failure", "false")
+    return c
+
+
+def open_session(ep: ZenohEndpoints) -> zenoh.Session:
+    """Open a Zenoh session. Always close it (``with`` or ``close()``): see the hang-on-exit pitfall."""
+    return zenoh.open(make_config(ep))

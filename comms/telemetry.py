@@ -1,0 +1,232 @@
+"""All of picket's Rerun code: one module, so the next rerun-sdk API change touches one file.
+
+Every process logs into the same recording: application id ``picket`` and the run id as the
+recording id. Each process writes its own part file (``parts/<node>.rrd``); the launcher merges
+them into ``recording.rrd`` when the run ends. Live viewing (``picket run --viewer``) adds a gRPC
+sink to a viewer the launcher started. Logging is batched: one ``Points2D`` for the whole swarm per
+tick, one ``Scalars`` per agent per tick.
+
+Entity layout
+    world/region, world/S               static geometry
+    world/robots, world/intruders       truth, batched Points2D (labels r1.., x1..)
+    world/trails                        LineStrips2D of the intruders' paths
+    world/crossings                     Points2D of every crossing (green intercepted, red escaped)
+    metrics/W/x<j>, metrics/margin/x<j> W of (3.9)/(4.11) and ε − W
+    events                              TextLog of every event
+    agents/r<i>/law                     Scalars [M_i^-, M_i^+, u_i]
+    agents/r<i>/belief                  Points2D of the neighbour positions robot i believes
+    agents/r<i>/threat                  Points2D of its two arg-sup points on S
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+APP_ID = "picket"
+
+_GREEN = (40, 200, 80)
+_RED = (230, 50, 50)
+_BLUE = (60, 120, 230)
+_ORANGE = (250, 150, 30)
+_GREY = (150, 150, 150)
+
+
+def install_exit_handlers() -> None:
+    """SIGTERM/SIGINT -> SystemExit, so ``finally`` blocks run and file sinks get their footer."""
+
+    def _h(signum: int, _frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _h)
+    signal.signal(signal.SIGINT, _h)
+
+
+class Telemetry:
+    """A process's Rerun recording stream, or a no-op when disabled."""
+
+    def __init__(self, run_id: str, node: str, path: str | Path | None, grpc_url: str | None = None,
+                 enabled: bool = True):
+        self.node = node
+        self.enabled = enabled and (path is not None or grpc_url is not None) \
+            and os.environ.get("RERUN", "").lower() != "off"
+        self.rec: Any = None
+        if not self.enabled:
+            return
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+        sinks = []
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(path)))
+        if grpc_url:
+            sinks.append(rr.GrpcSink(grpc_url))
+        self.rec.set_sinks(*sinks)
+
+    # ---- time
+    def set_tick(self, tick: int, dt: float) -> None:
+        if self.rec is None:
+            return
+        self.rec.set_time("tick", sequence=int(tick))
+        self.rec.set_time("sim_time", duration=float(tick) * dt)
+
+    # ---- generic helpers
+    def text(self, entity: str, msg: str, level: str = "INFO") -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.TextLog(msg, level=level))
+
+    def scalars(self, entity: str, values: Sequence[float]) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.Scalars(np.asarray(values, float)))
+
+    def points(self, entity: str, xy: np.ndarray, labels: Sequence[str] | None = None,
+               colors: Any = None, radii: float | Sequence[float] = 0.15,
+               class_ids: Sequence[int] | None = None, static: bool = False) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.Points2D(np.asarray(xy, float).reshape(-1, 2), labels=labels,
+                                              colors=colors, radii=radii, class_ids=class_ids),
+                     static=static)
+
+    def strips(self, entity: str, strips: list[np.ndarray], colors: Any = None, radii: float = 0.03,
+               static: bool = False) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.LineStrips2D([np.asarray(s, float) for s in strips],
+                                                  colors=colors, radii=radii), static=static)
+
+    # ---- world
+    def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float) -> None:
+        if self.rec is None:
+            return
+        rr = self.rr
+        self.strips("world/region", [region_outline], colors=[_GREY], radii=0.03, static=True)
+        self.strips("world/S", [curve_pts], colors=[_BLUE], radii=0.08, static=True)
+        self.rec.log("metrics/W", rr.SeriesLines(names="W (3.9)/(4.11)"), static=True)
+        self.rec.log("metrics/eps", rr.SeriesLines(names="ε", colors=[_GREY]), static=True)
+        self.send_blueprint()
+
+    def world_tick(self, robots_xy: np.ndarray, intruders_xy: np.ndarray, active: np.ndarray,
+                   w: list[float], eps: float, trails: list[np.ndarray] | None) -> None:
+        if self.rec is None:
+            return
+        n = len(robots_xy)
+        self.points("world/robots", robots_xy, labels=[f"r{i + 1}" for i in range(n)],
+                    colors=[_BLUE], radii=0.25)
+        cols = [_ORANGE if a else _GREY for a in active]
+        self.points("world/intruders", intruders_xy, labels=[f"x{j + 1}" for j in range(len(intruders_xy))],
+                    colors=cols, radii=0.25)
+        if trails is not None:
+            self.strips("world/trails", trails, colors=[_ORANGE], radii=0.04)
+        for j, val in enumerate(w):
+            if val == val:  # not NaN
+                self.rec.log(f"metrics/W/x{j + 1}", self.rr.Scalars(val))
+                self.rec.log(f"metrics/margin/x{j + 1}", self.rr.Scalars(eps - val))
+        self.rec.log("metrics/eps", self.rr.Scalars(eps))
+
+    def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str) -> None:
+        if self.rec is None:
+            return
+        self.points("world/crossings", np.asarray([xy]), colors=[_GREEN if intercepted else _RED],
+                    radii=0.35, labels=["intercepted" if intercepted else "escaped"])
+        self.text("events", msg, "INFO" if intercepted else "WARN")
+
+    # ---- agents
+    def agent_tick(self, m_minus: float, m_plus: float, u: float, belief_xy: np.ndarray,
+                   belief_labels: list[str], threat_xy: np.ndarray | None) -> None:
+        if self.rec is None:
+            return
+        base = f"agents/{self.node}"
+        self.rec.log(f"{base}/law", self.rr.Scalars(np.asarray([m_minus, m_plus, u], float)))
+        self.points(f"{base}/belief", belief_xy, labels=belief_labels, colors=[_ORANGE], radii=0.12)
+        if threat_xy is not None:
+            self.points(f"{base}/threat", threat_xy, colors=[_RED], radii=0.1,
+                        labels=["M-", "M+"])
+
+    def agent_static(self) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(f"agents/{self.node}/law",
+                     self.rr.SeriesLines(names=["M-", "M+", "u"]), static=True)
+
+    # ---- blueprint
+    def send_blueprint(self) -> None:
+        if self.rec is None:
+            return
+        import rerun.blueprint as rrb
+
+        bp = rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin="/", contents=["/world/**", "/agents/*/belief",
+                                                        "/agents/*/threat"], name="Map"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="/metrics", name="W and margin"),
+                    rrb.TimeSeriesView(origin="/agents", contents=["/agents/*/law"], name="Laws"),
+                    rrb.TextLogView(origin="/events", name="Events"),
+                ),
+                column_shares=[3, 2],
+            ),
+            collapse_panels=True,
+        )
+        self.rec.send_blueprint(bp)
+
+    def close(self) -> None:
+        if self.rec is None:
+            return
+        try:
+            self.rec.flush()
+        finally:
+            try:
+                self.rec.disconnect()
+            except Exception:
+                pass
+            self.rec = None
+
+
+def merge(parts: list[Path], out: Path) -> None:
+    """Merge part files into one recording with the ``rerun rrd merge`` CLI."""
+    import subprocess
+
+    exe = Path(sys.executable).with_name("rerun")
+    cmd = [str(exe) if exe.exists() else "rerun", "rrd", "merge", *map(str, parts), "-o", str(out)]
+    tmp = out.with_suffix(".rrd.tmp")
+    cmd[-1] = str(tmp)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                   start_new_session=True, timeout=120)
+    os.replace(tmp, out)
+
+
+def verify(path: Path) -> tuple[bool, str]:
+    """``rerun rrd verify`` on a file: (ok, output)."""
+    import subprocess
+
+    exe = Path(sys.executable).with_name("rerun")
+    p = subprocess.run([str(exe) if exe.exists() else "rerun", "rrd", "verify", str(path)],
+                       capture_output=True, text=True, timeout=120, start_new_session=True)
+    return p.returncode == 0, (p.stdout + p.stderr).strip()
+
+
+def read_entities(path: Path) -> dict[str, int]:
+    """Entity path -> number of rows, read back with rerun's RrdReader (tests, reports)."""
+    from rerun.chunk import RrdReader
+
+    r = RrdReader(str(path))
+    out: dict[str, int] = {}
+    for c in r.stream():
+        out[c.entity_path] = out.get(c.entity_path, 0) + c.num_rows
+    return out
+
+
+def recording_ids(path: Path) -> list[str]:
+    from rerun.chunk import RrdReader
+
+    return [s.recording_id for s in RrdReader(str(path)).recordings()]

@@ -1,0 +1,181 @@
+"""The ``picket`` command line.
+
+    picket run SCENARIO.toml [--seed N] [--out DIR] [--viewer | --headless]
+    picket validate SCENARIO.toml ...
+    picket scenarios                      list the shipped scenarios
+    picket agent robot|intruder --run-dir DIR --node NAME     (started by the launcher)
+    picket world --run-dir DIR                                (started by the launcher)
+    picket router [--listen tcp/IP:PORT]  a Zenoh router for runs over several hosts
+    picket bench-tick [SCENARIO] [--runs N]                   tick rate of a scenario
+
+Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from picket.config import ConfigError
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+DEFAULT_SCENARIO = "eps_straight"
+
+
+def _scenario_path(arg: str) -> str:
+    """A file path, or the name of a shipped scenario."""
+    p = Path(arg)
+    if p.exists() or p.suffix == ".toml":
+        return str(p)
+    cand = SCENARIO_DIR / f"{arg}.toml"
+    return str(cand) if cand.exists() else str(p)
+
+
+def _err(msg: str) -> int:
+    print(f"picket: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from launch_scripts import launcher
+
+    path = _scenario_path(a.scenario)
+    try:
+        launcher.validate_file(path)
+    except ConfigError as e:
+        return _err(f"{path}: {e}")
+    out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
+                       run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout)
+    s = out.summary
+    cr = s.get("crossings") or []
+    line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
+            f"{s.get('escapes')} escapes; outputs in {out.run_dir}")
+    print(line, file=sys.stderr)
+    if out.code != 0:
+        print(f"picket: {out.reason}", file=sys.stderr)
+    return out.code
+
+
+def cmd_validate(a: argparse.Namespace) -> int:
+    from launch_scripts import launcher
+
+    code = 0
+    for f in a.scenarios:
+        path = _scenario_path(f)
+        try:
+            launcher.validate_file(path)
+            print(f"{path}: ok")
+        except ConfigError as e:
+            code = _err(f"{path}: {e}")
+    return code
+
+
+def cmd_scenarios(_a: argparse.Namespace) -> int:
+    import tomllib
+
+    for p in sorted(SCENARIO_DIR.glob("*.toml")):
+        d = tomllib.loads(p.read_text())
+        print(f"{p.stem:24s} {d.get('description', '')}")
+    return 0
+
+
+def cmd_router(a: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from comms.session import ZenohEndpoints, open_session
+
+    s = open_session(ZenohEndpoints(listen=tuple(a.listen), mode="router"))
+    print(f"picket router listening on {', '.join(a.listen)}", file=sys.stderr)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    try:
+        done.wait()
+    finally:
+        s.close()
+    return 0
+
+
+def cmd_bench_tick(a: argparse.Namespace) -> int:
+    import os
+    import tempfile
+
+    from launch_scripts import launcher
+
+    path = _scenario_path(a.scenario)
+    rates = []
+    with tempfile.TemporaryDirectory() as td:
+        for k in range(a.runs):
+            out = launcher.run(path, seed=a.seed + k, out=td, telemetry=not a.no_telemetry, quiet=True)
+            s = out.summary
+            rates.append(s["tick_rate_hz"])
+            print(f"run {k}: {s['ticks']} ticks, {s['tick_rate_hz']:.1f} ticks/s, wall {s['wall_s']} s",
+                  file=sys.stderr)
+    sc = launcher.validate_file(path)
+    res = {"scenario": Path(path).stem, "robots": sc.robots.n, "intruders": len(sc.intruders),
+           "cores": os.cpu_count(), "telemetry": not a.no_telemetry, "runs": a.runs,
+           "ticks_per_s": rates, "median_ticks_per_s": sorted(rates)[len(rates) // 2]}
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
+                                 "intruder interception, one OS process per robot, over Zenoh.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    r = sub.add_parser("run", help="run a scenario: world + one process per robot and intruder")
+    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
+    r.add_argument("--seed", type=int, default=None)
+    r.add_argument("--out", default="runs")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--viewer", action="store_true", help="stream live into a Rerun viewer")
+    g.add_argument("--headless", action="store_true", help="no viewer (the default)")
+    r.add_argument("--no-telemetry", action="store_true", help="no Rerun recording")
+    r.add_argument("--run-id", default=None)
+    r.add_argument("--connect", action="append", help="Zenoh endpoint of an external router")
+    r.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run (s)")
+    r.set_defaults(fn=cmd_run)
+
+    v = sub.add_parser("validate", help="check scenario files")
+    v.add_argument("scenarios", nargs="+")
+    v.set_defaults(fn=cmd_validate)
+
+    s = sub.add_parser("scenarios", help="list the shipped scenarios")
+    s.set_defaults(fn=cmd_scenarios)
+
+    ag = sub.add_parser("agent", help="run one agent process (the launcher does this)")
+    ag.add_argument("rest", nargs=argparse.REMAINDER)
+    ag.set_defaults(fn=lambda a: __import__("agents.process", fromlist=["main"]).main(a.rest))
+
+    w = sub.add_parser("world", help="run the world process (the launcher does this)")
+    w.add_argument("rest", nargs=argparse.REMAINDER)
+    w.set_defaults(fn=lambda a: __import__("world.process", fromlist=["main"]).main(a.rest))
+
+    ro = sub.add_parser("router", help="a Zenoh router for runs over several hosts")
+    ro.add_argument("--listen", action="append", default=None)
+    ro.set_defaults(fn=cmd_router)
+
+    b = sub.add_parser("bench-tick", help="lock-step tick rate of a scenario (multi-process)")
+    b.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
+    b.add_argument("--runs", type=int, default=3)
+    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--no-telemetry", action="store_true")
+    b.set_defaults(fn=cmd_bench_tick)
+
+    a = ap.parse_args(argv)
+    if a.cmd == "router" and not a.listen:
+        a.listen = ["tcp/127.0.0.1:7447"]
+    try:
+        return int(a.fn(a) or 0)
+    except ConfigError as e:
+        return _err(str(e))
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

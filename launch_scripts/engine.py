@@ -1,0 +1,76 @@
+"""The in-process engine: the same nodes, links, MAVLink frames and fault models as a
+multi-process run, driven in one thread over an in-memory bus.
+
+It exists for large seeded studies (hundreds of runs in seconds) and as the reference that the
+multi-process runtime is tested against: for the same scenario and seed both give the same events
+and trajectories (tests/test_e2e.py). It is not the main path: ``picket run`` always starts one
+OS process per node.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from agents.dispatch import dispatch
+from agents.intruder import IntruderNode
+from agents.robot import RobotNode
+from comms import keys
+from comms.link import FaultModel, Link, MemoryBus, MemoryTransport
+from picket import nodes
+from picket.scenario import Scenario
+from world.node import WorldNode
+
+
+def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel | None = None,
+                  max_ticks: int | None = None) -> dict[str, Any]:
+    """Run a resolved scenario to the end. Returns the world's result plus events and link reports."""
+    bus = MemoryBus()
+    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    events: list[dict[str, Any]] = []
+    world = WorldNode(sc, run_id, events.append)
+    wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table)
+    wlink.subscribe(keys.cmd_all(run_id))
+    robots = [RobotNode(sc, run_id, i) for i in range(1, sc.robots.n + 1)]
+    intruders = [IntruderNode(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
+    links: dict[str, Link] = {}
+    for node in [*robots, *intruders]:
+        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table,
+                  fault_model if isinstance(node, RobotNode) else None)
+        for key, faulty in node.subscriptions():
+            lk.subscribe(key, faulty)
+        links[node.name] = lk
+    by_name: dict[str, Any] = {n.name: n for n in [*robots, *intruders]}
+
+    def drain(lk: Link) -> list[Any]:
+        out = []
+        while (a := lk.recv(0.0)) is not None:
+            out.append(a)
+        return out
+
+    ticks = 0
+    while not world.done() and (max_ticks is None or ticks < max_ticks):
+        for key, msgs in world.observations():
+            wlink.send(key, msgs)
+        # every node takes its observation (intruders answer at once), robots publish their state
+        for name, node in by_name.items():
+            for arr in drain(links[name]):
+                dispatch(node, links[name], arr)
+        # robots take their neighbours' states, then decide
+        for name, node in by_name.items():
+            lk = links[name]
+            if isinstance(node, RobotNode):
+                for arr in drain(lk):
+                    dispatch(node, lk, arr)
+                assert not node.waiting_for(), "in-process delivery is synchronous"
+                for key, msgs in node.decide():
+                    lk.send(key, msgs)
+        for arr in drain(wlink):
+            world.on_command(arr.sender, arr.delivered)
+        world.integrate(world.expected())
+        ticks += 1
+    res = world.result()
+    res["events"] = events
+    res["digest"] = world.trajectory_digest()
+    res["links"] = {name: lk.report() for name, lk in links.items()}
+    res["agents"] = {name: node.result() for name, node in by_name.items()}
+    return res

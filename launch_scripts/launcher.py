@@ -1,0 +1,313 @@
+"""The launcher and supervisor of one run.
+
+It validates the scenario (a bad one is one line and exit 2, before any process starts), resolves
+it, hosts the run's Zenoh router (one session in ``router`` mode on a free loopback port; every
+node is a peer connected to it), starts the world and one OS process per robot and per intruder in
+one process group, supervises them, and on the end of the run — finished, Ctrl-C, SIGTERM, a
+crashed child — stops every process, merges the recording and writes ``summary.json``.
+
+Children get SIGTERM from the kernel if the launcher dies (PR_SET_PDEATHSIG), so no orphan stays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from picket import nodes, runinfo
+from picket.config import ConfigError
+from picket.proc import PARENT_ENV
+from picket.runinfo import RunInfo, write_json_atomic
+from picket.scenario import Scenario, check, dumps, read, resolve
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def validate_file(path: str | Path) -> Scenario:
+    """Read and check a scenario file against the registries. Raises ConfigError."""
+    from agents.intruders import POLICIES, load_plugin
+    from agents.laws import LAWS
+
+    sc = read(path)
+    base = Path(path).parent
+    check(sc, base, LAWS.names(), POLICIES.names())
+    for j, it in enumerate(sc.intruders):
+        if it.policy == "plugin":
+            pp = Path(it.plugin) if Path(it.plugin).is_absolute() else base / it.plugin
+            try:
+                load_plugin(str(pp), it.plugin_class)
+            except Exception as e:
+                raise ConfigError(f"intruders[{j}].plugin_class", str(e)) from None
+    return sc
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def make_run_id(sc: Scenario) -> str:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return f"{sc.name}_s{sc.seed}_{stamp}_{secrets.token_hex(2)}"
+
+
+@dataclass
+class Child:
+    node: str
+    argv: list[str]
+    proc: subprocess.Popen
+    log: Path
+    exit_code: int | None = None
+    t_exit: float | None = None
+
+
+@dataclass
+class RunOutcome:
+    code: int
+    run_dir: Path
+    reason: str
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+class _Interrupted(Exception):
+    def __init__(self, signum: int):
+        self.signum = signum
+
+
+def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "runs",
+        viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
+        connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None) -> RunOutcome:
+    """Run a scenario as one process per node. ``validate_file`` must have passed."""
+    sc0 = validate_file(scenario_path)
+    sc = resolve(sc0, seed, Path(scenario_path).parent)
+    rid = run_id or make_run_id(sc)
+    run_dir = Path(out) / rid
+    run_dir.mkdir(parents=True, exist_ok=False)
+    for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
+        (run_dir / d).mkdir()
+    (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
+    grpc_url = None
+    viewer_proc = None
+    if viewer:
+        viewer_proc, grpc_url = _start_viewer()
+
+    router = None
+    if connect:
+        endpoints = {"connect": list(connect), "listen": [], "mode": "client"}
+    else:
+        import zenoh  # noqa: F401  (the router session lives in this process)
+
+        from comms.session import ZenohEndpoints, open_session
+
+        for _attempt in range(5):
+            port = free_port()
+            try:
+                router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router"))
+                break
+            except Exception:
+                router = None
+        if router is None:
+            raise RuntimeError("could not open the run's Zenoh router on loopback")
+        endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client"}
+    RunInfo(rid, endpoints, telemetry, grpc_url).write(run_dir)
+
+    children: list[Child] = []
+    reason = "finished"
+    code = EXIT_OK
+    status = "finished"
+    t0 = time.monotonic()
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _sig(signum: int, _f: Any) -> None:
+        raise _Interrupted(signum)
+
+    for s in old:
+        signal.signal(s, _sig)
+    pgid = 0
+    try:
+        env = dict(os.environ)
+        env[PARENT_ENV] = str(os.getpid())
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
+        for i in range(1, sc.robots.n + 1):
+            specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
+                                           str(run_dir), "--node", nodes.robot(i)]))
+        for j in range(1, len(sc.intruders) + 1):
+            specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
+                                              str(run_dir), "--node", nodes.intruder(j)]))
+        for name, argv in specs:
+            log = run_dir / runinfo.LOGS / f"{name}.log"
+            with open(log, "wb") as lf:
+                p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
+                                     env=env, process_group=pgid, close_fds=True)
+            if pgid == 0:
+                pgid = p.pid
+            children.append(Child(name, argv, p, log))
+        if not quiet:
+            print(f"picket: run {rid}: {len(children)} processes "
+                  f"(world + {sc.robots.n} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
+        # ---- supervise
+        world = children[0]
+        while True:
+            for ch in children:
+                if ch.exit_code is None and ch.proc.poll() is not None:
+                    ch.exit_code = ch.proc.returncode
+                    ch.t_exit = time.monotonic()
+            if world.exit_code is not None:
+                if world.exit_code != 0:
+                    status, code = "failed", EXIT_FAILED
+                    reason = f"world exited with code {world.exit_code} (see {world.log})"
+                break
+            bad = [c for c in children[1:] if c.exit_code not in (None, 0)]
+            if bad:
+                c = bad[0]
+                status, code = "failed", EXIT_FAILED
+                reason = f"{c.node} exited with code {c.exit_code} (see {c.log})"
+                break
+            if timeout is not None and time.monotonic() - t0 > timeout:
+                status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
+                break
+            time.sleep(0.02)
+        _stop_all(children, pgid, graceful=10.0 if code == EXIT_OK else 0.0)
+    except _Interrupted as e:
+        status, code = "interrupted", EXIT_INTERRUPTED
+        reason = f"interrupted by {signal.Signals(e.signum).name}"
+        _stop_all(children, pgid, graceful=0.0)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if router is not None:
+            router.close()
+    wall = time.monotonic() - t0
+    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall)
+    if viewer_proc is not None and not quiet:
+        print("picket: the viewer stays open; close it when done", file=sys.stderr)
+    return RunOutcome(code, run_dir, reason, summary)
+
+
+def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
+    """Wait up to ``graceful`` s for every child to end, then SIGTERM the group, then SIGKILL."""
+    deadline = time.monotonic() + graceful
+    for ch in children:
+        left = max(0.0, deadline - time.monotonic())
+        try:
+            ch.proc.wait(left)
+        except subprocess.TimeoutExpired:
+            break
+    if any(ch.proc.poll() is None for ch in children) and pgid:
+        try:
+            os.killpg(pgid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        deadline = time.monotonic() + 5.0
+        for ch in children:
+            try:
+                ch.proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    if pgid:
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    for ch in children:
+        try:
+            ch.proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+        if ch.exit_code is None:
+            ch.exit_code = ch.proc.returncode
+
+
+def _load_json(p: Path) -> Any:
+    try:
+        return json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], status: str, code: int,
+               reason: str, wall: float) -> dict[str, Any]:
+    from comms import telemetry
+
+    res_dir = run_dir / runinfo.RESULTS
+    world = _load_json(res_dir / "world.json") or {}
+    agents = {ch.node: _load_json(res_dir / f"{ch.node}.json") for ch in children[1:]}
+    links: dict[str, Any] = {}
+    decode: dict[str, Any] = {}
+    for name, r in agents.items():
+        if not r or "link" not in r:
+            continue
+        for sender, cnt in r["link"]["links_in"].items():
+            links[f"{sender}->{name}"] = cnt
+        decode[name] = r["link"]["decode"]
+    if world.get("link"):
+        decode["world"] = world["link"]["decode"]
+    parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
+    rec = run_dir / runinfo.RECORDING
+    rec_err = None
+    if parts:
+        try:
+            telemetry.merge(parts, rec)
+            for p in parts:
+                p.unlink()
+            (run_dir / runinfo.PARTS).rmdir()
+        except Exception as e:  # keep the parts: nothing is lost
+            rec_err = f"merge failed: {e}"
+    timing = world.get("timing") or {}
+    ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
+    summary = {
+        "run_id": rid,
+        "scenario": sc.name,
+        "seed": sc.seed,
+        "status": status if world.get("status") != "finished" or status != "finished" else "finished",
+        "exit_code": code,
+        "reason": reason,
+        "wall_s": round(wall, 3),
+        "processes": [{"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
+                       "argv": ch.argv[1:], "log": str(ch.log.relative_to(run_dir))} for ch in children],
+        "ticks": world.get("ticks"),
+        "sim_time": world.get("sim_time"),
+        "tick_rate_hz": (ticks / loop_s) if loop_s else None,
+        "crossings": world.get("crossings", []),
+        "escapes": world.get("escapes"),
+        "intercepted": world.get("intercepted"),
+        "not_crossed": world.get("not_crossed"),
+        "condition_t0": world.get("condition_t0"),
+        "W": world.get("W"),
+        "W_rose": world.get("W_rose"),
+        "missing_commands": world.get("missing_commands"),
+        "trajectory_digest": world.get("trajectory_digest"),
+        "links": dict(sorted(links.items())),
+        "decode": decode,
+        "agents": {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()},
+        "recording": runinfo.RECORDING if rec.exists() else None,
+        "recording_error": rec_err,
+    }
+    write_json_atomic(run_dir / runinfo.SUMMARY, summary)
+    return summary
+
+
+def _start_viewer() -> tuple[subprocess.Popen | None, str | None]:
+    """Start a Rerun viewer on a free port for live streaming (needs a display)."""
+    exe = Path(sys.executable).with_name("rerun")
+    port = free_port()
+    try:
+        p = subprocess.Popen([str(exe) if exe.exists() else "rerun", "--port", str(port)],
+                             stdin=subprocess.DEVNULL, start_new_session=True)
+    except OSError as e:
+        print(f"picket: cannot start the viewer ({e}); running headless", file=sys.stderr)
+        return None, None
+    return p, f"rerun+http://127.0.0.1:{port}/proxy"

@@ -1,0 +1,119 @@
+"""Typed config: frozen dataclasses loaded from TOML dicts, rejecting unknown keys.
+
+``load(cls, data)`` builds ``cls`` from a dict, recursing into nested dataclasses and tuples of
+them. Every error is a :class:`ConfigError` whose message names the field path (``robots.v_max``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, get_args, get_origin, get_type_hints
+
+
+class ConfigError(ValueError):
+    """A bad config value. ``str(e)`` is one line naming the field."""
+
+    def __init__(self, path: str, msg: str):
+        self.path = path
+        self.msg = msg
+        super().__init__(f"{path}: {msg}" if path else msg)
+
+
+def _join(path: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else key
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errs = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(a, value, path)
+            except ConfigError as e:
+                errs.append(e.msg)
+        raise ConfigError(path, "; ".join(errs) or "bad value")
+    if origin is typing.Literal:
+        if value not in get_args(tp):
+            raise ConfigError(path, f"must be one of {list(get_args(tp))}, not {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return load(tp, value, path)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(path, f"must be a list, not {type(value).__name__}")
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, _join(path, i)) for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(path, f"must have {len(args)} elements, not {len(value)}")
+        return tuple(_convert(a, v, _join(path, i)) for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict or tp is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(path, f"must be a table, not {type(value).__name__}")
+        return dict(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(path, f"must be a number, not {value!r}")
+        f = float(value)
+        if f != f or f in (float("inf"), float("-inf")):
+            raise ConfigError(path, f"must be finite, not {value!r}")
+        return f
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(path, f"must be an integer, not {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"must be true or false, not {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(path, f"must be a string, not {value!r}")
+        return value
+    raise ConfigError(path, f"unsupported type {tp}")
+
+
+def load(cls: type, data: Any, path: str = "") -> Any:
+    """Build the frozen dataclass ``cls`` from ``data``; unknown keys are an error."""
+    if not isinstance(data, dict):
+        raise ConfigError(path, f"must be a table, not {type(data).__name__}")
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for key in data:
+        if key not in fields:
+            raise ConfigError(_join(path, key), f"unknown key (allowed: {', '.join(sorted(fields))})")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _convert(hints[name], data[name], _join(path, name))
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(_join(path, name), "required key is missing")
+    try:
+        return cls(**kwargs)
+    except ConfigError as e:
+        if path and not e.path.startswith(path):
+            raise ConfigError(_join(path, e.path) if e.path else path, e.msg) from None
+        raise
+
+
+def to_dict(obj: Any) -> Any:
+    """The inverse of :func:`load`, for writing the resolved config."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
+    return obj

@@ -1,0 +1,25 @@
+"""Process hygiene for picket's child processes (Linux)."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+
+PARENT_ENV = "PICKET_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """Ask the kernel to send SIGTERM when the launcher dies (even by SIGKILL), and exit now if it
+    is already gone. The parent pid comes from $PICKET_PARENT_PID; nothing happens without it."""
+    want = os.environ.get(PARENT_ENV)
+    if not want:
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except OSError:
+        pass
+    if os.getppid() != int(want):
+        os._exit(1)

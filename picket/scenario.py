@@ -1,0 +1,333 @@
+"""Scenario files: TOML -> frozen dataclasses, validated, resolved.
+
+A scenario is *resolved* before a run: random starts are drawn from the seed, ``unit = "dm"`` is
+converted to metres, and the result (concrete numbers only) is written to the run directory and
+handed to every process. See docs/scenarios.md for the file format.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from picket import rng
+from picket.config import ConfigError, load, to_dict
+from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline
+
+
+def _pos(path: str, v: float, what: str = "must be > 0") -> None:
+    if not v > 0:
+        raise ConfigError(path, f"{what}, not {v!r}")
+
+
+@dataclass(frozen=True)
+class CurveSpec:
+    """The boundary segment S. Angles in degrees."""
+
+    kind: Literal["segment", "polyline", "arc", "circle"]
+    points: tuple[tuple[float, float], ...] = ()
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 0.0
+    theta0_deg: float = 0.0
+    theta1_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind == "segment" and len(self.points) != 2:
+            raise ConfigError("points", "a segment needs exactly 2 points")
+        if self.kind == "polyline" and len(self.points) < 2:
+            raise ConfigError("points", "a polyline needs at least 2 points")
+        if self.kind in ("arc", "circle"):
+            _pos("radius", self.radius)
+        if self.kind == "arc" and not 0 < abs(self.theta1_deg - self.theta0_deg) <= 360:
+            raise ConfigError("theta1_deg", "the arc must span (0, 360] degrees")
+        try:
+            self.build()
+        except ValueError as e:
+            raise ConfigError("points", str(e)) from None
+
+    def build(self) -> Curve:
+        if self.kind in ("segment", "polyline"):
+            return Polyline(tuple(tuple(p) for p in self.points))
+        if self.kind == "arc":
+            return Arc(tuple(self.center), self.radius, math.radians(self.theta0_deg),
+                       math.radians(self.theta1_deg))
+        return Circle(tuple(self.center), self.radius, math.radians(self.theta0_deg))
+
+    def scaled(self, f: float) -> "CurveSpec":
+        return dataclasses.replace(self, points=tuple((a * f, b * f) for a, b in self.points),
+                                   center=(self.center[0] * f, self.center[1] * f),
+                                   radius=self.radius * f)
+
+
+@dataclass(frozen=True)
+class RegionSpec:
+    """The region R the intruder lives in (convex). It may leave only through S."""
+
+    kind: Literal["polygon", "disk"]
+    vertices: tuple[tuple[float, float], ...] = ()
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind == "disk":
+            _pos("radius", self.radius)
+        try:
+            self.build()
+        except ValueError as e:
+            raise ConfigError("vertices", str(e)) from None
+
+    def build(self) -> ConvexPolygon | Disk:
+        if self.kind == "polygon":
+            return ConvexPolygon(tuple(tuple(p) for p in self.vertices))
+        return Disk(tuple(self.center), self.radius)
+
+    def scaled(self, f: float) -> "RegionSpec":
+        return dataclasses.replace(self, vertices=tuple((a * f, b * f) for a, b in self.vertices),
+                                   center=(self.center[0] * f, self.center[1] * f),
+                                   radius=self.radius * f)
+
+
+@dataclass(frozen=True)
+class RobotsSpec:
+    """The team on S. ``start``: arc lengths (m, in order), or "even" or "random"."""
+
+    n: int
+    v_max: float
+    eps: float
+    law: str = "eps_simplified"
+    k: int = 1
+    start: tuple[float, ...] | Literal["even", "random"] = "even"
+    sup_step: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.n < 2:
+            raise ConfigError("n", f"must be >= 2, not {self.n}")
+        if self.n > 200:
+            raise ConfigError("n", f"must be <= 200 (MAVLink system ids), not {self.n}")
+        _pos("v_max", self.v_max)
+        _pos("eps", self.eps)
+        _pos("sup_step", self.sup_step)
+        if self.k < 1:
+            raise ConfigError("k", f"must be >= 1, not {self.k}")
+        if not self.k < self.n / 2:
+            raise ConfigError("k", f"must be < n/2 (Thm 4.1: 1 <= k < n/2), not k={self.k} with n={self.n}")
+        if isinstance(self.start, tuple):
+            if len(self.start) != self.n:
+                raise ConfigError("start", f"must list n={self.n} arc lengths, not {len(self.start)}")
+            if any(b < a for a, b in zip(self.start, self.start[1:])):
+                raise ConfigError("start", "robots out of order: arc lengths must be non-decreasing along S")
+
+
+@dataclass(frozen=True)
+class IntruderSpec:
+    """One intruder process. ``start``: [x, y] in m, or "random" (uniform in R, ``min_clearance``
+    from S). ``policy``: a registered name, or "plugin" with ``plugin`` (file) and ``plugin_class``."""
+
+    policy: str
+    v_max: float
+    start: tuple[float, float] | Literal["random"] = "random"
+    min_clearance: float = 1.0
+    params: dict[str, Any] = field(default_factory=dict)
+    plugin: str = ""
+    plugin_class: str = ""
+
+    def __post_init__(self) -> None:
+        _pos("v_max", self.v_max)
+        if self.policy == "plugin":
+            if not self.plugin:
+                raise ConfigError("plugin", "policy 'plugin' needs plugin = \"path/to/file.py\"")
+            if not self.plugin_class:
+                raise ConfigError("plugin_class", "policy 'plugin' needs plugin_class")
+
+
+@dataclass(frozen=True)
+class SensingSpec:
+    """t0 (s): when the intruders become visible to the robots (Thm 3.1)."""
+
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.t0 < 0:
+            raise ConfigError("t0", f"must be >= 0, not {self.t0}")
+
+
+@dataclass(frozen=True)
+class RuntimeSpec:
+    """Deadlines (s) of the lock-step protocol."""
+
+    command_deadline: float = 5.0
+    neighbour_deadline: float = 5.0
+    startup_timeout: float = 60.0
+    stop_when_done: bool = True
+
+    def __post_init__(self) -> None:
+        _pos("command_deadline", self.command_deadline)
+        _pos("neighbour_deadline", self.neighbour_deadline)
+        _pos("startup_timeout", self.startup_timeout)
+
+
+@dataclass(frozen=True)
+class TelemetrySpec:
+    enabled: bool = True
+    w_step: float = 0.02  # sampling step (m) of the world's W evaluation
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    curve: CurveSpec
+    region: RegionSpec
+    robots: RobotsSpec
+    intruders: tuple[IntruderSpec, ...]
+    description: str = ""
+    seed: int = 0
+    dt: float = 0.05
+    duration: float = 20.0
+    unit: Literal["m", "dm"] = "m"
+    sensing: SensingSpec = SensingSpec()
+    runtime: RuntimeSpec = RuntimeSpec()
+    telemetry: TelemetrySpec = TelemetrySpec()
+
+    def __post_init__(self) -> None:
+        _pos("dt", self.dt)
+        _pos("duration", self.duration)
+        if not self.intruders:
+            raise ConfigError("intruders", "at least one [[intruders]] is needed")
+        if len(self.intruders) > 40:
+            raise ConfigError("intruders", "at most 40 intruders")
+
+    # ---- derived
+    def build_curve(self) -> Curve:
+        return self.curve.build()
+
+    def build_region(self) -> ConvexPolygon | Disk:
+        return self.region.build()
+
+    @property
+    def ticks(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+def parse(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
+    """Build and check a scenario from a TOML dict. Raises ConfigError naming the field."""
+    sc = load(Scenario, data)
+    check(sc, base_dir)
+    return sc
+
+
+def read(path: str | Path) -> Scenario:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("scenario", f"file not found: {path}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("scenario", f"TOML syntax error: {e}") from None
+    return parse(data, p.parent)
+
+
+def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | None = None,
+          policy_names: list[str] | None = None) -> None:
+    """Cross-field checks (the single-field ones run in each dataclass)."""
+    curve = sc.build_curve()
+    L = curve.length
+    if curve.closed:
+        raise ConfigError("curve.kind", "a full circle is the siege ring of Ch. 5-6 (not in this runtime yet)")
+    r = sc.robots
+    if isinstance(r.start, tuple) and (r.start[0] < 0 or r.start[-1] > L + 1e-9):
+        raise ConfigError("robots.start", f"arc lengths must lie in [0, L={L:.6g}]")
+    if law_names is not None and r.law not in law_names:
+        raise ConfigError("robots.law", f"unknown law {r.law!r}; choose one of {sorted(law_names)}")
+    from_laws = {"eps_general", "eps_simplified", "cell_guard", "balanced"}
+    if r.law in from_laws and r.k != 1:
+        raise ConfigError("robots.law", f"{r.law} is the k = 1 law; use k_general or k_simplified for k = {r.k}")
+    region = sc.build_region()
+    for j, it in enumerate(sc.intruders):
+        path = f"intruders[{j}]"
+        if policy_names is not None and it.policy != "plugin" and it.policy not in policy_names:
+            raise ConfigError(f"{path}.policy", f"unknown policy {it.policy!r}; choose one of "
+                              f"{sorted(policy_names + ['plugin'])}")
+        if r.law in ("eps_simplified", "k_simplified") and it.v_max < r.v_max:
+            raise ConfigError(f"{path}.v_max", f"law {r.law} needs V_I >= V_R (Assumption 3.1/4.2), "
+                              f"got V_I={it.v_max} < V_R={r.v_max}")
+        if isinstance(it.start, tuple) and not region.contains(np.asarray(it.start)):
+            raise ConfigError(f"{path}.start", f"{list(it.start)} is outside the region R")
+        if it.policy == "plugin":
+            pp = Path(it.plugin)
+            if not pp.is_absolute() and base_dir is not None:
+                pp = base_dir / pp
+            if not pp.is_file():
+                raise ConfigError(f"{path}.plugin", f"plug-in file not found: {it.plugin}")
+        if it.policy == "waypoints" and not it.params.get("points"):
+            raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
+
+
+def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearance: float) -> tuple[float, float]:
+    if isinstance(region, Disk):
+        lo = np.asarray(region.center) - region.radius
+        hi = np.asarray(region.center) + region.radius
+    else:
+        v = np.asarray(region.vertices, float)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+    s = np.linspace(0, curve.length, 400)
+    pts = curve.point(s)
+    for _ in range(100000):
+        p = lo + g.random(2) * (hi - lo)
+        if region.contains(p) and float(np.min(np.hypot(*(pts - p).T))) >= clearance:
+            return (float(p[0]), float(p[1]))
+    raise ConfigError("intruders.start", "no random start found with the given min_clearance")
+
+
+def resolve(sc: Scenario, seed: int | None = None, base_dir: Path | None = None) -> Scenario:
+    """Concrete numbers only: metres, drawn starts, absolute plug-in paths, the run's seed."""
+    if seed is not None:
+        sc = dataclasses.replace(sc, seed=int(seed))
+    if sc.unit == "dm":
+        f = 0.1
+        r = sc.robots
+        sc = dataclasses.replace(
+            sc, unit="m", curve=sc.curve.scaled(f), region=sc.region.scaled(f),
+            robots=dataclasses.replace(r, v_max=r.v_max * f, eps=r.eps * f, sup_step=r.sup_step * f,
+                                       start=tuple(x * f for x in r.start) if isinstance(r.start, tuple) else r.start),
+            intruders=tuple(dataclasses.replace(
+                it, v_max=it.v_max * f, min_clearance=it.min_clearance * f,
+                start=(it.start[0] * f, it.start[1] * f) if isinstance(it.start, tuple) else it.start)
+                for it in sc.intruders),
+            telemetry=dataclasses.replace(sc.telemetry, w_step=sc.telemetry.w_step * f))
+    curve = sc.build_curve()
+    L = curve.length
+    r = sc.robots
+    if r.start == "even":
+        start = tuple((i + 0.5) * L / r.n for i in range(r.n))
+    elif r.start == "random":
+        g = rng.generator(sc.seed, "robots.start")
+        start = tuple(float(x) for x in np.sort(g.uniform(0.0, L, r.n)))
+    else:
+        start = r.start
+    region = sc.build_region()
+    its = []
+    for j, it in enumerate(sc.intruders):
+        st = it.start
+        if st == "random":
+            st = _random_in_region(region, curve, rng.generator(sc.seed, "intruder.start", j + 1),
+                                   it.min_clearance)
+        plug = it.plugin
+        if plug and base_dir is not None and not Path(plug).is_absolute():
+            plug = str((base_dir / plug).resolve())
+        its.append(dataclasses.replace(it, start=st, plugin=plug))
+    return dataclasses.replace(sc, robots=dataclasses.replace(r, start=start), intruders=tuple(its))
+
+
+def dumps(sc: Scenario) -> str:
+    return json.dumps(to_dict(sc), indent=2, sort_keys=True)
+
+
+def loads(s: str) -> Scenario:
+    return load(Scenario, json.loads(s))

@@ -1,0 +1,107 @@
+"""Shared test helpers: run the picket CLI as a real subprocess with a deadline, and make sure
+every process it started is gone afterwards (whatever happens)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ROOT / "scenarios"
+PICKET = [sys.executable, "-m", "launch_scripts.cli"]
+
+
+def procs_mentioning(text: str) -> list[int]:
+    """Pids of live processes whose command line contains ``text``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        if text in cmd and ") Z " not in stat:
+            out.append(int(d.name))
+    return out
+
+
+def kill_all(text: str) -> None:
+    for pid in procs_mentioning(text):
+        try:
+            os.killpg(os.getpgid(pid), signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def wait_gone(text: str, timeout: float) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        left = procs_mentioning(text)
+        if not left:
+            return []
+        time.sleep(0.05)
+    return procs_mentioning(text)
+
+
+class Cli:
+    """Runs ``picket ...`` in its own process group; cleans up the group and every process that
+    names the test's output directory."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, *args: str) -> subprocess.Popen:
+        p = subprocess.Popen([*PICKET, *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, start_new_session=True)
+        self.procs.append(p)
+        return p
+
+    def run(self, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+        p = self.start(*args)
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.cleanup()
+            raise
+        return subprocess.CompletedProcess(p.args, p.returncode, out, err)
+
+    def cleanup(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait(5)
+        kill_all(str(self.out))
+
+
+@pytest.fixture
+def cli(tmp_path: Path):
+    c = Cli(tmp_path)
+    yield c
+    c.cleanup()
+
+
+def only_run_dir(out: Path) -> Path:
+    dirs = [d for d in out.iterdir() if d.is_dir()]
+    assert len(dirs) == 1, dirs
+    return dirs[0]
+
+
+def load_summary(run_dir: Path) -> dict:
+    return json.loads((run_dir / "summary.json").read_text())

@@ -1,0 +1,166 @@
+"""End to end: real processes, real Zenoh sessions, MAVLink frames, one Rerun recording."""
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from comms import telemetry
+from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, wait_gone
+from launch_scripts.engine import run_inprocess
+from launch_scripts.launcher import validate_file
+from picket.scenario import resolve
+
+
+def events(run_dir: Path) -> list[dict]:
+    return [json.loads(ln) for ln in (run_dir / "events.jsonl").read_text().splitlines()]
+
+
+def test_default_scenario_multiprocess(cli, tmp_path):
+    out = tmp_path / "runs"
+    r = cli.run("run", "--out", str(out), "--headless", timeout=120)
+    assert r.returncode == 0, r.stderr
+    run_dir = only_run_dir(out)
+    s = load_summary(run_dir)
+    assert s["status"] == "finished" and s["exit_code"] == 0
+    # one OS process per node, distinct pids, all ended cleanly
+    procs = {p["node"]: p for p in s["processes"]}
+    assert sorted(procs) == ["r1", "r2", "r3", "r4", "r5", "world", "x1"]
+    assert len({p["pid"] for p in procs.values()}) == 7
+    assert all(p["exit_code"] == 0 for p in procs.values())
+    # neighbour values reached each robot over Zenoh, from the neighbours themselves
+    for i in range(1, 6):
+        a = s["agents"][f"r{i}"]
+        for j in (i - 1, i + 1):
+            if 1 <= j <= 5:
+                assert a["received"][f"r{j}"] >= s["ticks"]
+                ln = s["links"][f"r{j}->r{i}"]
+                assert ln["delivered"] == ln["sent"] > s["ticks"] and ln["lost"] == 0
+        assert f"r{i + 2}->r{i}" not in s["links"]  # only neighbours are heard
+    assert all(d["bad_frames"] == 0 for d in s["decode"].values())
+    # outcome and theorem condition
+    assert len(s["crossings"]) == 1 and s["crossings"][0]["intercepted"]
+    assert s["condition_t0"][0]["equation"] == "3.7" and s["condition_t0"][0]["holds"]
+    assert isinstance(s["W_rose"], bool)
+    kinds = [e["type"] for e in events(run_dir)]
+    assert kinds[0] == "run_start" and "crossing" in kinds and kinds[-1] == "run_end"
+    # one recording holding the world's and every agent's entities
+    rec = run_dir / "recording.rrd"
+    ok, msg = telemetry.verify(rec)
+    assert ok, msg
+    assert telemetry.recording_ids(rec) == [s["run_id"]]
+    ents = telemetry.read_entities(rec)
+    for e in ["/world/robots", "/world/intruders", "/world/S", "/metrics/W/x1", "/metrics/margin/x1", "/events"]:
+        assert ents.get(e, 0) > 0, e
+    for i in range(1, 6):
+        assert ents.get(f"/agents/r{i}/law", 0) >= s["ticks"]
+        assert ents.get(f"/agents/r{i}/belief", 0) >= s["ticks"]
+    assert procs_mentioning(str(tmp_path)) == []
+
+
+def test_same_seed_same_events_and_trajectories(cli, tmp_path):
+    """Two multi-process runs with one seed, and the in-process engine: identical."""
+    path = SCENARIOS / "counterexample_prober.toml"
+    dirs = []
+    for k in range(2):
+        out = tmp_path / f"runs{k}"
+        r = cli.run("run", str(path), "--seed", "5", "--out", str(out), "--no-telemetry", timeout=120)
+        assert r.returncode == 0, r.stderr
+        dirs.append(only_run_dir(out))
+    ev = [[e for e in events(d) if e["type"] != "run_start"] for d in dirs]
+    assert ev[0] == ev[1]
+    tr = [(d / "results" / "trajectory.json").read_text() for d in dirs]
+    assert tr[0] == tr[1]
+    s = [load_summary(d) for d in dirs]
+    ref = run_inprocess(resolve(validate_file(path), 5))
+    assert s[0]["trajectory_digest"] == s[1]["trajectory_digest"] == ref["digest"]
+    assert s[0]["crossings"] == ref["crossings"]
+    assert not s[0]["crossings"][0]["intercepted"]  # the pinned counter-example, multi-process
+
+
+SCEN = sorted(p.name for p in SCENARIOS.glob("*.toml"))
+
+
+@pytest.mark.parametrize("name", SCEN)
+def test_every_scenario_runs_multiprocess(cli, tmp_path, name):
+    """Every shipped scenario loads and runs as real processes, and gives the engine's events."""
+    path = SCENARIOS / name
+    out = tmp_path / "runs"
+    r = cli.run("run", str(path), "--out", str(out), "--no-telemetry", timeout=180)
+    assert r.returncode == 0, r.stderr
+    s = load_summary(only_run_dir(out))
+    ref = run_inprocess(resolve(validate_file(path), None, path.parent))
+    assert s["crossings"] == ref["crossings"]
+    assert s["trajectory_digest"] == ref["digest"]
+    assert not s["missing_commands"]
+
+
+LONG = """
+name = "long"
+seed = 3
+dt = 0.05
+duration = 60.0
+[curve]
+kind = "segment"
+points = [[0.0, 0.0], [20.0, 0.0]]
+[region]
+kind = "polygon"
+vertices = [[0.0, 0.0], [20.0, 0.0], [20.0, 15.0], [0.0, 15.0]]
+[robots]
+n = 5
+v_max = 3.0
+eps = 0.5
+[[intruders]]
+policy = "waypoints"
+v_max = 4.2
+start = [10.0, 10.0]
+params = { points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0]] }
+"""
+
+
+def _start_long(cli, tmp_path):
+    sc = tmp_path / "long.toml"
+    sc.write_text(LONG)
+    out = tmp_path / "runs"
+    p = cli.start("run", str(sc), "--out", str(out))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        dirs = list(out.glob("*/events.jsonl")) if out.exists() else []
+        if dirs and "run_start" in dirs[0].read_text():
+            return p, dirs[0].parent
+        assert p.poll() is None, p.communicate()
+        time.sleep(0.05)
+    raise AssertionError("the run did not start")
+
+
+def test_ctrl_c_stops_everything_and_keeps_outputs(cli, tmp_path):
+    p, run_dir = _start_long(cli, tmp_path)
+    time.sleep(0.5)  # let it tick; correctness does not depend on this
+    os.kill(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "interrupted by SIGINT" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "interrupted" and s["ticks"] > 0
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+    assert (run_dir / "events.jsonl").read_text().strip().splitlines()[-1].startswith('{"status": "interrupted"')
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_crashed_child_ends_the_run_with_the_reason(cli, tmp_path):
+    p, run_dir = _start_long(cli, tmp_path)
+    victims = [pid for pid in procs_mentioning(str(run_dir)) if "--node r3" in Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()]
+    assert len(victims) == 1
+    os.kill(victims[0], signal.SIGKILL)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1
+    assert "r3 exited with code -9" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "failed" and "r3" in s["reason"]
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+    assert wait_gone(str(tmp_path), 5) == []

@@ -1,0 +1,100 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from agents.laws import LAWS
+from agents.laws.intercept import (FLAG_COMPLIANT, InterceptInput, cell_guard, eps_general,
+                                   eps_simplified, k_general, k_simplified, sub_segments)
+from picket.geometry import Arc, Polyline
+
+S10 = Polyline(((0.0, 0.0), (10.0, 0.0)))
+R = 3.0 / 4.2
+
+
+def inp(i, c, x, k=1, v_r=3.0, v_i=4.2, step=0.01, cell=None):
+    return InterceptInput(i, len(c), k, {j + 1: v for j, v in enumerate(c)}, x, v_r, v_i, step, cell)
+
+
+def test_simplified_law_hand_computed():
+    """Robots at 2, 5, 8 on [0, 10], intruder at (5, 4): D points 0, 3.5, 6.5, 10.
+    α(x, (3.5, 0)) = α(x, (6.5, 0)) = sqrt(18.25); α(x, P1) = α(x, P2) = sqrt(41)."""
+    c, x = (2.0, 5.0, 8.0), (5.0, 4.0)
+    a_mid, a_end = math.sqrt(18.25), math.sqrt(41.0)
+    o1 = eps_simplified(inp(1, c, x), S10)
+    assert o1.m_minus == pytest.approx(2.0 - R * a_end) and o1.m_plus == pytest.approx(1.5 - R * a_mid)
+    assert o1.u == 3.0
+    o2 = eps_simplified(inp(2, c, x), S10)
+    assert o2.m_minus == o2.m_plus and o2.u == 0.0  # tie of (3.15): stay
+    o3 = eps_simplified(inp(3, c, x), S10)
+    assert o3.u == -3.0
+
+
+def test_general_law_sup_on_subsegment():
+    """V_I < V_R: the sup of (3.5) is inside the sub-segment. Robot at 5 alone on its right
+    half [5, 10], intruder on S at s = 8 with V_R/V_I = 2: f(s) = (s − 5) − 2|s − 8| peaks at s = 8."""
+    o = eps_general(inp(1, (5.0, 15.0), (8.0, 0.0), v_r=3.0, v_i=1.5, step=0.01), Polyline(((0, 0), (20, 0))))
+    assert o.m_plus == pytest.approx(3.0, abs=1e-9) and o.s_plus == pytest.approx(8.0)
+    assert o.m_minus == pytest.approx(0.0 - 2 * 3.0)  # s = 5: 0 − 2·3
+    assert o.u == 3.0
+
+
+def test_k_subsegments_eq_4_5():
+    c = (1.0, 3.0, 5.0, 7.0, 9.0)
+    assert sub_segments(inp(3, c, (0, 0), k=2), 10.0) == ((3.0, 4.0), (6.0, 7.0))
+    assert sub_segments(inp(2, c, (0, 0), k=2), 10.0) == ((0.0, 2.0), (4.0, 5.0))
+    assert sub_segments(inp(4, c, (0, 0), k=2), 10.0) == ((5.0, 6.0), (8.0, 10.0))
+
+
+def test_k_closers_eq_4_7():
+    c = (1.0, 3.0, 5.0, 7.0, 9.0)
+    lo = k_simplified(inp(1, c, (5.0, 5.0), k=2), S10)
+    hi = k_general(inp(5, c, (5.0, 5.0), k=2), S10)
+    assert (lo.u, lo.flags, lo.role) == (3.0, FLAG_COMPLIANT, "closer")
+    assert (hi.u, hi.flags) == (-3.0, FLAG_COMPLIANT)
+
+
+def test_registry_has_every_law():
+    assert {"eps_general", "eps_simplified", "k_general", "k_simplified", "balanced", "cell_guard"} <= set(LAWS.names())
+    with pytest.raises(KeyError):
+        LAWS.add("eps_general", lambda *a: None)
+
+
+def test_cell_guard_steers_to_the_balance_point():
+    """Cell [0, 4], intruder on S at s = 2 (g(s) = r|s − 2|): L = max(s − g) at s = 4, U = min(s + g)
+    at s = 0; p* = (L + U)/2 = 2 exactly, by symmetry."""
+    o = cell_guard(inp(1, (1.0, 6.0), (2.0, 0.0), cell=(0.0, 4.0)), S10, 0.05)
+    assert o.s_plus == pytest.approx(2.0, abs=1e-9)
+    assert o.u == 3.0  # (2 − 1)/0.05 = 20, clipped to V_R
+    o2 = cell_guard(inp(1, (1.98, 6.0), (2.0, 0.0), cell=(0.0, 4.0)), S10, 0.05)
+    assert o2.u == pytest.approx(0.4, abs=1e-6)
+
+
+CURVES = [S10, Arc((0.0, 0.0), 5.0, math.radians(200), math.radians(340))]
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), n=st.integers(3, 7), k=st.integers(1, 3), ci=st.integers(0, 1),
+       ratio=st.floats(0.2, 1.0))
+def test_simplified_equals_general_when_VI_ge_VR(data, n, k, ci, ratio):
+    """Eq. (3.17)/(4.17): under V_I >= V_R, M_i^± = H_i^±, so both laws give the same command."""
+    if not k < n / 2:
+        k = 1
+    curve = CURVES[ci]
+    L = curve.length
+    c = sorted(data.draw(st.lists(st.floats(0.0, L), min_size=n, max_size=n)))
+    if curve is S10:
+        x = (data.draw(st.floats(0.0, 10.0)), data.draw(st.floats(0.01, 8.0)))
+    else:
+        r = data.draw(st.floats(0.0, 4.99))
+        th = data.draw(st.floats(0.0, 2 * math.pi))
+        x = (r * math.cos(th), r * math.sin(th))
+    for i in range(k, n - k + 2):
+        a = inp(i, c, x, k=k, v_r=3.0 * ratio, v_i=3.0, step=0.005)
+        g = k_general(a, curve)
+        s = k_simplified(a, curve)
+        assert g.m_minus == pytest.approx(s.m_minus, abs=1e-9)
+        assert g.m_plus == pytest.approx(s.m_plus, abs=1e-9)
+        if abs(s.m_minus - s.m_plus) > 1e-9:
+            assert g.u == s.u

@@ -1,0 +1,100 @@
+"""The link layer over the in-memory transport: counters, sequence gaps, the fault-model hook."""
+
+from comms.link import Link, MemoryBus, MemoryTransport, Verdict
+from comms.mavlink import mav
+from picket import rng
+
+TABLE = {1: "world", 2: "r1", 3: "r2"}
+
+
+def st(tick, i=1):
+    return mav.MAVLink_neighbour_state_message(tick, i, 0, float(tick), 0.0, 0.0, 0.0, 0.0)
+
+
+class DropHalf:
+    """A pure fault model: drops when uniform(seed, sender, receiver, msg, ordinal, tick) < 0.5."""
+
+    def __init__(self, seed):
+        self.seed = seed
+
+    def verdict(self, sender, receiver, msg_id, ordinal, tick):
+        if rng.uniform(self.seed, sender, receiver, msg_id, ordinal, tick) < 0.5:
+            return Verdict(False, reason="drop")
+        return Verdict()
+
+
+class Delay2:
+    def verdict(self, sender, receiver, msg_id, ordinal, tick):
+        return Verdict(True, delay=2)
+
+
+def pair(fault=None):
+    bus = MemoryBus()
+    a = Link(MemoryTransport(bus), "r1", 2, TABLE)
+    b = Link(MemoryTransport(bus), "r2", 3, TABLE, fault)
+    b.subscribe("picket/t/nbr/idx/1", faulty=True)
+    return a, b
+
+
+def drain(lk):
+    out = []
+    while (x := lk.recv(0.0)) is not None:
+        out.append(x)
+    return out
+
+
+def test_counters_and_sequence():
+    a, b = pair()
+    for t in range(5):
+        a.send("picket/t/nbr/idx/1", [st(t)])
+    arr = drain(b)
+    assert [x.tick for x in arr] == [0, 1, 2, 3, 4]
+    c = b.links["r1"]
+    assert (c.sent, c.delivered, c.lost) == (5, 5, 0)
+    assert a.published == {"picket/t/nbr/idx/1": 5}
+
+
+def test_sequence_gap_is_lost_in_transport():
+    a, b = pair()
+    a.send("picket/t/nbr/idx/1", [st(0)])
+    a._encoders["picket/t/nbr/idx/1"]._m.seq = 4  # three frames vanish on the wire
+    a.send("picket/t/nbr/idx/1", [st(4)])
+    drain(b)
+    c = b.links["r1"]
+    assert (c.sent, c.delivered, c.lost) == (5, 2, 3)
+
+
+def test_fault_model_is_deterministic_and_accounted():
+    runs = []
+    for _ in range(2):
+        a, b = pair(DropHalf(42))
+        got = []
+        for t in range(400):
+            a.send("picket/t/nbr/idx/1", [st(t)])
+            got += [m.tick for x in drain(b) for m in x.delivered]
+        runs.append(got)
+        c = b.links["r1"]
+        assert c.sent == 400 == c.delivered + c.dropped["drop"] + c.lost + b.in_flight()
+        assert 150 < c.dropped["drop"] < 250
+    assert runs[0] == runs[1]
+
+
+def test_latency_holds_then_releases():
+    a, b = pair(Delay2())
+    a.send("picket/t/nbr/idx/1", [st(10)])
+    arr = drain(b)
+    assert arr[0].delivered == [] and arr[0].held == 1 and b.in_flight() == 1
+    assert b.release(11) == []
+    rel = b.release(12)
+    assert len(rel) == 1 and rel[0][2].tick == 10 and b.links["r1"].delivered == 1
+
+
+def test_unknown_sender_and_garbage_are_counted():
+    bus = MemoryBus()
+    b = Link(MemoryTransport(bus), "r2", 3, TABLE)
+    b.subscribe("picket/t/**")
+    rogue = Link(MemoryTransport(bus), "rogue", 99, {})
+    rogue.send("picket/t/nbr/idx/1", [st(0)])
+    bus.publish("picket/t/nbr/idx/1", b"\x01\x02garbage")
+    assert drain(b) == []
+    assert b.unknown_sender == 1 and b.decode_stats.bad_frames >= 1

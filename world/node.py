@@ -1,0 +1,219 @@
+"""The world node: the lock-step protocol around :class:`WorldCore`, transport-agnostic.
+
+Tick protocol (one tick t):
+  1. ``observations()``: the world sends each live node its observation batch on
+     ``obs/<node>``: PICKET_TICK, then ROBOT_OBS and INTRUDER_SIGHTING (robots, after t0) or
+     INTRUDER_SIGHTING of itself and ROBOT_TRUTH of every robot (intruders).
+  2. Robots exchange NEIGHBOUR_STATE among themselves (agents/robot.py), then each live node
+     answers with its command batch on ``cmd/<node>`` (CURVE_CMD / VELOCITY_CMD for tick t).
+  3. ``integrate(missing)``: commands that did not arrive by the deadline are recorded as events
+     and treated as zero; the world integrates dt and detects crossings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from comms import keys
+from comms.mavlink import mav
+from picket import nodes
+from picket.scenario import Scenario
+from world.sim import WorldCore
+
+STATUS_ALIVE = mav.PICKET_NODE_ALIVE
+STATUS_FAILED = mav.PICKET_NODE_FAILED
+STATUS_EXITED = mav.PICKET_NODE_EXITED
+
+
+def _finite(*vals: float) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+@dataclass
+class TickRecord:
+    tick: int
+    c: list[float]
+    xi: list[list[float]]
+
+
+class WorldNode:
+    def __init__(self, sc: Scenario, run_id: str, emit: Callable[[dict[str, Any]], None],
+                 telemetry: Any = None):
+        self.sc = sc
+        self.run_id = run_id
+        self.core = WorldCore(sc)
+        self.emit = emit
+        self.tel = telemetry
+        self.n, self.m = self.core.n, self.core.m
+        self.robots = [nodes.robot(i) for i in range(1, self.n + 1)]
+        self.intruders = [nodes.intruder(j) for j in range(1, self.m + 1)]
+        self._u = np.zeros(self.n)
+        self._compliant = np.zeros(self.n, bool)
+        self._vi = np.zeros((self.m, 2))
+        self._got: set[str] = set()
+        self.missing_commands: dict[str, int] = {}
+        self.bad_commands = 0
+        self.stale_commands = 0
+        self.trajectory: list[TickRecord] = []
+        self.w_series: list[list[float]] = []
+        self._trails: list[list[list[float]]] = [[list(map(float, p))] for p in self.core.state.xi]
+        if self.tel is not None:
+            curve = self.core.curve
+            self.tel.set_tick(0, sc.dt)
+            self.tel.world_static(self.core.region.outline(),
+                                  curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps)
+
+    # ---- 1. observations
+    def observations(self) -> list[tuple[str, list[Any]]]:
+        core, st = self.core, self.core.state
+        t = st.tick
+        tus = int(round(t * self.sc.dt * 1e6))
+        vis = core.visible()
+        xy = core.robot_xy()
+        out: list[tuple[str, list[Any]]] = []
+        sightings = []
+        if vis:
+            for j in range(self.m):
+                status = STATUS_ALIVE if st.active[j] else STATUS_EXITED
+                sightings.append(mav.MAVLink_intruder_sighting_message(
+                    t, j + 1, status, float(st.xi[j, 0]), float(st.xi[j, 1]),
+                    float(st.vi[j, 0]), float(st.vi[j, 1])))
+        for i in range(self.n):
+            if st.failed[i]:
+                continue
+            msgs = [mav.MAVLink_picket_tick_message(t, tus, 1 + len(sightings), 1 if vis else 0),
+                    mav.MAVLink_robot_obs_message(t, i + 1, STATUS_ALIVE, float(st.c[i]),
+                                                  float(xy[i, 0]), float(xy[i, 1]), 0.0, float(st.u[i]))]
+            out.append((keys.obs(self.run_id, self.robots[i]), msgs + sightings))
+        truth = [mav.MAVLink_robot_truth_message(t, i + 1, STATUS_FAILED if st.failed[i] else STATUS_ALIVE,
+                                                 float(st.c[i]), float(xy[i, 0]), float(xy[i, 1]))
+                 for i in range(self.n)]
+        for j in range(self.m):
+            if not st.active[j]:
+                continue
+            me = mav.MAVLink_intruder_sighting_message(
+                t, j + 1, STATUS_ALIVE, float(st.xi[j, 0]), float(st.xi[j, 1]),
+                float(st.vi[j, 0]), float(st.vi[j, 1]))
+            msgs = [mav.MAVLink_picket_tick_message(t, tus, 1 + len(truth), 1 if vis else 0), me] + truth
+            out.append((keys.obs(self.run_id, self.intruders[j]), msgs))
+        self._u[:] = 0.0
+        self._compliant[:] = False
+        self._vi[:] = 0.0
+        self._got = set()
+        return out
+
+    def expected(self) -> set[str]:
+        st = self.core.state
+        exp = {self.robots[i] for i in range(self.n) if not st.failed[i]}
+        exp |= {self.intruders[j] for j in range(self.m) if st.active[j]}
+        return exp - self._got
+
+    # ---- 2. commands
+    def on_command(self, sender: str, msgs: list[Any]) -> bool:
+        """Take a command batch. Returns True when it answered the current tick."""
+        t = self.core.state.tick
+        took = False
+        for m in msgs:
+            typ = m.get_type()
+            if typ == "HEARTBEAT":
+                continue
+            if getattr(m, "tick", -1) != t:
+                self.stale_commands += 1
+                continue
+            if typ == "CURVE_CMD" and sender.startswith("r"):
+                i = nodes.index_of(sender) - 1
+                if not _finite(m.u) or not 0 <= i < self.n:
+                    self.bad_commands += 1
+                    continue
+                self._u[i] = m.u
+                self._compliant[i] = bool(m.flags & mav.PICKET_CMD_COMPLIANT)
+                took = True
+            elif typ == "VELOCITY_CMD" and sender.startswith("x"):
+                j = nodes.index_of(sender) - 1
+                if not _finite(m.vx, m.vy) or not 0 <= j < self.m:
+                    self.bad_commands += 1
+                    continue
+                self._vi[j] = (m.vx, m.vy)
+                took = True
+        if took:
+            self._got.add(sender)
+        return took
+
+    # ---- 3. integration
+    def integrate(self, missing: set[str]) -> list[dict[str, Any]]:
+        core = self.core
+        t = core.state.tick
+        events: list[dict[str, Any]] = []
+        for node in sorted(missing):
+            self.missing_commands[node] = self.missing_commands.get(node, 0) + 1
+            ev = {"type": "command_missing", "tick": t, "node": node}
+            events.append(ev)
+        crossings = core.step(self._u, self._compliant, self._vi)
+        for cr in crossings:
+            events.append(cr.as_event())
+        st = core.state
+        for j in range(self.m):
+            if st.active[j] or crossings and any(c.intruder == j + 1 for c in crossings):
+                self._trails[j].append([float(st.xi[j, 0]), float(st.xi[j, 1])])
+        self.trajectory.append(TickRecord(st.tick, [float(v) for v in st.c],
+                                          [[float(a), float(b)] for a, b in st.xi]))
+        w = core.track_w()
+        self.w_series.append(w)
+        for ev in events:
+            self.emit(ev)
+        if self.tel is not None:
+            self.tel.set_tick(st.tick, self.sc.dt)
+            trails = None
+            if st.tick % 10 == 0 or crossings or core.done():  # trails grow: not every tick
+                trails = [np.asarray(tr) for tr in self._trails]
+            self.tel.world_tick(core.robot_xy(), st.xi, st.active, w, self.sc.robots.eps, trails)
+            for cr in crossings:
+                verdict = "intercepted" if cr.intercepted else "ESCAPED"
+                self.tel.crossing((cr.x, cr.y), cr.intercepted,
+                                  f"x{cr.intruder} crossed S at s={cr.s:.3f} m, t={cr.time:.3f} s: "
+                                  f"{verdict}, margin {cr.margin:+.3f} m, robots within ε: {cr.within}")
+            for ev in events:
+                if ev["type"] == "command_missing":
+                    self.tel.text("events", f"tick {ev['tick']}: no command from {ev['node']} (zero used)",
+                                  "WARN")
+        return events
+
+    def done(self) -> bool:
+        return self.core.done()
+
+    # ---- results
+    def result(self) -> dict[str, Any]:
+        core = self.core
+        crossings = [c.as_event() for c in core.crossings]
+        w_flags = []
+        for j, st in enumerate(core.w):
+            vals = [v for v in st.values if v == v]
+            w_flags.append({"intruder": j + 1, "rises": st.rises, "max_rise": st.max_rise,
+                            "first_rise_tick": st.first_rise_tick, "rose": st.rises > 0,
+                            "W_max": max(vals) if vals else None, "W_min": min(vals) if vals else None})
+        return {
+            "ticks": core.tick,
+            "sim_time": core.time,
+            "crossings": crossings,
+            "escapes": sum(1 for c in core.crossings if not c.intercepted),
+            "intercepted": sum(1 for c in core.crossings if c.intercepted),
+            "not_crossed": [j + 1 for j in range(self.m) if core.state.active[j]],
+            "condition_t0": core.condition_t0,
+            "W": w_flags,
+            "W_rose": any(f["rose"] for f in w_flags),
+            "missing_commands": self.missing_commands,
+            "bad_commands": self.bad_commands,
+            "stale_commands": self.stale_commands,
+        }
+
+    def trajectory_digest(self) -> str:
+        import hashlib
+
+        h = hashlib.sha256()
+        for r in self.trajectory:
+            h.update(repr((r.tick, r.c, r.xi)).encode())
+        return h.hexdigest()

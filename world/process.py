@@ -1,0 +1,132 @@
+"""The world process: a thin shell that runs :class:`WorldNode`'s lock-step over Zenoh.
+
+    python -m world --run-dir DIR
+
+It waits until every node reports standby (see agents/process.py), then ticks: observations
+out, commands in (deadline ``runtime.command_deadline``; a missing command is an event and is
+treated as zero), integrate. It writes ``events.jsonl`` line by line and ``results/world.json``
+atomically at the end, whatever the end (finished, signalled, error), and sends RUN_CONTROL STOP.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from comms import keys
+from comms.link import Link, ZenohTransport
+from comms.mavlink import mav
+from comms.session import ZenohEndpoints, open_session
+from comms.telemetry import Telemetry, install_exit_handlers
+from picket import nodes, runinfo
+from picket.runinfo import RunInfo, write_json_atomic
+from picket.scenario import loads
+from world.node import WorldNode
+
+EXIT_OK, EXIT_ERROR, EXIT_STARTUP = 0, 1, 3
+REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
+
+
+def run(run_dir: Path) -> int:
+    install_exit_handlers()
+    info = RunInfo.read(run_dir)
+    sc = loads((run_dir / runinfo.SCENARIO).read_text())
+    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
+                    info.telemetry and sc.telemetry.enabled)
+    ev_file = open(run_dir / runinfo.EVENTS, "a", buffering=1)
+    n_events = 0
+
+    def emit(ev: dict[str, Any]) -> None:
+        nonlocal n_events
+        ev_file.write(json.dumps(ev, sort_keys=True) + "\n")
+        n_events += 1
+
+    ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
+    session = open_session(ep)
+    transport = ZenohTransport(session)
+    link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table)
+    link.subscribe(keys.cmd_all(info.run_id))
+    world = WorldNode(sc, info.run_id, emit, tel)
+    status, reason, code = "error", REASON_ERROR, EXIT_ERROR
+    timing = {"startup_s": None, "loop_s": None, "ticks": 0}
+    try:
+        # ---- start-up: every node on standby
+        t_start = time.monotonic()
+        want = set(world.robots) | set(world.intruders)
+        ready: set[str] = set()
+        deadline = t_start + sc.runtime.startup_timeout
+        while ready != want:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                print(f"world: nodes not ready after {sc.runtime.startup_timeout} s: "
+                      f"{sorted(want - ready)}", file=sys.stderr)
+                status, code = "startup_failed", EXIT_STARTUP
+                return code
+            a = link.recv(min(left, 0.5))
+            if a is None:
+                continue
+            for m in a.delivered:
+                if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
+                    ready.add(a.sender)
+        timing["startup_s"] = time.monotonic() - t_start
+        emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed,
+              "nodes": sorted(want)})
+        # ---- lock-step
+        t_loop = time.monotonic()
+        while not world.done():
+            for key, msgs in world.observations():
+                link.send(key, msgs)
+            pending = world.expected()
+            cmd_deadline = time.monotonic() + sc.runtime.command_deadline
+            while pending:
+                left = cmd_deadline - time.monotonic()
+                if left <= 0:
+                    break
+                a = link.recv(left)
+                if a is not None and world.on_command(a.sender, a.delivered):
+                    pending = world.expected()
+            world.integrate(pending)
+            timing["ticks"] += 1
+        timing["loop_s"] = time.monotonic() - t_loop
+        status, reason, code = "finished", REASON_FINISHED, EXIT_OK
+        return code
+    except SystemExit as e:
+        status, reason = "interrupted", REASON_INTERRUPTED
+        code = int(e.code) if isinstance(e.code, int) else EXIT_ERROR
+        return code
+    except Exception:
+        traceback.print_exc()
+        return code
+    finally:
+        try:
+            link.send(keys.ctl(info.run_id),
+                      [mav.MAVLink_run_control_message(world.core.tick, mav.PICKET_RUN_STOP, reason)])
+        except Exception:
+            pass
+        try:
+            emit({"type": "run_end", "tick": world.core.tick, "status": status})
+            res = world.result()
+            res.update({"status": status, "exit_code": code, "timing": timing,
+                        "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
+                        "link": link.report()})
+            write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
+            write_json_atomic(run_dir / runinfo.RESULTS / "trajectory.json",
+                              [{"tick": r.tick, "c": r.c, "xi": r.xi} for r in world.trajectory])
+        finally:
+            ev_file.close()
+            tel.close()
+            transport.close()
+            session.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m world", description="Run the picket world process.")
+    ap.add_argument("--run-dir", required=True, type=Path)
+    a = ap.parse_args(argv)
+    return run(a.run_dir)
