@@ -57,7 +57,7 @@ class RobotNode:
         self.dead: set[int] = set()
         self.cell: tuple[float, float] | None = None  # fixed at t0 for cell_guard
         if self.tel is not None:
-            self.tel.agent_static()
+            self.tel.agent_static([f"{self.name}:r{j}" for j in sorted(self.beliefs)])
 
     # ---- keys this node uses
     def subscriptions(self) -> list[tuple[str, bool]]:

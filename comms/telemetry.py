@@ -47,15 +47,59 @@ def install_exit_handlers() -> None:
     signal.signal(signal.SIGINT, _h)
 
 
+class _Columns:
+    """Rows of one entity buffered for ``send_columns`` (0.4 µs a row instead of tens of µs a
+    ``log`` call): per row a tick and a list of values (scalars), or points (and per-row colours)."""
+
+    def __init__(self, entity: str, kind: str):
+        self.entity, self.kind = entity, kind
+        self.ticks: list[int] = []
+        self.rows: list[np.ndarray] = []
+        self.colors: list[Any] = []
+
+    def add(self, tick: int, row: Any, colors: Any = None) -> None:
+        self.ticks.append(int(tick))
+        self.rows.append(np.asarray(row, float))
+        if colors is not None:
+            self.colors.append(colors)
+
+    def flush(self, rr: Any, rec: Any, dt: float) -> None:
+        if not self.ticks:
+            return
+        t = np.asarray(self.ticks)
+        idx = [rr.TimeColumn("tick", sequence=t), rr.TimeColumn("sim_time", duration=t * dt)]
+        if self.kind == "scalars":
+            lens = [len(r) for r in self.rows]
+            cols = rr.Scalars.columns(scalars=np.concatenate(self.rows)).partition(lens)
+            rec.send_columns(self.entity, indexes=idx, columns=cols)
+        else:
+            pts = [r.reshape(-1, 2) for r in self.rows]
+            lens = [len(p) for p in pts]
+            cols = list(rr.Points2D.columns(positions=np.concatenate(pts)).partition(lens))
+            if self.colors:
+                cols += list(rr.Points2D.columns(colors=np.concatenate(self.colors)).partition(lens))
+            rec.send_columns(self.entity, indexes=idx, columns=cols)
+        self.ticks, self.rows, self.colors = [], [], []
+
+
 class Telemetry:
-    """A process's Rerun recording stream, or a no-op when disabled."""
+    """A process's Rerun recording stream, or a no-op when disabled.
+
+    Per-tick data (positions, scalars) is buffered and sent as columns every ``flush_every``
+    ticks and at ``close()``; styles and labels that do not change are logged once, static.
+    """
 
     def __init__(self, run_id: str, node: str, path: str | Path | None, grpc_url: str | None = None,
-                 enabled: bool = True):
+                 enabled: bool = True, flush_every: int = 20):
         self.node = node
         self.enabled = enabled and (path is not None or grpc_url is not None) \
             and os.environ.get("RERUN", "").lower() != "off"
         self.rec: Any = None
+        self.dt = 1.0
+        self.tick = 0
+        self.flush_every = flush_every
+        self._cols: dict[str, _Columns] = {}
+        self._static_done: set[str] = set()
         if not self.enabled:
             return
         import rerun as rr
@@ -74,19 +118,36 @@ class Telemetry:
     def set_tick(self, tick: int, dt: float) -> None:
         if self.rec is None:
             return
+        if tick // self.flush_every != self.tick // self.flush_every:
+            self.flush_columns()
+        self.tick, self.dt = int(tick), float(dt)
         self.rec.set_time("tick", sequence=int(tick))
         self.rec.set_time("sim_time", duration=float(tick) * dt)
+
+    def _col(self, entity: str, kind: str) -> _Columns:
+        c = self._cols.get(entity)
+        if c is None:
+            c = self._cols[entity] = _Columns(entity, kind)
+        return c
+
+    def flush_columns(self) -> None:
+        if self.rec is None:
+            return
+        for c in self._cols.values():
+            c.flush(self.rr, self.rec, self.dt)
+
+    def _style(self, entity: str, **fields: Any) -> None:
+        """Log unchanging styles (colours, radii, labels) of an entity once, static."""
+        if entity in self._static_done:
+            return
+        self._static_done.add(entity)
+        self.rec.log(entity, self.rr.Points2D.from_fields(**fields), static=True)
 
     # ---- generic helpers
     def text(self, entity: str, msg: str, level: str = "INFO") -> None:
         if self.rec is None:
             return
         self.rec.log(entity, self.rr.TextLog(msg, level=level))
-
-    def scalars(self, entity: str, values: Sequence[float]) -> None:
-        if self.rec is None:
-            return
-        self.rec.log(entity, self.rr.Scalars(np.asarray(values, float)))
 
     def points(self, entity: str, xy: np.ndarray, labels: Sequence[str] | None = None,
                colors: Any = None, radii: float | Sequence[float] = 0.15,
@@ -105,33 +166,39 @@ class Telemetry:
                                                   colors=colors, radii=radii), static=static)
 
     # ---- world
-    def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float) -> None:
+    def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float,
+                     n_robots: int = 0, n_intruders: int = 0) -> None:
         if self.rec is None:
             return
         rr = self.rr
+        # 2-D views draw y downwards and ignore ViewCoordinates (rerun#1387): flip the map so
+        # that y points up; logged values stay in world coordinates.
+        flip = rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]])
+        self.rec.log("world", flip, static=True)
+        self.rec.log("agents", flip, static=True)
         self.strips("world/region", [region_outline], colors=[_GREY], radii=0.03, static=True)
         self.strips("world/S", [curve_pts], colors=[_BLUE], radii=0.08, static=True)
-        self.rec.log("metrics/W", rr.SeriesLines(names="W (3.9)/(4.11)"), static=True)
         self.rec.log("metrics/eps", rr.SeriesLines(names="ε", colors=[_GREY]), static=True)
+        self._style("world/robots", labels=[f"r{i + 1}" for i in range(n_robots)], colors=[_BLUE],
+                    radii=[0.25], class_ids=list(range(1, n_robots + 1)))
+        self._style("world/intruders", labels=[f"x{j + 1}" for j in range(n_intruders)], radii=[0.25])
         self.send_blueprint()
 
     def world_tick(self, robots_xy: np.ndarray, intruders_xy: np.ndarray, active: np.ndarray,
                    w: list[float], eps: float, trails: list[np.ndarray] | None) -> None:
         if self.rec is None:
             return
-        n = len(robots_xy)
-        self.points("world/robots", robots_xy, labels=[f"r{i + 1}" for i in range(n)],
-                    colors=[_BLUE], radii=0.25)
-        cols = [_ORANGE if a else _GREY for a in active]
-        self.points("world/intruders", intruders_xy, labels=[f"x{j + 1}" for j in range(len(intruders_xy))],
-                    colors=cols, radii=0.25)
+        t = self.tick
+        self._col("world/robots", "points").add(t, robots_xy)
+        cols = np.asarray([_ORANGE if a else _GREY for a in active], np.uint8).reshape(-1, 3)
+        self._col("world/intruders", "points").add(t, intruders_xy, cols)
         if trails is not None:
             self.strips("world/trails", trails, colors=[_ORANGE], radii=0.04)
         for j, val in enumerate(w):
             if val == val:  # not NaN
-                self.rec.log(f"metrics/W/x{j + 1}", self.rr.Scalars(val))
-                self.rec.log(f"metrics/margin/x{j + 1}", self.rr.Scalars(eps - val))
-        self.rec.log("metrics/eps", self.rr.Scalars(eps))
+                self._col(f"metrics/W/x{j + 1}", "scalars").add(t, [val])
+                self._col(f"metrics/margin/x{j + 1}", "scalars").add(t, [eps - val])
+        self._col("metrics/eps", "scalars").add(t, [eps])
 
     def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str) -> None:
         if self.rec is None:
@@ -141,22 +208,25 @@ class Telemetry:
         self.text("events", msg, "INFO" if intercepted else "WARN")
 
     # ---- agents
+    def agent_static(self, belief_labels: list[str] | None = None) -> None:
+        if self.rec is None:
+            return
+        base = f"agents/{self.node}"
+        self.rec.log(f"{base}/law", self.rr.SeriesLines(names=["M-", "M+", "u"]), static=True)
+        if belief_labels is not None:
+            self._style(f"{base}/belief", labels=belief_labels, colors=[_ORANGE], radii=[0.12])
+        self._style(f"{base}/threat", labels=["M-", "M+"], colors=[_RED], radii=[0.1])
+
     def agent_tick(self, m_minus: float, m_plus: float, u: float, belief_xy: np.ndarray,
                    belief_labels: list[str], threat_xy: np.ndarray | None) -> None:
         if self.rec is None:
             return
         base = f"agents/{self.node}"
-        self.rec.log(f"{base}/law", self.rr.Scalars(np.asarray([m_minus, m_plus, u], float)))
-        self.points(f"{base}/belief", belief_xy, labels=belief_labels, colors=[_ORANGE], radii=0.12)
+        t = self.tick
+        self._col(f"{base}/law", "scalars").add(t, [m_minus, m_plus, u])
+        self._col(f"{base}/belief", "points").add(t, belief_xy)
         if threat_xy is not None:
-            self.points(f"{base}/threat", threat_xy, colors=[_RED], radii=0.1,
-                        labels=["M-", "M+"])
-
-    def agent_static(self) -> None:
-        if self.rec is None:
-            return
-        self.rec.log(f"agents/{self.node}/law",
-                     self.rr.SeriesLines(names=["M-", "M+", "u"]), static=True)
+            self._col(f"{base}/threat", "points").add(t, threat_xy)
 
     # ---- blueprint
     def send_blueprint(self) -> None:
@@ -170,7 +240,7 @@ class Telemetry:
                                                         "/agents/*/threat"], name="Map"),
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="/metrics", name="W and margin"),
-                    rrb.TimeSeriesView(origin="/agents", contents=["/agents/*/law"], name="Laws"),
+                    rrb.TimeSeriesView(origin="/agents", contents=["$origin/**"], name="Laws: M-, M+, u"),
                     rrb.TextLogView(origin="/events", name="Events"),
                 ),
                 column_shares=[3, 2],
@@ -183,6 +253,7 @@ class Telemetry:
         if self.rec is None:
             return
         try:
+            self.flush_columns()
             self.rec.flush()
         finally:
             try:

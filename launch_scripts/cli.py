@@ -47,7 +47,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     except ConfigError as e:
         return _err(f"{path}: {e}")
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
-                       run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout)
+                       run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout,
+                       viewer_url=a.viewer_url)
     s = out.summary
     cr = s.get("crossings") or []
     line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
@@ -134,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     g = r.add_mutually_exclusive_group()
     g.add_argument("--viewer", action="store_true", help="stream live into a Rerun viewer")
     g.add_argument("--headless", action="store_true", help="no viewer (the default)")
+    r.add_argument("--viewer-url", default=None,
+                   help="stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     r.add_argument("--no-telemetry", action="store_true", help="no Rerun recording")
     r.add_argument("--run-id", default=None)
     r.add_argument("--connect", action="append", help="Zenoh endpoint of an external router")

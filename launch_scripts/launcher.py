@@ -88,7 +88,8 @@ class _Interrupted(Exception):
 
 def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "runs",
         viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
-        connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None) -> RunOutcome:
+        connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
+        viewer_url: str | None = None) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed."""
     sc0 = validate_file(scenario_path)
     sc = resolve(sc0, seed, Path(scenario_path).parent)
@@ -98,9 +99,9 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
         (run_dir / d).mkdir()
     (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
-    grpc_url = None
+    grpc_url = viewer_url
     viewer_proc = None
-    if viewer:
+    if viewer and not viewer_url:
         viewer_proc, grpc_url = _start_viewer()
 
     router = None
@@ -272,7 +273,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "run_id": rid,
         "scenario": sc.name,
         "seed": sc.seed,
-        "status": status if world.get("status") != "finished" or status != "finished" else "finished",
+        "status": status,
         "exit_code": code,
         "reason": reason,
         "wall_s": round(wall, 3),

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from picket import rng
-from picket.geometry import threat
+from picket.geometry import cell_condition, threat
 from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
 
 CURVES = {
@@ -119,36 +119,123 @@ def escape_study(scs: list[Scenario]) -> dict[str, Any]:
             "mean_margin": float(np.mean(margins)) if margins else None, "escaped_seeds": seeds_esc}
 
 
-def intercept_study(n_seeds: int) -> dict[str, Any]:
-    """Sufficiency of Thm 3.1/4.1, measured: escape rates per policy and law where (3.7)/(4.9) holds."""
-    out: dict[str, Any] = {"setting": {"n": 5, "v_i": 4.2, "v_r": 3.0, "eps": 0.5, "dt": 0.05,
-                                       "seeds_per_cell": n_seeds}, "cells": []}
+def _cell(task: dict[str, Any]) -> dict[str, Any]:
+    t = time.monotonic()
+    cond = task.pop("condition")
+    n_seeds = task.pop("seeds")
+    tag = task.pop("tag")
+    if cond == "C":
+        scs = []
+        seed = 0
+        while len(scs) < n_seeds and seed < 200000:
+            sc = random_config(seed, **task)
+            cc = cell_condition(sc.build_curve(), np.asarray(sc.robots.start),
+                                np.asarray(sc.intruders[0].start), sc.robots.v_max / sc.intruders[0].v_max,
+                                sc.robots.eps, sc.robots.v_max, sc.dt)
+            if cc["holds"]:
+                scs.append(sc)
+            seed += 1
+    else:
+        scs = configs(n_seeds, cond, **task)
+    res = escape_study(scs)
+    res.update({"tag": tag, "condition": cond, **{k: v for k, v in task.items() if k != "params"},
+                "wall_s": round(time.monotonic() - t, 1)})
+    return res
+
+
+def intercept_tasks(n_seeds: int) -> list[dict[str, Any]]:
+    tasks: list[dict[str, Any]] = []
     for curve in ("straight", "curved"):
         for k in (1, 2):
+            tasks.append({"tag": "necessity", "condition": "fails", "seeds": n_seeds, "curve": curve,
+                          "k": k, "policy": "dash"})
             base_law = "eps_simplified" if k == 1 else "k_simplified"
             for law in (base_law, "balanced"):
                 for policy in ("dash", "prober", "random_walk"):
-                    t = time.monotonic()
-                    scs = configs(n_seeds, "holds", curve=curve, k=k, law=law, policy=policy)
-                    res = escape_study(scs)
-                    res.update({"curve": curve, "k": k, "law": law, "policy": policy,
-                                "wall_s": round(time.monotonic() - t, 1)})
-                    out["cells"].append(res)
-                    print(f"{curve:8s} k={k} {law:15s} {policy:11s} escapes {res['escapes']:4d}/{res['runs']}"
-                          f" ({100 * res['escape_rate']:.1f} %, CI {100 * res['ci95'][0]:.1f}-"
-                          f"{100 * res['ci95'][1]:.1f}) min margin {res['min_margin']}", file=sys.stderr)
+                    tasks.append({"tag": "sufficiency", "condition": "holds", "seeds": n_seeds,
+                                  "curve": curve, "k": k, "law": law, "policy": policy, "duration": 20.0})
+    for law in ("eps_simplified", "cell_guard"):
+        for policy in ("dash", "prober", "random_walk"):
+            tasks.append({"tag": "condition_C", "condition": "C", "seeds": n_seeds, "curve": "straight",
+                          "k": 1, "n": 10, "dt": 0.02, "spread": "jitter", "law": law, "policy": policy,
+                          "duration": 15.0})
+    return tasks
+
+
+def intercept_study(n_seeds: int, jobs: int = 1) -> dict[str, Any]:
+    """Thm 3.1/4.1 measured: necessity (condition fails), sufficiency (it holds) per law and policy,
+    and picket's condition (C) with the cell-guard law."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    tasks = intercept_tasks(n_seeds)
+    out: dict[str, Any] = {"setting": {"n": 5, "v_i": 4.2, "v_r": 3.0, "eps": 0.5, "dt": 0.05,
+                                       "seeds_per_cell": n_seeds}, "cells": []}
+    t0 = time.monotonic()
+    if jobs > 1:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
+            results = list(ex.map(_cell, tasks))
+    else:
+        results = [_cell(t) for t in tasks]
+    for res in results:
+        out["cells"].append(res)
+        print(f"{res['tag']:11s} {res['curve']:8s} k={res['k']} {res.get('law', '-'):15s} "
+              f"{res['policy']:11s} escapes {res['escapes']:4d}/{res['runs']}"
+              f" ({100 * res['escape_rate']:.1f} %, CI {100 * res['ci95'][0]:.1f}-"
+              f"{100 * res['ci95'][1]:.1f}) min margin {res['min_margin']}", file=sys.stderr)
+    out["wall_s"] = round(time.monotonic() - t0, 1)
     return out
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+def render_tables(res: dict[str, Any]) -> dict[str, str]:
+    """Markdown tables of an intercept study: SUFFICIENCY_TABLE, CELL_GUARD_TABLE, STUDY_META."""
+    cells = res["cells"]
+    head = ("| curve | k | law | intruder | runs | escapes | escape rate (95 % CI) | no crossing | "
+            "W rose | min margin (m) |\n|---|---|---|---|---|---|---|---|---|---|\n")
+
+    def row(c: dict[str, Any]) -> str:
+        mm = "–" if c["min_margin"] is None else f"{c['min_margin']:+.3f}"
+        return (f"| {c['curve']} | {c['k']} | {c.get('law', '–')} | {c['policy']} | {c['runs']} | "
+                f"{c['escapes']} | {_pct(c['escape_rate'])} ({_pct(c['ci95'][0])}–{_pct(c['ci95'][1])}) | "
+                f"{c['not_crossed']} | {c['W_rose_runs']} | {mm} |\n")
+
+    nec = [c for c in cells if c["tag"] == "necessity"]
+    suf = [c for c in cells if c["tag"] == "sufficiency"]
+    cg = [c for c in cells if c["tag"] == "condition_C"]
+    t_nec = "Necessity — (3.7)/(4.9) fails at t0, optimal dash:\n\n" + head + "".join(
+        row({**c, "law": "thesis"}) for c in nec)
+    t_suf = "Sufficiency — (3.7)/(4.9) holds at t0:\n\n" + head + "".join(row(c) for c in suf)
+    t_cg = "Condition (C) holds at t0 (10 robots, dt = 0.02 s):\n\n" + head + "".join(row(c) for c in cg)
+    meta = (f"{sum(c['runs'] for c in cells)} runs in {res.get('wall_s', '?')} s of wall time; "
+            f"seeds per cell: {res['setting']['seeds_per_cell']}; raw figures in "
+            f"`docs/results/intercept.json` (escaped seeds included, to replay any of them with "
+            f"`launch_scripts.studies.random_config(seed, ...)`).")
+    return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "STUDY_META": meta}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m launch_scripts.studies")
     ap.add_argument("study", choices=["intercept"])
-    ap.add_argument("--seeds", type=int, default=200)
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs/results/intercept.json"))
+    ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
+    ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
     a = ap.parse_args(argv)
-    res = intercept_study(a.seeds)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(res, indent=1))
+    if a.from_json:
+        res = json.loads(a.out.read_text())
+    else:
+        res = intercept_study(a.seeds, a.jobs)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(res, indent=1))
+    if a.markdown is not None:
+        t = render_tables(res)
+        a.markdown.write_text("\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "STUDY_META")) + "\n")
     return 0
 
 

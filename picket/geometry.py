@@ -425,7 +425,7 @@ def cell_condition(curve: Curve, cs: np.ndarray, x: np.ndarray, ratio: float, ep
     """picket's sufficient condition (C) for the ``cell_guard`` law (docs/results/intercept.md):
     with the cells I_i fixed at t0 and δ = V_R·dt, for every robot i
 
-        max(G_i(c_i(t0); x_I(t0)), D_i/2 + δ) + δ <= ε.
+        max(G_i(c_i(t0); x_I(t0)), D_i/2 + δ) + 2δ <= ε.
 
     Returns {"holds", "worst" (the largest left-hand side), "per_robot": [...]}.
     """
@@ -436,6 +436,6 @@ def cell_condition(curve: Curve, cs: np.ndarray, x: np.ndarray, ratio: float, ep
         ci = float(np.sort(np.asarray(cs, float))[i])
         g0 = max(ci - up, lo - ci)
         d = cell_diameter(curve, cell, ratio, step)
-        per.append({"cell": cell, "G0": g0, "D": d, "lhs": max(g0, d / 2 + delta) + delta})
+        per.append({"cell": cell, "G0": g0, "D": d, "lhs": max(g0, d / 2 + delta) + 2 * delta})
     worst = max(p["lhs"] for p in per)
     return {"holds": bool(worst <= eps), "worst": worst, "eps": eps, "delta": delta, "per_robot": per}

@@ -164,3 +164,87 @@ def test_crashed_child_ends_the_run_with_the_reason(cli, tmp_path):
     ok, msg = telemetry.verify(run_dir / "recording.rrd")
     assert ok, msg
     assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_live_streaming_to_a_viewer(cli, tmp_path):
+    """--viewer-url streams every process into a running (headless) viewer as one recording."""
+    import subprocess
+    import sys
+
+    from launch_scripts.launcher import free_port
+
+    port = free_port()
+    rerun = Path(sys.executable).with_name("rerun")
+    v = subprocess.Popen([str(rerun), "--headless", "--bind", "127.0.0.1", "--port", str(port),
+                          str(tmp_path / "viewer-marker")], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        from rerun.experimental import ViewerClient
+
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        deadline = time.monotonic() + 30
+        client = None
+        while client is None:
+            try:
+                client = ViewerClient.connect(url)
+                client.get_state()
+            except Exception:
+                client = None
+                assert time.monotonic() < deadline, "viewer did not come up"
+                time.sleep(0.2)
+        out = tmp_path / "runs"
+        r = cli.run("run", "--out", str(out), "--viewer-url", url, timeout=120)
+        assert r.returncode == 0, r.stderr
+        s = load_summary(only_run_dir(out))
+        deadline = time.monotonic() + 20
+        while True:
+            recs = [x for x in client.get_state().recordings if s["run_id"] in x.store_id]
+            ticks = [t for x in recs for t in x.timelines if t.name == "tick"]
+            if ticks and ticks[0].end == s["ticks"]:
+                break
+            assert time.monotonic() < deadline, recs
+            time.sleep(0.2)
+        assert len(recs) == 1
+    finally:
+        os.killpg(v.pid, signal.SIGKILL)
+        v.wait(5)
+
+
+SLOW_PLUGIN = '''
+import time
+
+class Sleepy:
+    """Answers tick 3 late (longer than the command deadline), every other tick at once."""
+    def __init__(self, ctx):
+        self.ctx = ctx
+    def act(self, obs):
+        if obs.tick == 3:
+            time.sleep(1.0)
+        return (0.0, -self.ctx.v_i)
+'''
+
+
+def test_missing_command_is_recorded_and_treated_as_zero(cli, tmp_path):
+    (tmp_path / "sleepy.py").write_text(SLOW_PLUGIN)
+    sc = (SCENARIOS / "eps_straight.toml").read_text()
+    sc = sc.replace('policy = "dash"', 'policy = "plugin"\nplugin = "sleepy.py"\nplugin_class = "Sleepy"')
+    sc += "\n[runtime]\ncommand_deadline = 0.3\n"
+    (tmp_path / "slow.toml").write_text(sc)
+    out = tmp_path / "runs"
+    r = cli.run("run", str(tmp_path / "slow.toml"), "--out", str(out), "--no-telemetry", timeout=120)
+    assert r.returncode == 0, r.stderr
+    run_dir = only_run_dir(out)
+    s = load_summary(run_dir)
+    miss = [e for e in events(run_dir) if e["type"] == "command_missing"]
+    ticks = [e["tick"] for e in miss]
+    # it sleeps 1 s against a 0.3 s deadline: ticks 3, 4, 5 (and maybe 6 on a loaded machine)
+    assert ticks[0] == 3 and ticks == list(range(3, 3 + len(ticks))) and 3 <= len(ticks) <= 4
+    assert {e["node"] for e in miss} == {"x1"} and s["missing_commands"] == {"x1": len(ticks)}
+    # zero was applied on the missed ticks: the intruder stood still, then moved on
+    tr = json.loads((run_dir / "results" / "trajectory.json").read_text())
+    y = {row["tick"]: row["xi"][0][1] for row in tr}  # row tick = tick after integration
+    assert y[3] < y[2]
+    for t in ticks:
+        assert y[t + 1] == pytest.approx(y[t])
+    assert y[ticks[-1] + 2] < y[ticks[-1] + 1]
+    assert len(s["crossings"]) == 1

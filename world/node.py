@@ -65,7 +65,8 @@ class WorldNode:
             curve = self.core.curve
             self.tel.set_tick(0, sc.dt)
             self.tel.world_static(self.core.region.outline(),
-                                  curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps)
+                                  curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
+                                  self.n, self.m)
 
     # ---- 1. observations
     def observations(self) -> list[tuple[str, list[Any]]]:
