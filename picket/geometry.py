@@ -103,6 +103,23 @@ class Polyline:
         return best
 
 
+def _line_circle(center: tuple[float, float], radius: float, x0: np.ndarray, x1: np.ndarray
+                 ) -> tuple[float, float] | None:
+    """Parameters t1 <= t2 where the line x0 + t (x1 − x0) meets the circle, or None."""
+    p0 = np.asarray(x0, float) - np.asarray(center, float)
+    d = np.asarray(x1, float) - np.asarray(x0, float)
+    a = float(d @ d)
+    if a == 0:
+        return None
+    b = 2.0 * float(p0 @ d)
+    cc = float(p0 @ p0) - radius**2
+    disc = b * b - 4 * a * cc
+    if disc < 0:
+        return None
+    sq = math.sqrt(disc)
+    return ((-b - sq) / (2 * a), (-b + sq) / (2 * a))
+
+
 @dataclass(frozen=True)
 class Arc:
     """A circular arc of ``radius`` about ``center`` from angle ``theta0`` to ``theta1`` (rad).
@@ -161,19 +178,12 @@ class Arc:
         return min(ends, key=lambda e: float(np.hypot(*(self.point(e) - np.asarray(p, float)))))
 
     def crossing(self, x0: np.ndarray, x1: np.ndarray) -> tuple[float, float] | None:
-        c = np.asarray(self.center, float)
-        p0 = np.asarray(x0, float) - c
+        roots = _line_circle(self.center, self.radius, x0, x1)
+        if roots is None:
+            return None
+        p0 = np.asarray(x0, float) - np.asarray(self.center, float)
         d = np.asarray(x1, float) - np.asarray(x0, float)
-        a = float(d @ d)
-        if a == 0:
-            return None
-        b = 2.0 * float(p0 @ d)
-        cc = float(p0 @ p0) - self.radius**2
-        disc = b * b - 4 * a * cc
-        if disc < 0:
-            return None
-        sq = math.sqrt(disc)
-        for t in sorted(((-b - sq) / (2 * a), (-b + sq) / (2 * a))):
+        for t in roots:
             if -1e-12 <= t <= 1 + 1e-12:
                 q = p0 + t * d
                 s = self.s_of_angle(math.atan2(q[1], q[0]))
@@ -285,19 +295,11 @@ class Disk:
         return c + q * (self.radius / d)
 
     def exit_param(self, x0: np.ndarray, x1: np.ndarray) -> float | None:
-        c = np.asarray(self.center, float)
-        p0 = np.asarray(x0, float) - c
-        d = np.asarray(x1, float) - np.asarray(x0, float)
-        a = float(d @ d)
-        if a == 0:
+        """The τ in [0, 1] where the motion x0 -> x1 (x0 inside) leaves the disk, or None."""
+        roots = _line_circle(self.center, self.radius, x0, x1)
+        if roots is None or roots[1] > 1.0:
             return None
-        b = 2.0 * float(p0 @ d)
-        cc = float(p0 @ p0) - self.radius**2
-        disc = b * b - 4 * a * cc
-        if disc < 0:
-            return None
-        t = (-b + math.sqrt(disc)) / (2 * a)
-        return max(0.0, t) if t <= 1.0 else None
+        return max(0.0, roots[1])
 
     def outline(self, m: int = 128) -> np.ndarray:
         th = np.linspace(0, TAU, m + 1)
