@@ -19,9 +19,17 @@ def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
     observation (a new tick began). Raises :class:`Stop` on RUN_CONTROL STOP."""
     key = arr.key
     if key.endswith(f"/obs/{node.name}"):
+        add = getattr(link.fault_model, "add", None)
+        for m in arr.delivered:  # runtime fault injections, effective from this tick
+            if m.get_type() == "FAULT_EVENT" and add is not None:
+                from comms.faults import spec_from_event
+
+                add(spec_from_event(m, int(m.tick), node.sc.dt, link.sysids))
         for k, msgs in node.on_obs(arr.delivered):
             link.send(k, msgs)
-        if hasattr(node, "on_delayed"):
+        if hasattr(node, "on_peer"):
+            for a in link.advance(node.tick, getattr(node, "xy", None)):
+                node.on_peer(a.sender, a.tick, a.delivered)
             for _key, sender, m in link.release(node.tick):
                 node.on_delayed(sender, m)
         return True

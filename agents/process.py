@@ -64,7 +64,10 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             from agents.intruder import IntruderNode
 
             node = IntruderNode(sc, info.run_id, idx, tel)
-        link = Link(transport, node_name, nodes.sysid_of(table, node_name), table)
+        from comms.faults import FaultTimeline
+
+        fm = FaultTimeline(sc.seed, sc.dt, sc.faults) if kind == "robot" else None
+        link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm)
         for key, faulty in node.subscriptions():
             link.subscribe(key, faulty)
         cmd_key = keys.cmd(info.run_id, node_name)

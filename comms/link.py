@@ -15,8 +15,12 @@ Per-link accounting (receiver side, per (sender, receiver) pair)
     Invariant: sent == delivered + sum(dropped) + lost + in_flight.
 
 Fault model
-    Anything with ``verdict(sender, receiver, msg_id, ordinal, tick) -> Verdict``. It must be a pure
-    function of the seed it was built with and those arguments (see comms/faults.py, issue #3).
+    Anything with ``verdict(sender, receiver, msg, ordinal, tick, rx_pos) -> Verdict``. It must be a
+    pure function of the seed it was built with and those arguments (see comms/faults.py): the
+    message (its id, and the sender's position it carries), the tick, and the receiver's own
+    position at that tick. A frame of a tick the receiver has not reached yet (its observation of
+    that tick has not arrived) is *deferred* until ``advance(tick, position)``, so the verdict never
+    depends on which arrived first.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ DELIVER = Verdict()
 
 
 class FaultModel(Protocol):
-    def verdict(self, sender: str, receiver: str, msg_id: int, ordinal: int, tick: int) -> Verdict: ...
+    def verdict(self, sender: str, receiver: str, msg: Any, ordinal: int, tick: int,
+                rx_pos: tuple[float, float] | None = None) -> Verdict: ...
 
 
 class NoFaults:
@@ -49,7 +54,8 @@ class NoFaults:
 
     name = "none"
 
-    def verdict(self, sender: str, receiver: str, msg_id: int, ordinal: int, tick: int) -> Verdict:
+    def verdict(self, sender: str, receiver: str, msg: Any, ordinal: int, tick: int,
+                rx_pos: tuple[float, float] | None = None) -> Verdict:
         return DELIVER
 
 
@@ -213,6 +219,9 @@ class Link:
         self._last_seq: dict[tuple[int, int, str], int] = {}
         self._held: list[tuple[int, int, str, str, Any]] = []  # (release_tick, order, key, sender, msg)
         self._held_n = 0
+        self._deferred: list[tuple[str, str, int, list[Any]]] = []
+        self.tick = -1  # the receiver's current tick (set by advance)
+        self.position: tuple[float, float] | None = None  # the receiver's own position at self.tick
         self.unknown_sender = 0
 
     # ---- sending
@@ -282,16 +291,30 @@ class Link:
         self._last_seq[sk] = msgs[-1].get_seq()
         c.lost += gap
         c.sent += gap + len(msgs)
+        tick0 = int(getattr(msgs[0], "tick", -1))
+        if faulty and tick0 > self.tick:
+            self._deferred.append((key, sender, tick0, msgs))
+            return None
+        return self._judge(key, sender, tick0, msgs, faulty)
+
+    def advance(self, tick: int, position: tuple[float, float] | None) -> list[Arrival]:
+        """The receiver reached ``tick`` at ``position``: judge the deferred frames of ticks up to it."""
+        self.tick, self.position = int(tick), position
+        ready = [d for d in self._deferred if d[2] <= self.tick]
+        self._deferred = [d for d in self._deferred if d[2] > self.tick]
+        return [self._judge(key, sender, t, msgs, True) for key, sender, t, msgs in ready]
+
+    def _judge(self, key: str, sender: str, tick0: int, msgs: list[Any], faulty: bool) -> Arrival:
+        c = self.counters(sender)
         delivered: list[Any] = []
         dropped = held = 0
         ordinals: dict[int, int] = {}
-        tick0 = int(getattr(msgs[0], "tick", -1))
         for m in msgs:
             mid = m.get_msgId()
             tick = int(getattr(m, "tick", tick0))  # heartbeats carry no tick
             o = ordinals.get(mid, 0)
             ordinals[mid] = o + 1
-            v = self.fault_model.verdict(sender, self.node, mid, o, tick) if faulty else DELIVER
+            v = self.fault_model.verdict(sender, self.node, m, o, tick, self.position) if faulty else DELIVER
             if not v.deliver:
                 dropped += 1
                 c.dropped[v.reason or "fault"] = c.dropped.get(v.reason or "fault", 0) + 1

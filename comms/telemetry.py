@@ -200,6 +200,25 @@ class Telemetry:
                 self._col(f"metrics/margin/x{j + 1}", "scalars").add(t, [eps - val])
         self._col("metrics/eps", "scalars").add(t, [eps])
 
+    LINK_COLOURS = {"up": (40, 200, 80), "delayed": (230, 210, 40), "drop": (230, 50, 50),
+                    "burst": (200, 30, 120), "jam": (160, 60, 230), "partition": (250, 150, 30),
+                    "range": (110, 110, 110), "dead": (60, 60, 60)}
+
+    def comms(self, segments: list[np.ndarray], states: list[str],
+              jams: list[tuple[tuple[float, float], float]]) -> None:
+        """The comms graph of this tick (one LineStrips2D, coloured by link state) and the jam zones."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        cols = [self.LINK_COLOURS.get(s, (255, 255, 255)) for s in states]
+        self.rec.log("world/comms", rr.LineStrips2D(segments, colors=cols, radii=0.05,
+                                                      labels=states if len(states) <= 12 else None))
+        if jams or "world/jams" in self._static_done:
+            self._static_done.add("world/jams")
+            self.rec.log("world/jams", rr.Ellipses2D(centers=[c for c, _ in jams],
+                                                     half_sizes=[[r, r] for _, r in jams],
+                                                     colors=[(160, 60, 230)]))
+
     def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str) -> None:
         if self.rec is None:
             return

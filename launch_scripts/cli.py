@@ -123,6 +123,66 @@ def cmd_bench_tick(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fault(a: argparse.Namespace) -> int:
+    """Inject a fault into a running run: one FAULT_EVENT frame on picket/<run>/fault."""
+    from comms import keys
+    from comms.faults import event_from_spec
+    from comms.link import Link, ZenohTransport
+    from comms.session import ZenohEndpoints, open_session
+    from picket import nodes, runinfo
+    from picket.faultspec import FaultSpec
+    from picket.scenario import loads
+
+    run_dir = Path(a.out) / a.run_id
+    if not (run_dir / runinfo.RUNTIME).is_file():
+        return _err(f"no run {a.run_id!r} under {a.out} (looked for {run_dir / runinfo.RUNTIME})")
+    if (run_dir / runinfo.SUMMARY).exists():
+        return _err(f"run {a.run_id!r} has already ended")
+    info = runinfo.RunInfo.read(run_dir)
+    sc = loads((run_dir / runinfo.SCENARIO).read_text())
+    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    kw: dict = {"kind": a.kind, "start": 0.0, "end": a.for_s, "source": "runtime"}
+    try:
+        if a.kind == "jam":
+            if a.at is None or a.radius is None:
+                return _err("jam needs --at X,Y and --radius R")
+            x, y = (float(v) for v in a.at.split(","))
+            kw.update(center=(x, y), radius=a.radius)
+        elif a.kind == "drop":
+            if a.p is None:
+                return _err("drop needs --p P")
+            kw["p"] = a.p
+        elif a.kind == "range":
+            kw["radius"] = a.radius if a.radius is not None else 0.0
+        elif a.kind == "latency":
+            kw.update(ticks=a.ticks, jitter=a.jitter)
+        elif a.kind == "partition":
+            if not a.groups:
+                return _err("partition needs --groups r1,r2:r3,r4,r5")
+            kw["groups"] = tuple(tuple(n.strip() for n in g.split(",") if n.strip()) for g in a.groups.split(":"))
+        elif a.kind == "kill":
+            if not a.target:
+                return _err("kill needs a robot, e.g. `kill robot-3` or `kill r3`")
+            kw["node"] = "r" + a.target.split("-")[-1].lstrip("r")
+            kw["end"] = None
+        spec = FaultSpec(**kw)
+    except (ConfigError, ValueError) as e:
+        return _err(f"bad fault: {e}")
+    robots = {nodes.robot(i) for i in range(1, sc.robots.n + 1)}
+    bad = [n for n in ([spec.node] if spec.node else []) + [n for g in spec.groups for n in g] if n not in robots]
+    if bad:
+        return _err(f"no robot {bad[0]!r} in run {a.run_id} (robots are r1..r{sc.robots.n})")
+    ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
+    sysid_of = {v: k for k, v in table.items()}
+    with open_session(ep) as session:
+        tr = ZenohTransport(session)
+        link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table)
+        link.send(keys.fault(info.run_id), [event_from_spec(spec, 0, sc.dt, sysid_of)])
+        tr.close()
+    print(f"picket: injected {a.kind} into {a.run_id}", file=sys.stderr)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
                                  "intruder interception, one OS process per robot, over Zenoh.")
@@ -161,6 +221,20 @@ def main(argv: list[str] | None = None) -> int:
     ro = sub.add_parser("router", help="a Zenoh router for runs over several hosts")
     ro.add_argument("--listen", action="append", default=None)
     ro.set_defaults(fn=cmd_router)
+
+    f = sub.add_parser("fault", help="inject a fault into a running run")
+    f.add_argument("run_id")
+    f.add_argument("kind", choices=["drop", "jam", "partition", "range", "latency", "kill"])
+    f.add_argument("target", nargs="?", default=None, help="kill: the robot (robot-3 or r3)")
+    f.add_argument("--out", default="runs", help="the run's output directory (default runs)")
+    f.add_argument("--at", default=None, help="jam centre X,Y (m)")
+    f.add_argument("--radius", type=float, default=None, help="jam or range radius (m)")
+    f.add_argument("--p", type=float, default=None, help="drop probability")
+    f.add_argument("--groups", default=None, help="partition groups, e.g. r1,r2:r3,r4,r5")
+    f.add_argument("--ticks", type=int, default=1, help="latency (ticks)")
+    f.add_argument("--jitter", type=int, default=0, help="latency jitter (ticks)")
+    f.add_argument("--for", dest="for_s", type=float, default=None, help="duration (s); default: to the end")
+    f.set_defaults(fn=cmd_fault)
 
     b = sub.add_parser("bench-tick", help="lock-step tick rate of a scenario (multi-process)")
     b.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)

@@ -23,7 +23,12 @@ from world.node import WorldNode
 
 def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel | None = None,
                   max_ticks: int | None = None) -> dict[str, Any]:
-    """Run a resolved scenario to the end. Returns the world's result plus events and link reports."""
+    """Run a resolved scenario to the end. Returns the world's result plus events and link reports.
+
+    Robots' links get the scenario's fault timeline (one instance each, as in separate processes)
+    unless ``fault_model`` is given. Kills are applied by the world (no process to end here)."""
+    from comms.faults import FaultTimeline
+
     bus = MemoryBus()
     table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
     events: list[dict[str, Any]] = []
@@ -34,8 +39,8 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     intruders = [IntruderNode(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
     links: dict[str, Link] = {}
     for node in [*robots, *intruders]:
-        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table,
-                  fault_model if isinstance(node, RobotNode) else None)
+        fm = (fault_model or FaultTimeline(sc.seed, sc.dt, sc.faults)) if isinstance(node, RobotNode) else None
+        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm)
         for key, faulty in node.subscriptions():
             lk.subscribe(key, faulty)
         links[node.name] = lk
@@ -47,18 +52,24 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
             out.append(a)
         return out
 
+    dead: set[str] = set()
     ticks = 0
     while not world.done() and (max_ticks is None or ticks < max_ticks):
         for key, msgs in world.observations():
             wlink.send(key, msgs)
+        for name in world.kill_requests:  # no process to end in one thread: the node just stops
+            dead.add(name)
+        world.kill_requests.clear()
         # every node takes its observation (intruders answer at once), robots publish their state
         for name, node in by_name.items():
+            if name in dead:
+                continue
             for arr in drain(links[name]):
                 dispatch(node, links[name], arr)
         # robots take their neighbours' states, then decide
         for name, node in by_name.items():
             lk = links[name]
-            if isinstance(node, RobotNode):
+            if isinstance(node, RobotNode) and name not in dead:
                 for arr in drain(lk):
                     dispatch(node, lk, arr)
                 assert not node.waiting_for(), "in-process delivery is synchronous"

@@ -71,6 +71,7 @@ class Child:
     log: Path
     exit_code: int | None = None
     t_exit: float | None = None
+    killed: bool = False  # ended on purpose by a kill fault
 
 
 @dataclass
@@ -104,14 +105,13 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     if viewer and not viewer_url:
         viewer_proc, grpc_url = _start_viewer()
 
+    from comms.session import ZenohEndpoints, open_session
+
     router = None
     if connect:
         endpoints = {"connect": list(connect), "listen": [], "mode": "client"}
+        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client"))
     else:
-        import zenoh  # noqa: F401  (the router session lives in this process)
-
-        from comms.session import ZenohEndpoints, open_session
-
         for _attempt in range(5):
             port = free_port()
             try:
@@ -123,6 +123,27 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             raise RuntimeError("could not open the run's Zenoh router on loopback")
         endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client"}
     RunInfo(rid, endpoints, telemetry, grpc_url).write(run_dir)
+
+    # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
+    import queue as _queue
+
+    from comms import keys
+    from comms.mavlink import Decoder, mav
+
+    kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
+    dec = Decoder()
+
+    def _on_ctl(sample: Any) -> None:
+        try:
+            for m in dec.decode(sample.payload.to_bytes()):
+                if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
+                        and m.get_srcSystem() == nodes.WORLD_SYSID:
+                    kills.put(int(m.node))
+        except Exception:
+            pass
+
+    ctl_sub = router.declare_subscriber(keys.ctl(rid), _on_ctl)
+    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
 
     children: list[Child] = []
     reason = "finished"
@@ -161,7 +182,13 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                   f"(world + {sc.robots.n} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         # ---- supervise
         world = children[0]
+        by_node = {ch.node: ch for ch in children}
         while True:
+            while not kills.empty():
+                ch = by_node.get(table.get(kills.get(), ""))
+                if ch is not None and ch.proc.poll() is None:
+                    ch.killed = True
+                    ch.proc.kill()
             for ch in children:
                 if ch.exit_code is None and ch.proc.poll() is not None:
                     ch.exit_code = ch.proc.returncode
@@ -171,7 +198,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                     status, code = "failed", EXIT_FAILED
                     reason = f"world exited with code {world.exit_code} (see {world.log})"
                 break
-            bad = [c for c in children[1:] if c.exit_code not in (None, 0)]
+            bad = [c for c in children[1:] if c.exit_code not in (None, 0) and not c.killed]
             if bad:
                 c = bad[0]
                 status, code = "failed", EXIT_FAILED
@@ -189,6 +216,10 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        try:
+            ctl_sub.undeclare()
+        except Exception:
+            pass
         if router is not None:
             router.close()
     wall = time.monotonic() - t0
@@ -278,7 +309,11 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "reason": reason,
         "wall_s": round(wall, 3),
         "processes": [{"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
-                       "argv": ch.argv[1:], "log": str(ch.log.relative_to(run_dir))} for ch in children],
+                       "killed_by_fault": ch.killed, "argv": ch.argv[1:],
+                       "log": str(ch.log.relative_to(run_dir))} for ch in children],
+        "killed": world.get("killed"),
+        "faults": world.get("faults"),
+        "link_view": world.get("link_view"),
         "ticks": world.get("ticks"),
         "sim_time": world.get("sim_time"),
         "tick_rate_hz": (ticks / loop_s) if loop_s else None,

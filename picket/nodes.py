@@ -7,6 +7,10 @@ from __future__ import annotations
 
 WORLD = "world"
 WORLD_SYSID = 1
+#: ``picket fault`` (runtime injections) sends as this system.
+OPERATOR = "operator"
+OPERATOR_SYSID = 250
+#: The launcher (kill requests are sent to it, it sends nothing on the bus).
 
 
 def robot(i: int) -> str:
@@ -23,8 +27,9 @@ def sysid_table(n_robots: int, n_intruders: int) -> dict[int, str]:
         t[1 + i] = robot(i)
     for j in range(1, n_intruders + 1):
         t[1 + n_robots + j] = intruder(j)
-    if max(t) > 254:
-        raise ValueError("too many nodes for MAVLink system ids (max 253)")
+    if max(t) >= OPERATOR_SYSID:
+        raise ValueError("too many nodes for MAVLink system ids (max 248)")
+    t[OPERATOR_SYSID] = OPERATOR
     return t
 
 

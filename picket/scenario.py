@@ -19,6 +19,7 @@ import numpy as np
 
 from picket import rng
 from picket.config import ConfigError, load, to_dict
+from picket.faultspec import FaultSpec
 from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline
 
 
@@ -194,6 +195,7 @@ class Scenario:
     sensing: SensingSpec = SensingSpec()
     runtime: RuntimeSpec = RuntimeSpec()
     telemetry: TelemetrySpec = TelemetrySpec()
+    faults: tuple[FaultSpec, ...] = ()
 
     def __post_init__(self) -> None:
         _pos("dt", self.dt)
@@ -267,6 +269,19 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
                 raise ConfigError(f"{path}.plugin", f"plug-in file not found: {it.plugin}")
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
+    names = {f"r{i}" for i in range(1, r.n + 1)}
+    for j, f in enumerate(sc.faults):
+        path = f"faults[{j}]"
+        if f.kind == "kill" and f.node not in names:
+            raise ConfigError(f"{path}.node", f"no robot {f.node!r} (robots are r1..r{r.n})")
+        for g in f.groups:
+            for nd in g:
+                if nd not in names:
+                    raise ConfigError(f"{path}.groups", f"no robot {nd!r} (robots are r1..r{r.n})")
+        for ln in f.links:
+            for nd in ln.replace("->", "-").split("-"):
+                if nd.strip() not in names:
+                    raise ConfigError(f"{path}.links", f"no robot {nd.strip()!r} in link {ln!r}")
 
 
 def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearance: float) -> tuple[float, float]:
@@ -300,7 +315,10 @@ def resolve(sc: Scenario, seed: int | None = None, base_dir: Path | None = None)
                 it, v_max=it.v_max * f, min_clearance=it.min_clearance * f,
                 start=(it.start[0] * f, it.start[1] * f) if isinstance(it.start, tuple) else it.start)
                 for it in sc.intruders),
-            telemetry=dataclasses.replace(sc.telemetry, w_step=sc.telemetry.w_step * f))
+            telemetry=dataclasses.replace(sc.telemetry, w_step=sc.telemetry.w_step * f),
+            faults=tuple(dataclasses.replace(
+                fs, center=(fs.center[0] * f, fs.center[1] * f), radius=fs.radius * f,
+                velocity=(fs.velocity[0] * f, fs.velocity[1] * f)) for fs in sc.faults))
     curve = sc.build_curve()
     L = curve.length
     r = sc.robots

@@ -17,14 +17,14 @@ class DropHalf:
     def __init__(self, seed):
         self.seed = seed
 
-    def verdict(self, sender, receiver, msg_id, ordinal, tick):
-        if rng.uniform(self.seed, sender, receiver, msg_id, ordinal, tick) < 0.5:
+    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None):
+        if rng.uniform(self.seed, sender, receiver, msg.get_msgId(), ordinal, tick) < 0.5:
             return Verdict(False, reason="drop")
         return Verdict()
 
 
 class Delay2:
-    def verdict(self, sender, receiver, msg_id, ordinal, tick):
+    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None):
         return Verdict(True, delay=2)
 
 
@@ -33,6 +33,7 @@ def pair(fault=None):
     a = Link(MemoryTransport(bus), "r1", 2, TABLE)
     b = Link(MemoryTransport(bus), "r2", 3, TABLE, fault)
     b.subscribe("picket/t/nbr/idx/1", faulty=True)
+    b.advance(10**6, (0.0, 0.0))  # the receiver is ahead of every frame: nothing is deferred
     return a, b
 
 
@@ -98,3 +99,12 @@ def test_unknown_sender_and_garbage_are_counted():
     bus.publish("picket/t/nbr/idx/1", b"\x01\x02garbage")
     assert drain(b) == []
     assert b.unknown_sender == 1 and b.decode_stats.bad_frames >= 1
+
+
+def test_frames_of_a_future_tick_wait_for_the_receiver():
+    a, b = pair(DropHalf(1))
+    b.tick = 4
+    a.send("picket/t/nbr/idx/1", [st(5)])
+    assert drain(b) == []  # deferred: the receiver is still at tick 4
+    arr = b.advance(5, (1.0, 2.0))
+    assert len(arr) == 1 and arr[0].tick == 5

@@ -18,11 +18,29 @@ from typing import Any, Callable
 
 import numpy as np
 
+import dataclasses
+
 from comms import keys
+from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event, spec_to_dict
 from comms.mavlink import mav
 from picket import nodes
 from picket.scenario import Scenario
 from world.sim import WorldCore
+
+STATUS_KILLED = mav.PICKET_NODE_KILLED
+
+
+class _Probe:
+    """A stand-in NEIGHBOUR_STATE for the world's own evaluation of the link model."""
+
+    __slots__ = ("x", "y")
+    _ID = mav.MAVLINK_MSG_ID_NEIGHBOUR_STATE
+
+    def __init__(self, x: float, y: float):
+        self.x, self.y = x, y
+
+    def get_msgId(self) -> int:
+        return self._ID
 
 STATUS_ALIVE = mav.PICKET_NODE_ALIVE
 STATUS_FAILED = mav.PICKET_NODE_FAILED
@@ -61,6 +79,16 @@ class WorldNode:
         self.trajectory: list[TickRecord] = []
         self.w_series: list[list[float]] = []
         self._trails: list[list[list[float]]] = [[list(map(float, p))] for p in self.core.state.xi]
+        # ---- comms faults: the same pure timeline the robots' links use
+        self.table = nodes.sysid_table(self.n, self.m)
+        self.sysid_of = {v: k for k, v in self.table.items()}
+        self.faults = FaultTimeline(sc.seed, sc.dt, sc.faults)
+        self.pending: list[FaultSpec] = []  # runtime injections, applied at the next tick
+        self.kill_requests: list[str] = []  # for the process shell: end these processes
+        self.killed: dict[str, int] = {}
+        self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks
+        self.pairs = [(nodes.robot(a), nodes.robot(b)) for a in range(1, self.n + 1)
+                      for b in range(1, self.n + 1) if a != b and abs(a - b) <= self.core.k]
         if self.tel is not None:
             curve = self.core.curve
             self.tel.set_tick(0, sc.dt)
@@ -68,10 +96,95 @@ class WorldNode:
                                   curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
                                   self.n, self.m)
 
+    # ---- runtime injections
+    def on_fault_event(self, msgs: list[Any]) -> None:
+        """FAULT_EVENT frames from ``picket fault``: queued, applied at the start of the next tick."""
+        for m in msgs:
+            if m.get_type() != "FAULT_EVENT":
+                continue
+            try:
+                spec = spec_from_event(m, 0, self.sc.dt, self.table)
+            except Exception as e:  # a bad injection is an event, never a crash
+                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": str(e)})
+                continue
+            if spec.kind == "kill" and spec.node not in self.robots:
+                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": "kill: no such robot"})
+                continue
+            self.pending.append(spec)
+
+    def _apply_faults(self, t: int) -> list[Any]:
+        """Apply this tick's injections and kills; return the frames every robot must get."""
+        dt = self.sc.dt
+        frames: list[Any] = []
+        for spec in self.pending:
+            dur = None if spec.end is None else spec.end - spec.start
+            spec = dataclasses.replace(spec, start=t * dt, end=None if dur is None else t * dt + dur)
+            self.faults.add(spec)
+            frames.append(event_from_spec(spec, t, dt, self.sysid_of))
+            ev = {"type": "fault_injected", "tick": t, "fault": spec_to_dict(spec)}
+            self.emit(ev)
+            self._text(f"tick {t}: runtime fault {spec.kind} {spec_to_dict(spec)}", "WARN")
+        self.pending = []
+        for spec in self.faults.specs:
+            if spec.source != "scenario" or spec.kind == "kill":
+                continue
+            if spec.start_tick(dt) == t:
+                self.emit({"type": "fault_start", "tick": t, "fault": spec_to_dict(spec)})
+                self._text(f"tick {t}: fault {spec.kind} starts", "WARN")
+            if spec.end_tick(dt) == t:
+                self.emit({"type": "fault_end", "tick": t, "fault": spec_to_dict(spec)})
+                self._text(f"tick {t}: fault {spec.kind} ends", "INFO")
+        st = self.core.state
+        for node in self.faults.kills_at(t):
+            if node in self.killed or node not in self.robots:
+                continue
+            i = self.robots.index(node)
+            st.failed[i] = True
+            self.killed[node] = t
+            self.kill_requests.append(node)
+            self.emit({"type": "node_killed", "tick": t, "node": node})
+            self._text(f"tick {t}: {node} killed", "WARN")
+        for node in self.killed:
+            frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], STATUS_KILLED))
+        return frames
+
+    def _text(self, msg: str, level: str) -> None:
+        if self.tel is not None:
+            self.tel.text("events", msg, level)
+
+    def _comms_view(self) -> None:
+        """Evaluate the link model for every neighbour link this tick (exactly what the receivers
+        will decide: same pure timeline, same positions), count it, and draw the comms graph."""
+        t = self.core.tick
+        xy = self.core.robot_xy()
+        failed = self.core.state.failed
+        state: dict[tuple[int, int], str] = {}
+        for a, b in self.pairs:
+            ia, ib = self.robots.index(a), self.robots.index(b)
+            if failed[ia] or failed[ib]:
+                s = "dead"
+            else:
+                v = self.faults.verdict(a, b, _Probe(float(xy[ia, 0]), float(xy[ia, 1])), 0, t,
+                                        (float(xy[ib, 0]), float(xy[ib, 1])))
+                s = v.reason if not v.deliver else ("delayed" if v.delay else "up")
+            state[(ia, ib)] = s
+            d = self.link_view.setdefault(f"{a}->{b}", {})
+            d[s] = d.get(s, 0) + 1
+        if self.tel is not None:
+            segs, states = [], []
+            for (ia, ib), s in state.items():
+                if ia < ib:  # one segment per pair, coloured by the worse direction
+                    back = state[(ib, ia)]
+                    segs.append(np.asarray([xy[ia], xy[ib]]))
+                    states.append(s if s != "up" else back)
+            self.tel.comms(segs, states, self.faults.jams_at(t))
+
     # ---- 1. observations
     def observations(self) -> list[tuple[str, list[Any]]]:
         core, st = self.core, self.core.state
         t = st.tick
+        fault_frames = self._apply_faults(t)
+        self._comms_view()
         tus = int(round(t * self.sc.dt * 1e6))
         vis = core.visible()
         xy = core.robot_xy()
@@ -86,10 +199,11 @@ class WorldNode:
         for i in range(self.n):
             if st.failed[i]:
                 continue
-            msgs = [mav.MAVLink_picket_tick_message(t, tus, 1 + len(sightings), 1 if vis else 0),
+            msgs = [mav.MAVLink_picket_tick_message(t, tus, 1 + len(sightings) + len(fault_frames),
+                                                    1 if vis else 0),
                     mav.MAVLink_robot_obs_message(t, i + 1, STATUS_ALIVE, float(st.c[i]),
                                                   float(xy[i, 0]), float(xy[i, 1]), 0.0, float(st.u[i]))]
-            out.append((keys.obs(self.run_id, self.robots[i]), msgs + sightings))
+            out.append((keys.obs(self.run_id, self.robots[i]), msgs + fault_frames + sightings))
         truth = [mav.MAVLink_robot_truth_message(t, i + 1, STATUS_FAILED if st.failed[i] else STATUS_ALIVE,
                                                  float(st.c[i]), float(xy[i, 0]), float(xy[i, 1]))
                  for i in range(self.n)]
@@ -207,6 +321,9 @@ class WorldNode:
             "W": w_flags,
             "W_rose": any(f["rose"] for f in w_flags),
             "missing_commands": self.missing_commands,
+            "killed": self.killed,
+            "link_view": dict(sorted(self.link_view.items())),
+            "faults": [spec_to_dict(f) for f in self.faults.specs],
             "bad_commands": self.bad_commands,
             "stale_commands": self.stale_commands,
         }

@@ -52,7 +52,22 @@ def run(run_dir: Path) -> int:
     transport = ZenohTransport(session)
     link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table)
     link.subscribe(keys.cmd_all(info.run_id))
+    link.subscribe(keys.fault(info.run_id))
     world = WorldNode(sc, info.run_id, emit, tel)
+    fault_key = keys.fault(info.run_id)
+
+    def take(a: Any) -> bool:
+        """One arrival during a tick: a command (True if it answered the tick) or an injection."""
+        if a.key == fault_key:
+            world.on_fault_event(a.delivered)
+            return False
+        return world.on_command(a.sender, a.delivered)
+
+    def send_kills() -> None:
+        for node in world.kill_requests:  # the launcher ends these processes
+            link.send(keys.ctl(info.run_id), [mav.MAVLink_node_status_message(
+                world.core.tick, world.sysid_of[node], mav.PICKET_NODE_KILLED)])
+        world.kill_requests.clear()
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR
     timing = {"startup_s": None, "loop_s": None, "ticks": 0}
     try:
@@ -80,8 +95,11 @@ def run(run_dir: Path) -> int:
         # ---- lock-step
         t_loop = time.monotonic()
         while not world.done():
+            while (a := link.recv(0.0)) is not None:  # injections that came between ticks
+                take(a)
             for key, msgs in world.observations():
                 link.send(key, msgs)
+            send_kills()
             pending = world.expected()
             cmd_deadline = time.monotonic() + sc.runtime.command_deadline
             while pending:
@@ -89,7 +107,7 @@ def run(run_dir: Path) -> int:
                 if left <= 0:
                     break
                 a = link.recv(left)
-                if a is not None and world.on_command(a.sender, a.delivered):
+                if a is not None and take(a):
                     pending = world.expected()
             world.integrate(pending)
             timing["ticks"] += 1

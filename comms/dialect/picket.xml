@@ -123,6 +123,9 @@
       <field type="float" name="radius" units="m">Radius (jam, range).</field>
       <field type="float" name="p">Probability (dropout).</field>
       <field type="uint32_t" name="duration">Duration in ticks, 0 for the rest of the run.</field>
+      <field type="uint16_t" name="ticks">Latency in ticks.</field>
+      <field type="uint16_t" name="jitter">Latency jitter in ticks.</field>
+      <field type="uint8_t[64]" name="groups">Partition: group number + 1 of each system id (0: not listed).</field>
     </message>
     <message id="52020" name="CELL_SCAN">
       <description>Robot to teammates: it scanned a cell (IGD, Ch. 7).</description>
