@@ -157,7 +157,8 @@ class RobotNode:
             thr = None
             if out is not None and out.role == "active":
                 thr = self.curve.point(np.asarray([out.s_minus, out.s_plus])).reshape(-1, 2)
-            self.tel.agent_tick(mm, mp, self.u, bxy, [f"{self.name}:r{j}" for j in js], thr)
+            age = [float(self.tick - self.beliefs[j].tick) for j in js]
+            self.tel.agent_tick(mm, mp, self.u, bxy, [f"{self.name}:r{j}" for j in js], thr, age)
         cmd = mav.MAVLink_curve_cmd_message(self.tick, self.u, flags)
         return [(keys.cmd(self.run_id, self.name), [cmd])]
 

@@ -12,7 +12,8 @@ Per-link accounting (receiver side, per (sender, receiver) pair)
     ``dropped``   frames cut by the fault model, by fault name;
     ``lost``      frames lost in transport (sequence gaps);
     ``delayed``   frames held back by a latency fault (released later, then counted delivered).
-    Invariant: sent == delivered + sum(dropped) + lost + in_flight.
+    Invariant: sent == delivered + sum(dropped) + lost + in_flight. Start-up heartbeats (frames
+    with no tick) are counted apart (``handshake``): how many there are depends on timing.
 
 Fault model
     Anything with ``verdict(sender, receiver, msg, ordinal, tick, rx_pos) -> Verdict``. It must be a
@@ -65,12 +66,13 @@ class LinkCounters:
     delivered: int = 0
     lost: int = 0
     delayed: int = 0
+    handshake: int = 0  # start-up heartbeats (tick < 0), not part of the link statistics
     dropped: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return {"sent": self.sent, "delivered": self.delivered, "lost": self.lost,
                 "delayed": self.delayed, "dropped": dict(self.dropped),
-                "dropped_total": sum(self.dropped.values())}
+                "dropped_total": sum(self.dropped.values()), "handshake": self.handshake}
 
 
 # --------------------------------------------------------------------------- transports
@@ -289,9 +291,12 @@ class Link:
         first = msgs[0].get_seq()
         gap = 0 if last is None else (first - last - 1) % 256
         self._last_seq[sk] = msgs[-1].get_seq()
+        tick0 = int(getattr(msgs[0], "tick", -1))
+        if tick0 < 0:  # start-up handshake (heartbeats): counted apart, their number is timing
+            c.handshake += len(msgs)
+            return Arrival(key, sender, tick0, list(msgs), 0, 0)
         c.lost += gap
         c.sent += gap + len(msgs)
-        tick0 = int(getattr(msgs[0], "tick", -1))
         if faulty and tick0 > self.tick:
             self._deferred.append((key, sender, tick0, msgs))
             return None

@@ -16,6 +16,8 @@ Entity layout
     agents/r<i>/law                     Scalars [M_i^-, M_i^+, u_i]
     agents/r<i>/belief                  Points2D of the neighbour positions robot i believes
     agents/r<i>/threat                  Points2D of its two arg-sup points on S
+    agents/r<i>/staleness               Scalars: age (ticks) of each neighbour value it acts on
+    world/comms, world/jams             the comms graph (links coloured by state), jam disks
 """
 
 from __future__ import annotations
@@ -219,6 +221,13 @@ class Telemetry:
                                                      half_sizes=[[r, r] for _, r in jams],
                                                      colors=[(160, 60, 230)]))
 
+    def link_counts(self, up: int, cut: int) -> None:
+        """Per tick: how many directed neighbour links are up and how many a fault cuts."""
+        if self.rec is None:
+            return
+        self._col("metrics/links/up", "scalars").add(self.tick, [up])
+        self._col("metrics/links/cut", "scalars").add(self.tick, [cut])
+
     def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str) -> None:
         if self.rec is None:
             return
@@ -233,16 +242,21 @@ class Telemetry:
         base = f"agents/{self.node}"
         self.rec.log(f"{base}/law", self.rr.SeriesLines(names=["M-", "M+", "u"]), static=True)
         if belief_labels is not None:
+            self.rec.log(f"{base}/staleness", self.rr.SeriesLines(
+                names=[f"age of {lb.split(':')[-1]} (ticks)" for lb in belief_labels]), static=True)
             self._style(f"{base}/belief", labels=belief_labels, colors=[_ORANGE], radii=[0.12])
         self._style(f"{base}/threat", labels=["M-", "M+"], colors=[_RED], radii=[0.1])
 
     def agent_tick(self, m_minus: float, m_plus: float, u: float, belief_xy: np.ndarray,
-                   belief_labels: list[str], threat_xy: np.ndarray | None) -> None:
+                   belief_labels: list[str], threat_xy: np.ndarray | None,
+                   staleness: list[float] | None = None) -> None:
         if self.rec is None:
             return
         base = f"agents/{self.node}"
         t = self.tick
         self._col(f"{base}/law", "scalars").add(t, [m_minus, m_plus, u])
+        if staleness is not None:
+            self._col(f"{base}/staleness", "scalars").add(t, staleness)
         self._col(f"{base}/belief", "points").add(t, belief_xy)
         if threat_xy is not None:
             self._col(f"{base}/threat", "points").add(t, threat_xy)
@@ -259,7 +273,9 @@ class Telemetry:
                                                         "/agents/*/threat"], name="Map"),
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="/metrics", name="W and margin"),
-                    rrb.TimeSeriesView(origin="/agents", contents=["$origin/**"], name="Laws: M-, M+, u"),
+                    rrb.TimeSeriesView(origin="/agents", contents=["$origin/*/law"], name="Laws: M-, M+, u"),
+                    rrb.TimeSeriesView(origin="/agents", contents=["$origin/*/staleness"],
+                                       name="Belief age of neighbour values"),
                     rrb.TextLogView(origin="/events", name="Events"),
                 ),
                 column_shares=[3, 2],

@@ -46,9 +46,14 @@ def cmd_run(a: argparse.Namespace) -> int:
         launcher.validate_file(path)
     except ConfigError as e:
         return _err(f"{path}: {e}")
+    if a.replay_faults:
+        try:
+            launcher.replayed_faults(a.replay_faults)
+        except ConfigError as e:
+            return _err(str(e))
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
                        run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout,
-                       viewer_url=a.viewer_url)
+                       viewer_url=a.viewer_url, replay_faults=a.replay_faults)
     s = out.summary
     cr = s.get("crossings") or []
     line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
@@ -183,7 +188,56 @@ def cmd_fault(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(a: argparse.Namespace) -> int:
+    from launch_scripts import sweep
+
+    try:
+        sweep.read_experiment(a.experiment)
+    except ConfigError as e:
+        return _err(f"{a.experiment}: {e}")
+    try:
+        sd = sweep.sweep(a.experiment, a.out, a.jobs)
+    except KeyboardInterrupt:
+        print("picket: sweep interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    rep = sweep.report(sd)
+    print(f"picket: sweep done: {sd / 'results.csv'}, {sd / 'stats.csv'}, {rep}", file=sys.stderr)
+    return 0
+
+
+def cmd_report(a: argparse.Namespace) -> int:
+    from launch_scripts import sweep
+
+    sd = Path(a.sweep_dir)
+    if not (sd / "results.csv").is_file() or not (sd / "experiment.toml").is_file():
+        return _err(f"{sd} is not a sweep directory (no results.csv / experiment.toml)")
+    print(sweep.report(sd))
+    return 0
+
+
+def cmd_review(a: argparse.Namespace) -> int:
+    """Open a run's recording (its blueprint included) in the Rerun viewer."""
+    import os
+    import shutil
+
+    rec = Path(a.run_dir) / "recording.rrd"
+    if not rec.is_file():
+        return _err(f"no recording in {a.run_dir} (was it run with --no-telemetry?)")
+    exe = Path(sys.executable).with_name("rerun")
+    argv = [str(exe) if exe.exists() else (shutil.which("rerun") or "rerun"), str(rec)]
+    if a.web:
+        argv.insert(1, "--web-viewer")
+    if a.print_only:
+        print(" ".join(argv))
+        return 0
+    os.execv(argv[0], argv)
+    return 0  # pragma: no cover
+
+
 def main(argv: list[str] | None = None) -> int:
+    from picket.proc import die_with_parent
+
+    die_with_parent()  # when started by `picket sweep`
     ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
                                  "intruder interception, one OS process per robot, over Zenoh.")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -201,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--run-id", default=None)
     r.add_argument("--connect", action="append", help="Zenoh endpoint of an external router")
     r.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run (s)")
+    r.add_argument("--replay-faults", default=None, metavar="EVENTS.jsonl",
+                   help="replay the runtime fault injections recorded in a run's events.jsonl")
     r.set_defaults(fn=cmd_run)
 
     v = sub.add_parser("validate", help="check scenario files")
@@ -235,6 +291,22 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--jitter", type=int, default=0, help="latency jitter (ticks)")
     f.add_argument("--for", dest="for_s", type=float, default=None, help="duration (s); default: to the end")
     f.set_defaults(fn=cmd_fault)
+
+    sw = sub.add_parser("sweep", help="run an experiment: a parameter grid x seeds, resumable")
+    sw.add_argument("experiment")
+    sw.add_argument("--jobs", type=int, default=1, help="runs at once (each is a multi-process run)")
+    sw.add_argument("--out", default="sweeps")
+    sw.set_defaults(fn=cmd_sweep)
+
+    rp = sub.add_parser("report", help="write SWEEP_DIR/report.md (tables and figures)")
+    rp.add_argument("sweep_dir")
+    rp.set_defaults(fn=cmd_report)
+
+    rv = sub.add_parser("review", help="open a run's recording in the Rerun viewer")
+    rv.add_argument("run_dir")
+    rv.add_argument("--web", action="store_true", help="use the web viewer")
+    rv.add_argument("--print", dest="print_only", action="store_true", help="print the command only")
+    rv.set_defaults(fn=cmd_review)
 
     b = sub.add_parser("bench-tick", help="lock-step tick rate of a scenario (multi-process)")
     b.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)

@@ -52,6 +52,27 @@ def validate_file(path: str | Path) -> Scenario:
     return sc
 
 
+def replayed_faults(events: str | Path) -> tuple:
+    """The runtime fault injections recorded in an events.jsonl, as timeline entries."""
+    from picket.config import load as _load
+    from picket.faultspec import FaultSpec
+
+    out = []
+    p = Path(events)
+    if not p.is_file():
+        raise ConfigError("--replay-faults", f"file not found: {events}")
+    for n, line in enumerate(p.read_text().splitlines(), 1):
+        try:
+            ev = json.loads(line)
+        except ValueError:
+            raise ConfigError("--replay-faults", f"line {n} is not JSON") from None
+        if ev.get("type") == "fault_injected":
+            d = dict(ev["fault"])
+            d["source"] = "replay"
+            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
+    return tuple(out)
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -90,9 +111,14 @@ class _Interrupted(Exception):
 def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "runs",
         viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
-        viewer_url: str | None = None) -> RunOutcome:
-    """Run a scenario as one process per node. ``validate_file`` must have passed."""
+        viewer_url: str | None = None, replay_faults: str | Path | None = None) -> RunOutcome:
+    """Run a scenario as one process per node. ``validate_file`` must have passed.
+
+    ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
+    to the timeline at the ticks they took effect, so a run with runtime faults can be replayed."""
     sc0 = validate_file(scenario_path)
+    if replay_faults is not None:
+        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
     sc = resolve(sc0, seed, Path(scenario_path).parent)
     rid = run_id or make_run_id(sc)
     run_dir = Path(out) / rid

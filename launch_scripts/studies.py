@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from picket import rng
+from picket.stats import wilson
 from picket.geometry import cell_condition, threat
 from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
 
@@ -83,17 +84,6 @@ def configs(n_wanted: int, condition: str, first_seed: int = 0, max_tries: int =
             out.append(sc)
         seed += 1
     return out
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k/n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 def escape_study(scs: list[Scenario]) -> dict[str, Any]:
@@ -188,6 +178,26 @@ def intercept_study(n_seeds: int, jobs: int = 1) -> dict[str, Any]:
     return out
 
 
+def dropout_study(n_seeds: int, ps: tuple[float, ...] = (0.0, 0.5, 0.8, 0.9, 0.95, 0.99, 1.0)
+                  ) -> dict[str, Any]:
+    """ε-intercepting under Bernoulli dropout on every neighbour link, on the reference setting's
+    first ``n_seeds`` starts where (3.7) holds: the same starts at every p."""
+    from picket.faultspec import FaultSpec
+
+    out: dict[str, Any] = {"seeds": n_seeds, "cells": []}
+    for policy in ("dash", "prober"):
+        base = configs(n_seeds, "holds", policy=policy, duration=20.0)
+        for p in ps:
+            scs = [dataclasses.replace(sc, faults=(FaultSpec("drop", p=p),)) for sc in base]
+            res = escape_study(scs)
+            res.update({"policy": policy, "p": p})
+            out["cells"].append(res)
+            print(f"dropout p={p:4.2f} {policy:7s} escapes {res['escapes']:3d}/{res['runs']} "
+                  f"CI {res['ci95'][0]:.3f}-{res['ci95'][1]:.3f} mean margin {res['mean_margin']:+.3f}",
+                  file=sys.stderr)
+    return out
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f} %"
 
@@ -220,13 +230,18 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m launch_scripts.studies")
-    ap.add_argument("study", choices=["intercept"])
+    ap.add_argument("study", choices=["intercept", "dropout"])
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs/results/intercept.json"))
     ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
     a = ap.parse_args(argv)
+    if a.study == "dropout":
+        res = dropout_study(a.seeds)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(res, indent=1))
+        return 0
     if a.from_json:
         res = json.loads(a.out.read_text())
     else:

@@ -37,7 +37,7 @@ class FaultSpec:
     velocity: tuple[float, float] = (0.0, 0.0)
     groups: tuple[tuple[str, ...], ...] = ()
     node: str = ""
-    source: str = "scenario"  # or "runtime"
+    source: Literal["scenario", "runtime", "replay"] = "scenario"
 
     def __post_init__(self) -> None:
         if self.start < 0:

@@ -228,6 +228,12 @@ def read(path: str | Path) -> Scenario:
     p = Path(path)
     if not p.is_file():
         raise ConfigError("scenario", f"file not found: {path}")
+    if p.suffix == ".json":  # a scenario table as JSON (what `picket sweep` writes)
+        try:
+            data = json.loads(p.read_text())
+        except ValueError as e:
+            raise ConfigError("scenario", f"JSON syntax error: {e}") from None
+        return parse(data, p.parent)
     try:
         data = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as e:

@@ -38,7 +38,7 @@ def test_default_scenario_multiprocess(cli, tmp_path):
             if 1 <= j <= 5:
                 assert a["received"][f"r{j}"] >= s["ticks"]
                 ln = s["links"][f"r{j}->r{i}"]
-                assert ln["delivered"] == ln["sent"] > s["ticks"] and ln["lost"] == 0
+                assert ln["delivered"] == ln["sent"] == s["ticks"] and ln["lost"] == 0
         assert f"r{i + 2}->r{i}" not in s["links"]  # only neighbours are heard
     assert all(d["bad_frames"] == 0 for d in s["decode"].values())
     # outcome and theorem condition

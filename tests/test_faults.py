@@ -187,7 +187,7 @@ def test_fault_timeline_multiprocess_jam_exact_kill_real(cli, tmp_path):
     assert p5["killed_by_fault"] and p5["exit_code"] == -9
     assert not Path(f"/proc/{p5['pid']}").exists() or "Z" in Path(f"/proc/{p5['pid']}/stat").read_text().split()[2]
     heard = s["agents"]["r4"]["received"]["r5"]
-    assert heard <= 20 and s["links"]["r5->r4"]["sent"] <= 20 + 5  # + start-up heartbeats
+    assert heard <= 20 and s["links"]["r5->r4"]["sent"] == 20  # ticks 0..19
     ev = [json.loads(x) for x in (run_dir / "events.jsonl").read_text().splitlines()]
     assert {"type": "node_killed", "tick": 20, "node": "r5"} in ev
     ref = run_inprocess(sc)
@@ -252,3 +252,32 @@ def test_runtime_injection_reaches_the_running_swarm(cli, tmp_path):
     ents = telemetry.read_entities(run_dir / "recording.rrd")
     assert ents.get("/world/jams", 0) > 0 and ents.get("/events", 0) >= 2
     assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_a_run_with_runtime_faults_replays_exactly(cli, tmp_path):
+    """Runtime injections are recorded with their tick; --replay-faults reproduces the run."""
+    sc = tmp_path / "long.toml"
+    sc.write_text(LONG.replace("duration = 30.0", "duration = 12.0"))
+    out = tmp_path / "runs"
+    p = cli.start("run", str(sc), "--out", str(out), "--no-telemetry")
+    deadline = time.monotonic() + 60
+    while not (out.exists() and list(out.glob("*/events.jsonl"))):
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.05)
+    run_dir = next(out.glob("*/events.jsonl")).parent
+    _wait_event(run_dir, "run_start")
+    assert cli.run("fault", run_dir.name, "drop", "--p", "0.7", "--for", "2", "--out", str(out),
+                   timeout=60).returncode == 0
+    _wait_event(run_dir, "fault_injected")
+    assert cli.run("fault", run_dir.name, "kill", "r2", "--out", str(out), timeout=60).returncode == 0
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    s1 = load_summary(run_dir)
+    out2 = tmp_path / "replay"
+    r = cli.run("run", str(sc), "--out", str(out2), "--no-telemetry", "--replay-faults",
+                str(run_dir / "events.jsonl"), timeout=120)
+    assert r.returncode == 0, r.stderr
+    s2 = load_summary(only_run_dir(out2))
+    assert s2["trajectory_digest"] == s1["trajectory_digest"]
+    assert s2["killed"] == s1["killed"]
+    assert {k: v["dropped"] for k, v in s2["links"].items()} == {k: v["dropped"] for k, v in s1["links"].items()}

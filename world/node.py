@@ -126,7 +126,7 @@ class WorldNode:
             self._text(f"tick {t}: runtime fault {spec.kind} {spec_to_dict(spec)}", "WARN")
         self.pending = []
         for spec in self.faults.specs:
-            if spec.source != "scenario" or spec.kind == "kill":
+            if spec.source == "runtime" or spec.kind == "kill":
                 continue
             if spec.start_tick(dt) == t:
                 self.emit({"type": "fault_start", "tick": t, "fault": spec_to_dict(spec)})
@@ -171,6 +171,8 @@ class WorldNode:
             d = self.link_view.setdefault(f"{a}->{b}", {})
             d[s] = d.get(s, 0) + 1
         if self.tel is not None:
+            up = sum(1 for v in state.values() if v in ("up", "delayed"))
+            self.tel.link_counts(up, sum(1 for v in state.values() if v not in ("up", "delayed", "dead")))
             segs, states = [], []
             for (ia, ib), s in state.items():
                 if ia < ib:  # one segment per pair, coloured by the worse direction
@@ -299,6 +301,13 @@ class WorldNode:
 
     def done(self) -> bool:
         return self.core.done()
+
+    def log_link_table(self) -> None:
+        """At the end: the per-link counts of the link model, as one text entry of the recording."""
+        if self.tel is None or not self.link_view:
+            return
+        rows = [f"{k}: " + ", ".join(f"{s} {n}" for s, n in sorted(v.items())) for k, v in sorted(self.link_view.items())]
+        self.tel.text("events", "link model per link (ticks):\n" + "\n".join(rows), "INFO")
 
     # ---- results
     def result(self) -> dict[str, Any]:

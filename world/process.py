@@ -128,6 +128,7 @@ def run(run_dir: Path) -> int:
         except Exception:
             pass
         try:
+            world.log_link_table()
             emit({"type": "run_end", "tick": world.core.tick, "status": status})
             res = world.result()
             res.update({"status": status, "exit_code": code, "timing": timing,

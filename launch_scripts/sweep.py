@@ -1,0 +1,463 @@
+"""The experiment runner: a grid of scenario parameters × seeds, as real multi-process runs.
+
+    picket sweep EXPERIMENT.toml [--jobs N] [--out DIR] [--retry-failed]
+    picket report SWEEP_DIR
+
+An experiment file::
+
+    name = "dropout_eps"
+    scenario = "../scenarios/eps_straight.toml"   # relative to the experiment file
+    seeds = 20                                    # seeds first_seed .. first_seed + seeds - 1
+    first_seed = 0
+    telemetry = true                              # a recording per run (for `picket review`)
+    timeout = 300.0                               # s, per run
+    [base]                                        # overrides applied to every run
+    robots = { start = "random" }
+    faults = [{ kind = "drop", p = 0.0 }]
+    [grid]                                        # every combination is a point
+    "faults[0].p" = [0.0, 0.3, 0.6]
+    "intruders[0].policy" = ["dash", "prober"]
+    [plot]
+    x = "faults[0].p"                             # default: the first grid key
+
+Each (point, seed) is one `picket run` in its own process group with a deterministic run id, so
+an interrupted sweep resumes where it stopped: a run whose summary says ``finished`` is not run
+again. A failed run (non-zero exit, timeout) is a row with its reason and does not stop the
+sweep. Outputs in ``<out>/<name>/``: ``runs/<run_id>/`` (each run's directory), ``results.csv``
+(a row per run, in task order: the same bytes after any number of interruptions),
+``timings.csv`` (wall times), ``stats.csv`` (per point: escape rate with a 95 % Wilson interval,
+mean minimum margin with a 95 % interval), ``escape_rate.png`` and ``margin.png``.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from picket.config import ConfigError, load
+from picket.stats import mean_ci, wilson
+
+COLUMNS = ["run_id", "point", "seed", "status", "reason", "crossings", "escapes", "intercepted",
+           "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
+           "killed"]
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    x: str = ""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    scenario: str
+    seeds: int = 10
+    first_seed: int = 0
+    telemetry: bool = True
+    timeout: float = 300.0
+    base: dict[str, Any] = field(default_factory=dict)
+    grid: dict[str, Any] = field(default_factory=dict)
+    plot: PlotSpec = PlotSpec()
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not re.match(r"^[A-Za-z0-9_\-]{1,48}$", self.name):
+            raise ConfigError("name", "letters, digits, _ and - only (1-48)")
+        if self.seeds < 1:
+            raise ConfigError("seeds", f"must be >= 1, not {self.seeds}")
+        if self.timeout <= 0:
+            raise ConfigError("timeout", f"must be > 0, not {self.timeout}")
+        for k, v in self.grid.items():
+            if not isinstance(v, list) or not v:
+                raise ConfigError(f"grid.{k}", "must be a non-empty list of values")
+        if self.plot.x and self.plot.x not in self.grid:
+            raise ConfigError("plot.x", f"{self.plot.x!r} is not a grid key")
+
+
+_PATH_RE = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?")
+
+
+def set_path(d: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``robots.k`` or ``faults[0].p`` in a scenario table (list items are created when the
+    index is the next one)."""
+    parts = path.split(".")
+    cur: Any = d
+    for n, part in enumerate(parts):
+        m = _PATH_RE.fullmatch(part)
+        if m is None:
+            raise ConfigError(f"grid.{path}", f"bad parameter path {path!r}")
+        key, idx = m.group(1), m.group(2)
+        last = n == len(parts) - 1
+        if idx is None:
+            if last:
+                cur[key] = value
+            else:
+                cur = cur.setdefault(key, {})
+                if not isinstance(cur, dict):
+                    raise ConfigError(f"grid.{path}", f"{key} is not a table")
+        else:
+            lst = cur.setdefault(key, [])
+            i = int(idx)
+            if not isinstance(lst, list) or i > len(lst):
+                raise ConfigError(f"grid.{path}", f"{key}[{i}] does not exist")
+            if i == len(lst):
+                lst.append({})
+            if last:
+                lst[i] = value
+            else:
+                cur = lst[i]
+
+
+def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def read_experiment(path: str | Path) -> tuple[Experiment, dict[str, Any], Path]:
+    """The experiment, the base scenario table, and the scenario's directory. ConfigError on bad input."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("experiment", f"file not found: {path}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("experiment", f"TOML syntax error: {e}") from None
+    ex = load(Experiment, data)
+    sp = (p.parent / ex.scenario).resolve()
+    if not sp.is_file():
+        raise ConfigError("scenario", f"file not found: {ex.scenario}")
+    base = _merge(tomllib.loads(sp.read_text()), ex.base)
+    # every point must give a valid scenario: check them all before anything runs
+    from launch_scripts.launcher import validate_file
+
+    for point in points(ex):
+        d = scenario_for(base, point, sp.parent)
+        tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"picket-check-{os.getpid()}.json"
+        tmp.write_text(json.dumps(d))
+        try:
+            validate_file(tmp)
+        except ConfigError as e:
+            raise ConfigError(f"grid {json.dumps(point)}", str(e)) from None
+        finally:
+            tmp.unlink(missing_ok=True)
+    return ex, base, sp.parent
+
+
+def points(ex: Experiment) -> list[dict[str, Any]]:
+    keys = list(ex.grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(ex.grid[k] for k in keys))] or [{}]
+
+
+def point_key(point: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:8]
+
+
+def scenario_for(base: dict[str, Any], point: dict[str, Any], base_dir: Path) -> dict[str, Any]:
+    d = copy.deepcopy(base)
+    for k, v in point.items():
+        set_path(d, k, v)
+    for it in d.get("intruders", []):  # plug-in paths stay valid from the sweep's directory
+        if it.get("plugin") and not Path(it["plugin"]).is_absolute():
+            it["plugin"] = str((base_dir / it["plugin"]).resolve())
+    return d
+
+
+@dataclass
+class Task:
+    index: int
+    point: dict[str, Any]
+    seed: int
+    run_id: str
+
+
+def tasks_of(ex: Experiment) -> list[Task]:
+    out = []
+    for point in points(ex):
+        for s in range(ex.first_seed, ex.first_seed + ex.seeds):
+            out.append(Task(len(out), point, s, f"{ex.name}-{point_key(point)}-s{s}"))
+    return out
+
+
+def row_from_summary(task: Task, s: dict[str, Any] | None, status: str, reason: str) -> dict[str, Any]:
+    row = {c: "" for c in COLUMNS}
+    row.update(run_id=task.run_id, point=json.dumps(task.point, sort_keys=True), seed=task.seed,
+               status=status, reason=reason)
+    if s:
+        cr = s.get("crossings") or []
+        cond = (s.get("condition_t0") or [{}])[0]
+        links = [v for k, v in (s.get("links") or {}).items() if k.startswith("r")]
+        row.update(crossings=len(cr), escapes=s.get("escapes"), intercepted=s.get("intercepted"),
+                   min_margin=(min(c["margin"] for c in cr) if cr else ""),
+                   condition_holds=cond.get("holds", ""), W_t0=cond.get("W_t0", ""),
+                   W_rose=s.get("W_rose"), ticks=s.get("ticks"),
+                   dropped=sum(v["dropped_total"] for v in links), lost=sum(v["lost"] for v in links),
+                   delivered=sum(v["delivered"] for v in links),
+                   killed=",".join(sorted((s.get("killed") or {}).keys())))
+    return row
+
+
+def _csv_atomic(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({c: r.get(c, "") for c in cols})
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)
+
+
+class _Stop(Exception):
+    pass
+
+
+def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int, subprocess.Popen],
+             stopping: Any = None) -> tuple[dict[str, Any], float]:
+    rd = runs / task.run_id
+    summ = rd / "summary.json"
+    if summ.exists():
+        try:
+            s = json.loads(summ.read_text())
+            if s.get("status") == "finished":
+                return row_from_summary(task, s, "finished", ""), -1.0
+        except ValueError:
+            pass
+    if stopping is not None and stopping.is_set():
+        raise _Stop()
+    if rd.exists():
+        shutil.rmtree(rd)  # an interrupted or failed run: start it again
+    t0 = time.monotonic()
+    argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
+            "--out", str(runs), "--run-id", task.run_id, "--headless"]
+    if not ex.telemetry:
+        argv.append("--no-telemetry")
+    env = dict(os.environ, PICKET_PARENT_PID=str(os.getpid()))  # the run dies with the sweep
+    p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, env=env)
+    procs[task.index] = p
+    if stopping is not None and stopping.is_set():  # the sweep stopped while this one started
+        os.killpg(p.pid, signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=ex.timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGTERM)
+        try:
+            p.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+        err = f"timeout after {ex.timeout} s"
+    finally:
+        procs.pop(task.index, None)
+    wall = time.monotonic() - t0
+    s = None
+    if summ.exists():
+        try:
+            s = json.loads(summ.read_text())
+        except ValueError:
+            s = None
+    if p.returncode == 0 and s and s.get("status") == "finished":
+        return row_from_summary(task, s, "finished", ""), wall
+    reason = (s or {}).get("reason") or (err or "").strip().splitlines()[-1:] or ["failed"]
+    if isinstance(reason, list):
+        reason = reason[0] if reason else "failed"
+    if p.returncode in (-signal.SIGINT, 130) or (s or {}).get("status") == "interrupted":
+        raise _Stop()  # the sweep is being interrupted: this run is redone on resume
+    return row_from_summary(task, s, "failed", str(reason)), wall
+
+
+def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False) -> Path:
+    ex, base, base_dir = read_experiment(path)
+    sd = Path(out) / ex.name
+    (sd / "cfg").mkdir(parents=True, exist_ok=True)
+    runs = sd / "runs"
+    runs.mkdir(exist_ok=True)
+    (sd / "experiment.toml").write_text(Path(path).read_text())
+    cfgs = {}
+    for point in points(ex):
+        c = sd / "cfg" / f"{point_key(point)}.json"
+        c.write_text(json.dumps(scenario_for(base, point, base_dir), indent=1, sort_keys=True))
+        cfgs[point_key(point)] = c
+    tasks = tasks_of(ex)
+    rows: dict[int, dict[str, Any]] = {}
+    walls: dict[int, float] = {}
+    procs: dict[int, subprocess.Popen] = {}
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    prog = Progress(TextColumn(f"[bold]{ex.name}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                    TimeRemainingColumn(), disable=quiet, transient=False)
+    interrupted = False
+    import threading
+
+    stopping = threading.Event()
+    with prog:
+        bar = prog.add_task("runs", total=len(tasks), info="")
+        pool = ThreadPoolExecutor(max_workers=max(1, jobs))
+        futs = {pool.submit(run_task, t, cfgs[point_key(t.point)], runs, ex, procs, stopping): t
+                for t in tasks}
+        try:
+            for f in as_completed(futs):
+                t = futs[f]
+                try:
+                    row, wall = f.result()
+                except _Stop:
+                    interrupted = True
+                    continue
+                rows[t.index] = row
+                if wall >= 0:
+                    walls[t.index] = wall
+                failed = sum(1 for r in rows.values() if r["status"] != "finished")
+                prog.update(bar, advance=1, info=f"{failed} failed")
+                _csv_atomic(sd / "results.csv", [rows[i] for i in sorted(rows)], COLUMNS)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if interrupted:
+                stopping.set()
+                for f in futs:
+                    f.cancel()
+                for p in list(procs.values()):
+                    try:
+                        os.killpg(p.pid, signal.SIGINT)
+                    except ProcessLookupError:
+                        pass
+            pool.shutdown(wait=True, cancel_futures=True)
+    _csv_atomic(sd / "results.csv", [rows[i] for i in sorted(rows)], COLUMNS)
+    _csv_atomic(sd / "timings.csv", [{"run_id": tasks[i].run_id, "wall_s": f"{w:.3f}"} for i, w in sorted(walls.items())],
+                ["run_id", "wall_s"])
+    if interrupted:
+        raise KeyboardInterrupt
+    stats = write_stats(sd, ex)
+    write_figures(sd, ex, stats)
+    return sd
+
+
+def read_rows(sd: Path) -> list[dict[str, str]]:
+    with open(sd / "results.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
+    rows = read_rows(sd)
+    out = []
+    for point in points(ex):
+        pj = json.dumps(point, sort_keys=True)
+        rs = [r for r in rows if r["point"] == pj]
+        ok = [r for r in rs if r["status"] == "finished"]
+        crossed = [r for r in ok if r["crossings"] not in ("", "0")]
+        esc = sum(1 for r in crossed if int(r["escapes"] or 0) > 0)
+        lo, hi = wilson(esc, len(crossed))
+        mean, half = mean_ci([float(r["min_margin"]) for r in crossed if r["min_margin"] != ""])
+        hold = [r for r in crossed if r["condition_holds"] == "True"]
+        esc_h = sum(1 for r in hold if int(r["escapes"] or 0) > 0)
+        out.append({**{k: json.dumps(v) if not isinstance(v, (int, float, str)) else v for k, v in point.items()},
+                    "point": pj, "runs": len(rs), "failed": len(rs) - len(ok), "crossed": len(crossed),
+                    "escapes": esc, "escape_rate": esc / len(crossed) if crossed else math.nan,
+                    "escape_ci_lo": lo, "escape_ci_hi": hi, "mean_min_margin": mean,
+                    "margin_ci": half, "holds_runs": len(hold),
+                    "escape_rate_when_holds": esc_h / len(hold) if hold else math.nan})
+    cols = list(ex.grid) + ["point", "runs", "failed", "crossed", "escapes", "escape_rate", "escape_ci_lo",
+                            "escape_ci_hi", "mean_min_margin", "margin_ci", "holds_runs",
+                            "escape_rate_when_holds"]
+    _csv_atomic(sd / "stats.csv", out, cols)
+    return out
+
+
+def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = list(ex.grid)
+    if not keys:
+        return []
+    x = ex.plot.x or keys[0]
+    others = [k for k in keys if k != x]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for st in stats:
+        pt = json.loads(st["point"])
+        label = ", ".join(f"{k}={pt[k]}" for k in others) or ex.name
+        groups.setdefault(label, []).append({**st, "_x": pt[x]})
+    made = []
+    for ykey, lo, hi, fname, ylabel in [("escape_rate", "escape_ci_lo", "escape_ci_hi", "escape_rate.png",
+                                         "escape rate (95 % CI)"),
+                                        ("mean_min_margin", None, None, "margin.png",
+                                         "mean minimum margin, m (95 % CI)")]:
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for label, g in groups.items():
+            g = sorted(g, key=lambda r: r["_x"])
+            xs = [r["_x"] for r in g]
+            ys = [r[ykey] for r in g]
+            if lo:
+                err = [[max(0.0, r[ykey] - r[lo]) for r in g], [max(0.0, r[hi] - r[ykey]) for r in g]]
+            else:
+                err = [r["margin_ci"] for r in g]
+            ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=label)
+        ax.set_xlabel(x)
+        ax.set_ylabel(ylabel)
+        ax.set_title(ex.name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(sd / fname, dpi=110)
+        plt.close(fig)
+        made.append(sd / fname)
+    return made
+
+
+def report(sd: Path) -> Path:
+    """SWEEP_DIR/report.md: the statistics table, the figures, the failures."""
+    sd = Path(sd)
+    data = tomllib.loads((sd / "experiment.toml").read_text())
+    ex = load(Experiment, data)
+    stats = write_stats(sd, ex)
+    write_figures(sd, ex, stats)
+    rows = read_rows(sd)
+    lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
+             f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
+             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`.", "",
+             "| " + " | ".join(list(ex.grid) + ["runs", "crossed", "escapes", "escape rate (95 % CI)",
+                                                "mean min margin (m)", "escape rate when (3.7) holds"]) + " |",
+             "|" + "---|" * (len(ex.grid) + 6)]
+    for st in stats:
+        pt = json.loads(st["point"])
+        er = st["escape_rate"]
+        cells = [str(pt[k]) for k in ex.grid] + [
+            str(st["runs"]), str(st["crossed"]), str(st["escapes"]),
+            "–" if er != er else f"{100 * er:.1f} % ({100 * st['escape_ci_lo']:.1f}–{100 * st['escape_ci_hi']:.1f})",
+            "–" if st["mean_min_margin"] != st["mean_min_margin"] else
+            f"{st['mean_min_margin']:+.3f} ± {st['margin_ci']:.3f}" if st["margin_ci"] == st["margin_ci"]
+            else f"{st['mean_min_margin']:+.3f}",
+            "–" if st["escape_rate_when_holds"] != st["escape_rate_when_holds"] else
+            f"{100 * st['escape_rate_when_holds']:.1f} % of {st['holds_runs']}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "![escape rate](escape_rate.png)", "", "![margin](margin.png)", ""]
+    failed = [r for r in rows if r["status"] != "finished"]
+    if failed:
+        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
+        lines += [f"| {r['run_id']} | {r['reason']} |" for r in failed]
+    out = sd / "report.md"
+    out.write_text("\n".join(lines) + "\n")
+    return out

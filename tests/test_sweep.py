@@ -1,0 +1,109 @@
+"""The experiment runner: resumable, failures recorded, bad files rejected."""
+
+import os
+import signal
+import time
+from pathlib import Path
+
+from conftest import ROOT, wait_gone
+
+SMOKE = ROOT / "experiments" / "smoke.toml"
+
+PLUGIN = '''
+class Good:
+    def __init__(self, ctx):
+        self.ctx = ctx
+    def act(self, obs):
+        return (0.0, -self.ctx.v_i)
+
+class Broken:
+    def __init__(self, ctx):
+        raise RuntimeError("this adversary is broken")
+    def act(self, obs):
+        return (0.0, 0.0)
+'''
+
+
+def test_interrupted_and_resumed_sweep_gives_the_same_table(cli, tmp_path):
+    ref = cli.run("sweep", str(SMOKE), "--out", str(tmp_path / "a"), "--jobs", "2", timeout=300)
+    assert ref.returncode == 0, ref.stderr
+    sd = tmp_path / "b" / "smoke"
+    p = cli.start("sweep", str(SMOKE), "--out", str(tmp_path / "b"), "--jobs", "1")
+    deadline = time.monotonic() + 120
+    while True:  # interrupt once the first run is in the table
+        f = sd / "results.csv"
+        if f.exists() and len(f.read_text().splitlines()) >= 2:
+            break
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.05)
+    os.kill(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    partial = (sd / "results.csv").read_text().splitlines()
+    assert 2 <= len(partial) < 7
+    done_before = {ln.split(",")[0] for ln in partial[1:]}
+    r = cli.run("sweep", str(SMOKE), "--out", str(tmp_path / "b"), "--jobs", "2", timeout=300)
+    assert r.returncode == 0, r.stderr
+    a = (tmp_path / "a" / "smoke" / "results.csv").read_text()
+    b = (sd / "results.csv").read_text()
+    assert a == b and len(a.splitlines()) == 7
+    assert (sd / "stats.csv").read_text() == (tmp_path / "a" / "smoke" / "stats.csv").read_text()
+    # finished runs were not run again: their timings stayed out of the second pass
+    timed = {ln.split(",")[0] for ln in (sd / "timings.csv").read_text().splitlines()[1:]}
+    assert not (done_before & timed)
+    for f in ("escape_rate.png", "margin.png", "report.md"):
+        assert (sd / f).stat().st_size > 0
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_failed_run_is_recorded_and_does_not_stop_the_sweep(cli, tmp_path):
+    (tmp_path / "adv.py").write_text(PLUGIN)
+    exp = tmp_path / "exp.toml"
+    exp.write_text(f'''
+name = "fails"
+scenario = "{ROOT / "scenarios" / "eps_straight.toml"}"
+seeds = 1
+telemetry = false
+[base]
+intruders = [{{ policy = "plugin", plugin = "{tmp_path / "adv.py"}", plugin_class = "Good", v_max = 4.2, start = [7.0, 9.0] }}]
+[grid]
+"intruders[0].plugin_class" = ["Good", "Broken"]
+''')
+    r = cli.run("sweep", str(exp), "--out", str(tmp_path / "o"), timeout=300)
+    assert r.returncode == 0, r.stderr
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "o" / "fails" / "results.csv")))
+    st = {r["point"]: (r["status"], r["reason"]) for r in rows}
+    assert st['{"intruders[0].plugin_class": "Good"}'] == ("finished", "")
+    status, reason = st['{"intruders[0].plugin_class": "Broken"}']
+    assert status == "failed" and "x1 exited with code 1" in reason
+    rep = (tmp_path / "o" / "fails" / "report.md").read_text()
+    assert "## Failed runs" in rep
+
+
+def test_bad_experiment_files_exit_2(cli, tmp_path):
+    cases = {
+        "unknown key": ('name = "x"\nscenario = "S"\nseedz = 3\n', "seedz: unknown key"),
+        "bad grid path": ('name = "x"\nscenario = "S"\n[grid]\n"robots..k" = [1]\n', "bad parameter path"),
+        "bad grid value": ('name = "x"\nscenario = "S"\n[grid]\n"robots.k" = [1, 3]\n', "robots.k: must be < n/2"),
+        "empty grid list": ('name = "x"\nscenario = "S"\n[grid]\n"robots.k" = []\n', "grid.robots.k"),
+        "missing scenario": ('name = "x"\nscenario = "nowhere.toml"\n', "scenario: file not found"),
+    }
+    for what, (text, expect) in cases.items():
+        p = tmp_path / f"{what.replace(' ', '_')}.toml"
+        p.write_text(text.replace('"S"', f'"{ROOT / "scenarios" / "eps_straight.toml"}"'))
+        r = cli.run("sweep", str(p), "--out", str(tmp_path / "o"), timeout=60)
+        assert r.returncode == 2, (what, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and expect in lines[0], (what, r.stderr)
+
+
+def test_review_opens_the_recording(cli, tmp_path):
+    out = tmp_path / "runs"
+    assert cli.run("run", "--out", str(out), timeout=120).returncode == 0
+    run_dir = next(out.iterdir())
+    r = cli.run("review", str(run_dir), "--print", timeout=30)
+    assert r.returncode == 0 and r.stdout.strip().endswith(str(run_dir / "recording.rrd"))
+    r = cli.run("review", str(tmp_path), timeout=30)
+    assert r.returncode == 2 and "no recording" in r.stderr
