@@ -105,3 +105,19 @@ def only_run_dir(out: Path) -> Path:
 
 def load_summary(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
+
+
+def start_run(cli: "Cli", tmp_path: Path, scenario_text: str, *extra: str) -> tuple[subprocess.Popen, Path]:
+    """Start ``picket run`` on a scenario text and wait (deadline 60 s) for its run_start event."""
+    sc = tmp_path / "long.toml"
+    sc.write_text(scenario_text)
+    out = tmp_path / "runs"
+    p = cli.start("run", str(sc), "--out", str(out), *extra)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        dirs = list(out.glob("*/events.jsonl")) if out.exists() else []
+        if dirs and "run_start" in dirs[0].read_text():
+            return p, dirs[0].parent
+        assert p.poll() is None, p.communicate()
+        time.sleep(0.05)
+    raise AssertionError("the run did not start")

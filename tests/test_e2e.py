@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from comms import telemetry
-from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, wait_gone
+from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket.scenario import resolve
@@ -122,18 +122,7 @@ params = { points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0
 
 
 def _start_long(cli, tmp_path):
-    sc = tmp_path / "long.toml"
-    sc.write_text(LONG)
-    out = tmp_path / "runs"
-    p = cli.start("run", str(sc), "--out", str(out))
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        dirs = list(out.glob("*/events.jsonl")) if out.exists() else []
-        if dirs and "run_start" in dirs[0].read_text():
-            return p, dirs[0].parent
-        assert p.poll() is None, p.communicate()
-        time.sleep(0.05)
-    raise AssertionError("the run did not start")
+    return start_run(cli, tmp_path, LONG)
 
 
 def test_ctrl_c_stops_everything_and_keeps_outputs(cli, tmp_path):

@@ -14,7 +14,7 @@ import pytest
 
 from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event
 from comms.mavlink import mav
-from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, wait_gone
+from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import nodes
@@ -217,16 +217,8 @@ def _wait_event(run_dir, typ, deadline_s=60):
 
 
 def test_runtime_injection_reaches_the_running_swarm(cli, tmp_path):
-    sc = tmp_path / "long.toml"
-    sc.write_text(LONG)
-    out = tmp_path / "runs"
-    p = cli.start("run", str(sc), "--out", str(out))
-    deadline = time.monotonic() + 60
-    while not (out.exists() and list(out.glob("*/events.jsonl"))):
-        assert time.monotonic() < deadline and p.poll() is None
-        time.sleep(0.05)
-    run_dir = next(out.glob("*/events.jsonl")).parent
-    _wait_event(run_dir, "run_start")
+    p, run_dir = start_run(cli, tmp_path, LONG)
+    out = run_dir.parent
     rid = run_dir.name
     r = cli.run("fault", rid, "jam", "--at", "10,0", "--radius", "3", "--for", "1", "--out", str(out), timeout=60)
     assert r.returncode == 0, r.stderr
@@ -256,16 +248,9 @@ def test_runtime_injection_reaches_the_running_swarm(cli, tmp_path):
 
 def test_a_run_with_runtime_faults_replays_exactly(cli, tmp_path):
     """Runtime injections are recorded with their tick; --replay-faults reproduces the run."""
+    p, run_dir = start_run(cli, tmp_path, LONG.replace("duration = 30.0", "duration = 12.0"), "--no-telemetry")
+    out = run_dir.parent
     sc = tmp_path / "long.toml"
-    sc.write_text(LONG.replace("duration = 30.0", "duration = 12.0"))
-    out = tmp_path / "runs"
-    p = cli.start("run", str(sc), "--out", str(out), "--no-telemetry")
-    deadline = time.monotonic() + 60
-    while not (out.exists() and list(out.glob("*/events.jsonl"))):
-        assert time.monotonic() < deadline and p.poll() is None
-        time.sleep(0.05)
-    run_dir = next(out.glob("*/events.jsonl")).parent
-    _wait_event(run_dir, "run_start")
     assert cli.run("fault", run_dir.name, "drop", "--p", "0.7", "--for", "2", "--out", str(out),
                    timeout=60).returncode == 0
     _wait_event(run_dir, "fault_injected")
