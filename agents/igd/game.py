@@ -1,0 +1,282 @@
+"""The IGD game (thesis Ch. 7, Algorithm 7.1, eq. 7.23; ``shared/spec/igd.md``) as pure functions.
+
+A robot's strategy set at a decision epoch is the 8 king moves to a neighbouring cell plus "stay"
+(moves off the corridor are infeasible). For a candidate target cell E, robot i's payoff is
+
+    u_i(E) = μ1·w1·(μ2·w2 + μ3·w3 + μ4·w4)                                   (7.23)
+
+with μ1 = 1 if E is feasible and not the target of a teammate (as far as i knows), μ2 = 1 if i has
+not scanned E in the current monitoring period, μ3 = 1 if no teammate has (as far as i knows),
+and μ4 the intrusion probability of E: ``"age"`` (default) 1 − exp(−λ·area(E)·age(E)), age being the
+time since E was last scanned by anyone as far as i knows; ``"distance"`` the literal eq. 7.16,
+1 − exp(−λ·(d − R)·2R) with d the distance from E to the nearest other robot.
+
+Cooperative game: the robots of one connected component maximise the sum of payoffs with no two
+robots on one cell (Pareto-optimal, Def. 7.1). The payoff of a robot depends only on its own target
+given the shared data, so the joint problem is an assignment problem; it is solved exhaustively up
+to ``exhaustive_limit`` robots and by the Hungarian method above. Both use the same deterministic
+tie-break (a tiny perturbation that prefers lower move indices, lower ids first), so every member
+computes the same joint action from the same data, whatever order it lists the members in.
+
+Non-cooperative game: robot i predicts each teammate's best move from its last data (Alg. 7.1,
+step 4) and plays its best response (eq. 4.24): the best payoff with μ1 = 0 on predicted targets.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Literal, Mapping, Sequence
+
+import numpy as np
+
+from picket.corridor import MOVES, STAY, Corridor
+
+#: Tie-break perturbation: far below any payoff difference (payoffs differ by >= ~1e-6 unless equal).
+_TIE = 1e-9
+
+
+@dataclass(frozen=True)
+class Weights:
+    """w1 in (0, 1), w2 = w3 << w4 (the thesis); the spec's defaults."""
+
+    w1: float = 0.5
+    w2: float = 1.0
+    w3: float = 1.0
+    w4: float = 10.0
+
+
+@dataclass
+class Knowledge:
+    """What one robot knows at an epoch. Times in s.
+
+    me: its own id; mine: cells it scanned this period; team: cells teammates scanned this period
+    (as far as it knows); last_scan: (n_cells,) time each cell was last scanned by anyone, as far
+    as it knows (−inf: never); positions: last known cell of every robot it knows (itself included).
+    """
+
+    me: int
+    mine: set[int] = field(default_factory=set)
+    team: set[int] = field(default_factory=set)
+    last_scan: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    positions: dict[int, int] = field(default_factory=dict)
+
+
+def mu4_age(lam: float, area: float, age: float) -> float:
+    """μ4 in the Poisson form of eq. 7.14–7.16 with the age reading: 1 − exp(−λ·area·age)."""
+    if age == math.inf:
+        return 1.0
+    return 1.0 - math.exp(-lam * area * max(0.0, age))
+
+
+def mu4_distance(lam: float, d: float, R: float) -> float:
+    """The literal eq. 7.16: 1 − exp(−λ·(d − R)·2R), d the distance to the nearest other robot."""
+    return 1.0 - math.exp(-lam * max(0.0, d - R) * 2.0 * R)
+
+
+def payoffs(corridor: Corridor, kn: Knowledge, now: float, lam: float, w: Weights = Weights(),
+            mu4: Literal["age", "distance"] = "age", blocked: Iterable[int] = ()) -> list[float]:
+    """u_i(E) of eq. 7.23 for each of the 9 moves of robot ``kn.me`` (index into MOVES).
+
+    ``blocked``: cells μ1 sets to 0 (targets of teammates, as far as i knows). An infeasible move
+    has payoff 0 (μ1 = 0)."""
+    here = kn.positions[kn.me]
+    blocked = set(blocked)
+    area = corridor.a ** 2
+    others = [c for r, c in kn.positions.items() if r != kn.me]
+    out = []
+    for m in range(len(MOVES)):
+        e = corridor.move_target(here, m)
+        if e is None or e in blocked:
+            out.append(0.0)
+            continue
+        mu2 = 0.0 if e in kn.mine else 1.0
+        mu3 = 0.0 if e in kn.team else 1.0
+        if mu4 == "age":
+            last = kn.last_scan[e] if len(kn.last_scan) else -math.inf
+            m4 = mu4_age(lam, area, now - last if last > -math.inf else math.inf)
+        else:
+            if others:
+                ce = corridor.centre(e)
+                d = min(float(np.hypot(*(ce - corridor.centre(o)))) for o in others)
+            else:
+                d = math.inf
+            m4 = 1.0 if d == math.inf else mu4_distance(lam, d, corridor.R)
+        out.append(w.w1 * (mu2 * w.w2 + mu3 * w.w3 + m4 * w.w4))
+    return out
+
+
+def _perturbed(u: Sequence[float], rank: int, n: int) -> list[float]:
+    """Deterministic tie-break: prefer lower move indices, more strongly for lower-ranked robots."""
+    scale = _TIE * (n - rank)
+    return [x - scale * m / len(u) for m, x in enumerate(u)]
+
+
+def best_response(u: Sequence[float]) -> int:
+    """The move with the highest payoff; ties: the lowest move index (eq. 4.24)."""
+    best, arg = -math.inf, STAY
+    for m, x in enumerate(u):
+        if x > best + 1e-15:
+            best, arg = x, m
+    return arg
+
+
+def joint_action(corridor: Corridor, members: Sequence[int], u: Mapping[int, Sequence[float]],
+                 positions: Mapping[int, int], exhaustive_limit: int = 4) -> dict[int, int]:
+    """The cooperative game's joint action: member -> move, maximising Σ u_i with distinct target
+    cells (infeasible moves excluded). Deterministic and independent of the order of ``members``."""
+    ids = sorted(members)
+    n = len(ids)
+    pu = {r: _perturbed(u[r], k, n) for k, r in enumerate(ids)}
+    options = {r: [m for m in range(len(MOVES)) if corridor.move_target(positions[r], m) is not None]
+               for r in ids}
+    if n <= exhaustive_limit:
+        return _exhaustive(corridor, ids, pu, positions, options)
+    return _assignment(corridor, ids, pu, positions, options)
+
+
+def _exhaustive(corridor: Corridor, ids: list[int], pu: Mapping[int, list[float]],
+                positions: Mapping[int, int], options: Mapping[int, list[int]]) -> dict[int, int]:
+    best, arg = -math.inf, None
+    for combo in itertools.product(*(options[r] for r in ids)):
+        targets = [corridor.move_target(positions[r], m) for r, m in zip(ids, combo)]
+        if len(set(targets)) < len(targets):
+            continue
+        s = sum(pu[r][m] for r, m in zip(ids, combo))
+        if s > best:
+            best, arg = s, combo
+    assert arg is not None
+    return dict(zip(ids, arg))
+
+
+def _assignment(corridor: Corridor, ids: list[int], pu: Mapping[int, list[float]],
+                positions: Mapping[int, int], options: Mapping[int, list[int]]) -> dict[int, int]:
+    """Robots to target cells as a rectangular assignment problem (Hungarian method, O(n²·m))."""
+    cells = sorted({corridor.move_target(positions[r], m) for r in ids for m in options[r]})
+    col = {c: j for j, c in enumerate(cells)}
+    big = 1e9
+    cost = np.full((len(ids), len(cells)), big)
+    move_of: dict[tuple[int, int], int] = {}
+    for i, r in enumerate(ids):
+        for m in options[r]:
+            j = col[corridor.move_target(positions[r], m)]
+            cost[i, j] = -pu[r][m]
+            move_of[(i, j)] = m
+    assign = hungarian(cost)
+    return {ids[i]: move_of[(i, j)] for i, j in enumerate(assign)}
+
+
+def hungarian(cost: np.ndarray) -> list[int]:
+    """Minimum-cost assignment of every row to a distinct column (rows <= columns).
+    Returns the column of each row. The classic O(n²·m) potentials method."""
+    n, m = cost.shape
+    INF = math.inf
+    u = [0.0] * (n + 1)
+    v = [0.0] * (m + 1)
+    p = [0] * (m + 1)
+    way = [0] * (m + 1)
+    for i in range(1, n + 1):
+        p[0] = i
+        j0 = 0
+        minv = [INF] * (m + 1)
+        used = [False] * (m + 1)
+        while True:
+            used[j0] = True
+            i0, delta, j1 = p[j0], INF, 0
+            for j in range(1, m + 1):
+                if not used[j]:
+                    cur = cost[i0 - 1, j - 1] - u[i0] - v[j]
+                    if cur < minv[j]:
+                        minv[j], way[j] = cur, j0
+                    if minv[j] < delta:
+                        delta, j1 = minv[j], j
+            for j in range(m + 1):
+                if used[j]:
+                    u[p[j]] += delta
+                    v[j] -= delta
+                else:
+                    minv[j] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while True:
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+            if j0 == 0:
+                break
+    out = [0] * n
+    for j in range(1, m + 1):
+        if p[j]:
+            out[p[j] - 1] = j - 1
+    return out
+
+
+def predicted_targets(corridor: Corridor, me: int, views: Mapping[int, Knowledge], now: float,
+                      lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age"
+                      ) -> dict[int, int]:
+    """Alg. 7.1 step 4: each teammate's predicted best target cell, from the last data of it
+    (``views[j]``: robot me's reconstruction of j's knowledge)."""
+    out = {}
+    for j, kn in views.items():
+        if j == me:
+            continue
+        m = best_response(payoffs(corridor, kn, now, lam, w, mu4))
+        t = corridor.move_target(kn.positions[j], m)
+        out[j] = t if t is not None else kn.positions[j]
+    return out
+
+
+def noncoop_move(corridor: Corridor, kn: Knowledge, predicted: Mapping[int, int], now: float,
+                 lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age") -> int:
+    """The non-cooperative game: the best response to the teammates' predicted targets (eq. 4.24)."""
+    blocked = {c for r, c in predicted.items() if r != kn.me}
+    return best_response(payoffs(corridor, kn, now, lam, w, mu4, blocked))
+
+
+def components(ids: Iterable[int], up: Iterable[tuple[int, int]]) -> list[list[int]]:
+    """Connected components of the up-link graph (undirected), each sorted, sorted by first id."""
+    ids = sorted(set(ids))
+    parent = {i: i for i in ids}
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, b in up:
+        if a in parent and b in parent:
+            ra, rb = find(a), find(b)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    groups: dict[int, list[int]] = {}
+    for i in ids:
+        groups.setdefault(find(i), []).append(i)
+    return sorted(groups.values())
+
+
+def link_up(now_tick: int, last_heard_tick: int | None, timeout_ticks: int) -> bool:
+    """A link is up for robot i when it heard from j within the last ``timeout_ticks`` ticks."""
+    return last_heard_tick is not None and now_tick - last_heard_tick <= timeout_ticks
+
+
+def sequence_gaps(seqs: Sequence[int]) -> int:
+    """Frames missing from a run of 8-bit MAVLink sequence numbers (one stream)."""
+    return sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:]))
+
+
+def absent_move(corridor: Corridor, here: int) -> int:
+    """Alg. 7.2: a robot with no teammate in range heads for the centre of the area: the king move
+    that reduces the distance to the centre cell most (stay when there)."""
+    target = corridor.centre(corridor.centre_cell())
+    best, arg = math.inf, STAY
+    for m in range(len(MOVES)):
+        e = corridor.move_target(here, m)
+        if e is None:
+            continue
+        d = float(np.hypot(*(corridor.centre(e) - target)))
+        if d < best - 1e-12:
+            best, arg = d, m
+    return arg

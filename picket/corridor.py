@@ -1,0 +1,126 @@
+"""The IGD corridor of Assumption 7.1 (thesis Ch. 7; ``shared/spec/igd.md``): pure geometry.
+
+Cells are squares of side a = √2·R, so a robot at a cell's centre senses the whole cell. A block
+is 3 × 3 cells; the corridor A is one block for k = 0 and 2k blocks side by side along x for
+k ≥ 1 (3 rows × 3·2k columns, eq. 7.3). The entry edge ∂L1 is y = 0, the exit edge ∂L2 is
+y = 3a. Cell c = row·cols + col, centre ((col + ½)a, (row + ½)a). Units: metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+#: King moves as (d_col, d_row), in the order of the headings kπ/4 (k = 0..7), then "stay".
+MOVES: tuple[tuple[int, int], ...] = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1),
+                                      (1, -1), (0, 0))
+STAY = 8
+
+
+@dataclass(frozen=True)
+class Corridor:
+    R: float
+    k: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.R > 0:
+            raise ValueError("R must be > 0")
+        if self.k < 0:
+            raise ValueError("k must be >= 0")
+
+    @property
+    def a(self) -> float:
+        """Cell side √2·R (Assumption 7.1)."""
+        return math.sqrt(2.0) * self.R
+
+    @property
+    def rows(self) -> int:
+        return 3
+
+    @property
+    def blocks(self) -> int:
+        return max(1, 2 * self.k)
+
+    @property
+    def cols(self) -> int:
+        return 3 * self.blocks
+
+    @property
+    def n_cells(self) -> int:
+        return self.rows * self.cols
+
+    @property
+    def width(self) -> float:
+        return self.cols * self.a
+
+    @property
+    def height(self) -> float:
+        return self.rows * self.a
+
+    def default_robots(self, n: int = 3) -> int:
+        """Eq. 7.4: n robots for k = 0, 2k·n for k >= 1."""
+        return n if self.k == 0 else 2 * self.k * n
+
+    def rc(self, cell: int) -> tuple[int, int]:
+        return divmod(int(cell), self.cols)
+
+    def cell(self, row: int, col: int) -> int:
+        return row * self.cols + col
+
+    @cached_property
+    def centres(self) -> np.ndarray:
+        """(n_cells, 2) cell centres."""
+        r, c = np.divmod(np.arange(self.n_cells), self.cols)
+        return np.stack([(c + 0.5) * self.a, (r + 0.5) * self.a], axis=1)
+
+    def centre(self, cell: int) -> np.ndarray:
+        return self.centres[int(cell)]
+
+    def cell_of(self, xy: np.ndarray) -> int:
+        """The cell containing a point (clamped into the corridor)."""
+        col = int(np.clip(math.floor(xy[0] / self.a), 0, self.cols - 1))
+        row = int(np.clip(math.floor(xy[1] / self.a), 0, self.rows - 1))
+        return self.cell(row, col)
+
+    def move_target(self, cell: int, move: int) -> int | None:
+        """The cell reached by king move ``move`` (index into MOVES), or None if off the corridor."""
+        row, col = self.rc(cell)
+        dc, dr = MOVES[move]
+        r2, c2 = row + dr, col + dc
+        if 0 <= r2 < self.rows and 0 <= c2 < self.cols:
+            return self.cell(r2, c2)
+        return None
+
+    def diagonal_formation(self) -> list[int]:
+        """Prop. 7.1: in each block the robots stand on the diagonal from ∂L1 to ∂L2
+        (cells (row r, col 3b + r)); 3 robots a block."""
+        return [self.cell(r, 3 * b + r) for b in range(self.blocks) for r in range(self.rows)]
+
+    def centre_cell(self) -> int:
+        """The cell at the centre of the area (Alg. 7.2 sends a robot alone there)."""
+        return self.cell(1, self.cols // 2)
+
+
+def least_risk_entry(corridor: Corridor, robots_xy: np.ndarray, samples: int = 200) -> float:
+    """The entry point on ∂L1 (its x, m) with the least detection risk by eq. 7.16/7.19: the point
+    farthest from every robot (max over x of the min distance). Ties: the smallest x."""
+    xs = np.linspace(0.0, corridor.width, samples)
+    pts = np.stack([xs, np.zeros_like(xs)], axis=1)
+    rob = np.asarray(robots_xy, float).reshape(-1, 2)
+    if len(rob) == 0:
+        return float(xs[0])
+    d = np.min(np.hypot(pts[:, None, 0] - rob[None, :, 0], pts[:, None, 1] - rob[None, :, 1]), axis=1)
+    return float(xs[int(np.argmax(d))])
+
+
+def least_risk_cell(corridor: Corridor, robots_xy: np.ndarray) -> int:
+    """The hider's cell: the cell whose centre is farthest from every robot (ties: lowest index)."""
+    rob = np.asarray(robots_xy, float).reshape(-1, 2)
+    c = corridor.centres
+    if len(rob) == 0:
+        return 0
+    d = np.min(np.hypot(c[:, None, 0] - rob[None, :, 0], c[:, None, 1] - rob[None, :, 1]), axis=1)
+    return int(np.argmax(d))
