@@ -43,7 +43,8 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    igd = getattr(sc, "kind", "intercept") == "igd"
+    table = nodes.sysid_table(sc.n_robots if igd else sc.robots.n, len(sc.intruders))
     idx = nodes.index_of(node_name)
     tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
                     info.grpc_url, info.telemetry and sc.telemetry.enabled)
@@ -56,17 +57,31 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     stats = {"neighbour_timeouts": 0, "ticks": 0}
     code = EXIT_ERROR
     try:
-        if kind == "robot":
+        if kind == "robot" and igd:
+            from agents.igd.robot import IgdRobotNode
+
+            node = IgdRobotNode(sc, info.run_id, idx, tel)
+        elif kind == "robot":
             from agents.robot import RobotNode
 
             node = RobotNode(sc, info.run_id, idx, tel)
+        elif igd:
+            from agents.igd.intruder import IgdIntruderNode
+
+            node = IgdIntruderNode(sc, info.run_id, idx, tel)
         else:
             from agents.intruder import IntruderNode
 
             node = IntruderNode(sc, info.run_id, idx, tel)
         from comms.faults import FaultTimeline
 
-        fm = FaultTimeline(sc.seed, sc.dt, sc.faults) if kind == "robot" else None
+        if igd:
+            from picket.igd_scenario import comm_range
+
+            base = (comm_range(sc),) + tuple(sc.faults)
+        else:
+            base = tuple(sc.faults)
+        fm = FaultTimeline(sc.seed, sc.dt, base) if kind == "robot" else None
         link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm)
         for key, faulty in node.subscriptions():
             link.subscribe(key, faulty)

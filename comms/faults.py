@@ -100,10 +100,14 @@ class FaultTimeline:
         return ""
 
     def verdict(self, sender: str, receiver: str, msg: Any, ordinal: int, tick: int,
-                rx_pos: tuple[float, float] | None = None) -> Verdict:
+                rx_pos: tuple[float, float] | None = None,
+                tx_pos: tuple[float, float] | None = None) -> Verdict:
+        """``tx_pos``: the sender's position (the link layer passes the one its batch carries);
+        without it, the message's own x, y."""
         if tick < 0:  # start-up handshake: never faulted
             return DELIVER
-        tx_pos = (float(msg.x), float(msg.y)) if hasattr(msg, "x") and hasattr(msg, "y") else None
+        if tx_pos is None and hasattr(msg, "x") and hasattr(msg, "y"):
+            tx_pos = (float(msg.x), float(msg.y))
         cut = self.link_state(sender, receiver, tick, tx_pos, rx_pos)
         if cut:
             return Verdict(False, 0, cut)

@@ -47,7 +47,8 @@ DELIVER = Verdict()
 
 class FaultModel(Protocol):
     def verdict(self, sender: str, receiver: str, msg: Any, ordinal: int, tick: int,
-                rx_pos: tuple[float, float] | None = None) -> Verdict: ...
+                rx_pos: tuple[float, float] | None = None,
+                tx_pos: tuple[float, float] | None = None) -> Verdict: ...
 
 
 class NoFaults:
@@ -56,7 +57,8 @@ class NoFaults:
     name = "none"
 
     def verdict(self, sender: str, receiver: str, msg: Any, ordinal: int, tick: int,
-                rx_pos: tuple[float, float] | None = None) -> Verdict:
+                rx_pos: tuple[float, float] | None = None,
+                tx_pos: tuple[float, float] | None = None) -> Verdict:
         return DELIVER
 
 
@@ -314,12 +316,14 @@ class Link:
         delivered: list[Any] = []
         dropped = held = 0
         ordinals: dict[int, int] = {}
+        # the sender's position, as its batch carries it (NEIGHBOUR_STATE), applies to every frame
+        tx = next(((float(m.x), float(m.y)) for m in msgs if m.get_type() == "NEIGHBOUR_STATE"), None)
         for m in msgs:
             mid = m.get_msgId()
             tick = int(getattr(m, "tick", tick0))  # heartbeats carry no tick
             o = ordinals.get(mid, 0)
             ordinals[mid] = o + 1
-            v = self.fault_model.verdict(sender, self.node, m, o, tick, self.position) if faulty else DELIVER
+            v = self.fault_model.verdict(sender, self.node, m, o, tick, self.position, tx) if faulty else DELIVER
             if not v.deliver:
                 dropped += 1
                 c.dropped[v.reason or "fault"] = c.dropped.get(v.reason or "fault", 0) + 1

@@ -261,6 +261,54 @@ class Telemetry:
         if threat_xy is not None:
             self._col(f"{base}/threat", "points").add(t, threat_xy)
 
+    # ---- IGD (Ch. 7)
+    def igd_static(self, corridor: Any, n_robots: int) -> None:
+        if self.rec is None:
+            return
+        rr = self.rr
+        flip = rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]])
+        self.rec.log("world", flip, static=True)
+        a = corridor.a
+        self.rec.log("world/cells_grid", rr.Boxes2D(mins=[[0.0, 0.0]], sizes=[[corridor.width, corridor.height]],
+                                                    colors=[_GREY]), static=True)
+        self._style("world/robots", labels=[f"r{i + 1}" for i in range(n_robots)], colors=[_BLUE],
+                    radii=[0.15], class_ids=list(range(1, n_robots + 1)))
+        self._cell_a = a
+        self.send_blueprint()
+
+    def igd_world(self, core: Any, intruders_xy: np.ndarray) -> None:
+        """Robots, sensing disks, intruders, and every cell coloured by the time since its last scan."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        t = self.tick
+        self._col("world/robots", "points").add(t, core.xy)
+        if t % 5 == 0:
+            age = np.where(np.isfinite(core.last_scan), core.time - core.last_scan, 1e9)
+            shade = np.clip(age / (4 * core.sc.epoch), 0, 1)
+            cols = np.stack([(60 + 190 * shade), (200 - 150 * shade), 80 + 0 * shade], axis=1).astype(np.uint8)
+            a = core.c.a
+            mins = core.c.centres - a / 2
+            self.rec.log("world/cells", rr.Boxes2D(mins=mins, sizes=np.full_like(mins, a), colors=cols,
+                                                   labels=None))
+            self.rec.log("world/sensing", rr.Ellipses2D(centers=core.xy, half_sizes=np.full_like(core.xy, core.c.R),
+                                                        colors=[(60, 120, 230, 60)]))
+        act = [k for k, s in enumerate(core.intr) if s.status in ("active", "detected", "escaped")]
+        if act:
+            self.rec.log("world/intruders", rr.Points2D(intruders_xy[act], radii=0.12,
+                                                        colors=[_RED if core.intr[k].status == "detected" else _ORANGE
+                                                                for k in act]))
+
+    def igd_agent(self, mode: int, payoffs: list[float], target_xy: np.ndarray) -> None:
+        """A robot's game mode (0 coop, 1 non-coop, 2 absent, 3 sweep) and its payoff per move."""
+        if self.rec is None:
+            return
+        base = f"agents/{self.node}"
+        self._col(f"{base}/mode", "scalars").add(self.tick, [mode])
+        if payoffs:
+            self._col(f"{base}/payoff", "scalars").add(self.tick, payoffs)
+        self._col(f"{base}/target", "points").add(self.tick, np.asarray(target_xy).reshape(1, 2))
+
     # ---- blueprint
     def send_blueprint(self) -> None:
         if self.rec is None:

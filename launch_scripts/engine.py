@@ -30,16 +30,30 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     from comms.faults import FaultTimeline
 
     bus = MemoryBus()
-    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    igd = getattr(sc, "kind", "intercept") == "igd"
+    n = sc.n_robots if igd else sc.robots.n
+    table = nodes.sysid_table(n, len(sc.intruders))
     events: list[dict[str, Any]] = []
-    world = WorldNode(sc, run_id, events.append)
+    if igd:
+        from agents.igd.intruder import IgdIntruderNode
+        from agents.igd.robot import IgdRobotNode
+        from picket.igd_scenario import comm_range
+        from world.igd_node import IgdWorldNode
+
+        world: Any = IgdWorldNode(sc, run_id, events.append)
+        robot_cls, intruder_cls = IgdRobotNode, IgdIntruderNode
+        base_faults = (comm_range(sc),) + tuple(sc.faults)
+    else:
+        world = WorldNode(sc, run_id, events.append)
+        robot_cls, intruder_cls = RobotNode, IntruderNode
+        base_faults = tuple(sc.faults)
     wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table)
     wlink.subscribe(keys.cmd_all(run_id))
-    robots = [RobotNode(sc, run_id, i) for i in range(1, sc.robots.n + 1)]
-    intruders = [IntruderNode(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
+    robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
+    intruders = [intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
     links: dict[str, Link] = {}
     for node in [*robots, *intruders]:
-        fm = (fault_model or FaultTimeline(sc.seed, sc.dt, sc.faults)) if isinstance(node, RobotNode) else None
+        fm = (fault_model or FaultTimeline(sc.seed, sc.dt, base_faults)) if node in robots else None
         lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm)
         for key, faulty in node.subscriptions():
             lk.subscribe(key, faulty)
@@ -69,7 +83,7 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
         # robots take their neighbours' states, then decide
         for name, node in by_name.items():
             lk = links[name]
-            if isinstance(node, RobotNode) and name not in dead:
+            if node in robots and name not in dead:
                 for arr in drain(lk):
                     dispatch(node, lk, arr)
                 assert not node.waiting_for(), "in-process delivery is synchronous"

@@ -41,6 +41,8 @@ def validate_file(path: str | Path) -> Scenario:
 
     sc = read(path)
     base = Path(path).parent
+    if getattr(sc, "kind", "intercept") == "igd":
+        return sc
     check(sc, base, LAWS.names(), POLICIES.names())
     for j, it in enumerate(sc.intruders):
         if it.policy == "plugin":
@@ -71,6 +73,10 @@ def replayed_faults(events: str | Path) -> tuple:
             d["source"] = "replay"
             out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
     return tuple(out)
+
+
+def _n_robots(sc: Any) -> int:
+    return sc.n_robots if hasattr(sc, "n_robots") else sc.robots.n
 
 
 def free_port() -> int:
@@ -169,7 +175,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             pass
 
     ctl_sub = router.declare_subscriber(keys.ctl(rid), _on_ctl)
-    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
+    table = nodes.sysid_table(_n_robots(sc), len(sc.intruders))
 
     children: list[Child] = []
     reason = "finished"
@@ -189,7 +195,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         env[PARENT_ENV] = str(os.getpid())
         env.setdefault("PYTHONUNBUFFERED", "1")
         specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
-        for i in range(1, sc.robots.n + 1):
+        for i in range(1, _n_robots(sc) + 1):
             specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
                                            str(run_dir), "--node", nodes.robot(i)]))
         for j in range(1, len(sc.intruders) + 1):
@@ -205,7 +211,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             children.append(Child(name, argv, p, log))
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
-                  f"(world + {sc.robots.n} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
+                  f"(world + {_n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         # ---- supervise
         world = children[0]
         by_node = {ch.node: ch for ch in children}
@@ -350,6 +356,8 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "condition_t0": world.get("condition_t0"),
         "W": world.get("W"),
         "W_rose": world.get("W_rose"),
+        "igd": {k: world.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
+                                           "scans", "epoch_s")} if world.get("kind") == "igd" else None,
         "missing_commands": world.get("missing_commands"),
         "trajectory_digest": world.get("trajectory_digest"),
         "links": dict(sorted(links.items())),

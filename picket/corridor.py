@@ -124,3 +124,29 @@ def least_risk_cell(corridor: Corridor, robots_xy: np.ndarray) -> int:
         return 0
     d = np.min(np.hypot(c[:, None, 0] - rob[None, :, 0], c[:, None, 1] - rob[None, :, 1]), axis=1)
     return int(np.argmax(d))
+
+
+def scanned_cell(corridor: Corridor, xy: np.ndarray, tol: float) -> int | None:
+    """The cell a robot at ``xy`` scans: the one whose centre is within ``tol`` (m), if any
+    (igd.md: a robot scans a cell when it is at that cell's centre, within a small tolerance)."""
+    c = corridor.cell_of(np.asarray(xy, float))
+    return c if float(np.hypot(*(corridor.centre(c) - xy))) <= tol else None
+
+
+def first_contact(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, R: float) -> float | None:
+    """The first τ in [0, 1] at which two points moving linearly p0 -> p1 and q0 -> q1 come within
+    R of each other, or None: detection checked continuously inside a step."""
+    d0 = np.asarray(p0, float) - np.asarray(q0, float)
+    dv = (np.asarray(p1, float) - np.asarray(q1, float)) - d0
+    if float(d0 @ d0) <= R * R:
+        return 0.0
+    a = float(dv @ dv)
+    if a == 0.0:
+        return None
+    b = 2.0 * float(d0 @ dv)
+    c = float(d0 @ d0) - R * R
+    disc = b * b - 4 * a * c
+    if disc < 0:
+        return None
+    t = (-b - math.sqrt(disc)) / (2 * a)
+    return t if 0.0 <= t <= 1.0 else None

@@ -196,6 +196,7 @@ class Scenario:
     runtime: RuntimeSpec = RuntimeSpec()
     telemetry: TelemetrySpec = TelemetrySpec()
     faults: tuple[FaultSpec, ...] = ()
+    kind: Literal["intercept"] = "intercept"
 
     def __post_init__(self) -> None:
         _pos("dt", self.dt)
@@ -217,9 +218,15 @@ class Scenario:
         return int(round(self.duration / self.dt))
 
 
-def parse(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
-    """Build and check a scenario from a TOML dict. Raises ConfigError naming the field."""
-    sc = load(Scenario, data)
+def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
+    """Build and check a scenario from a TOML dict. Raises ConfigError naming the field.
+    ``kind = "igd"`` gives an :class:`picket.igd_scenario.IgdScenario`."""
+    if isinstance(data, dict) and data.get("kind") == "igd":
+        from picket import igd_scenario
+
+        sc = igd_scenario.parse(data)
+    else:
+        sc = load(Scenario, data)
     check(sc, base_dir)
     return sc
 
@@ -244,6 +251,9 @@ def read(path: str | Path) -> Scenario:
 def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | None = None,
           policy_names: list[str] | None = None) -> None:
     """Cross-field checks (the single-field ones run in each dataclass)."""
+    if getattr(sc, "kind", "intercept") == "igd":
+        _check_fault_nodes(sc, sc.n_robots)
+        return
     curve = sc.build_curve()
     L = curve.length
     if curve.closed:
@@ -275,15 +285,19 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
                 raise ConfigError(f"{path}.plugin", f"plug-in file not found: {it.plugin}")
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
-    names = {f"r{i}" for i in range(1, r.n + 1)}
+    _check_fault_nodes(sc, r.n)
+
+
+def _check_fault_nodes(sc: Any, n: int) -> None:
+    names = {f"r{i}" for i in range(1, n + 1)}
     for j, f in enumerate(sc.faults):
         path = f"faults[{j}]"
         if f.kind == "kill" and f.node not in names:
-            raise ConfigError(f"{path}.node", f"no robot {f.node!r} (robots are r1..r{r.n})")
+            raise ConfigError(f"{path}.node", f"no robot {f.node!r} (robots are r1..r{n})")
         for g in f.groups:
             for nd in g:
                 if nd not in names:
-                    raise ConfigError(f"{path}.groups", f"no robot {nd!r} (robots are r1..r{r.n})")
+                    raise ConfigError(f"{path}.groups", f"no robot {nd!r} (robots are r1..r{n})")
         for ln in f.links:
             for nd in ln.replace("->", "-").split("-"):
                 if nd.strip() not in names:
@@ -306,8 +320,12 @@ def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearan
     raise ConfigError("intruders.start", "no random start found with the given min_clearance")
 
 
-def resolve(sc: Scenario, seed: int | None = None, base_dir: Path | None = None) -> Scenario:
+def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> Any:
     """Concrete numbers only: metres, drawn starts, absolute plug-in paths, the run's seed."""
+    if getattr(sc, "kind", "intercept") == "igd":
+        from picket import igd_scenario
+
+        return igd_scenario.resolve(sc, seed)
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
     if sc.unit == "dm":
@@ -353,5 +371,10 @@ def dumps(sc: Scenario) -> str:
     return json.dumps(to_dict(sc), indent=2, sort_keys=True)
 
 
-def loads(s: str) -> Scenario:
-    return load(Scenario, json.loads(s))
+def loads(s: str) -> Any:
+    d = json.loads(s)
+    if d.get("kind") == "igd":
+        from picket.igd_scenario import IgdScenario
+
+        return load(IgdScenario, d)
+    return load(Scenario, d)

@@ -17,14 +17,14 @@ class DropHalf:
     def __init__(self, seed):
         self.seed = seed
 
-    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None):
+    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None, tx_pos=None):
         if rng.uniform(self.seed, sender, receiver, msg.get_msgId(), ordinal, tick) < 0.5:
             return Verdict(False, reason="drop")
         return Verdict()
 
 
 class Delay2:
-    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None):
+    def verdict(self, sender, receiver, msg, ordinal, tick, rx_pos=None, tx_pos=None):
         return Verdict(True, delay=2)
 
 

@@ -140,6 +140,7 @@
       <field type="uint32_t" name="tick">Simulation step.</field>
       <field type="uint16_t" name="robot">Sender.</field>
       <field type="uint16_t" name="period">Monitoring period.</field>
+      <field type="uint8_t" name="which">0: cells the sender scanned itself; 1: cells scanned by anyone, as it knows.</field>
       <field type="uint8_t[64]" name="bits">Bit c set when cell c was scanned in the period (512 cells).</field>
     </message>
     <message id="52022" name="IGD_INTENT">
@@ -149,6 +150,25 @@
       <field type="uint16_t" name="cell">Current cell.</field>
       <field type="uint16_t" name="target">Target cell.</field>
       <field type="uint8_t" name="mode">0 cooperative, 1 non-cooperative, 2 absent-search.</field>
+    </message>
+    <message id="52023" name="LAST_SCAN">
+      <description>Robot to teammates: when each cell was last scanned by anyone, as it knows (IGD, mu4).</description>
+      <field type="uint32_t" name="tick">Simulation step.</field>
+      <field type="uint16_t" name="robot">Sender.</field>
+      <field type="uint16_t" name="first_cell">Cell of scan_tick[0].</field>
+      <field type="uint32_t[48]" name="scan_tick">Tick of the last scan + 1 (0: never).</field>
+    </message>
+    <message id="52024" name="LINK_STATE">
+      <description>Robot to teammates: which teammates it hears (IGD connected components).</description>
+      <field type="uint32_t" name="tick">Simulation step.</field>
+      <field type="uint16_t" name="robot">Sender.</field>
+      <field type="uint64_t" name="up_mask">Bit j-1 set when the link from robot j is up.</field>
+    </message>
+    <message id="52025" name="INTRUDER_ENTRY">
+      <description>Intruder to world: where it appears (IGD: its least-risk entry point or cell).</description>
+      <field type="uint32_t" name="tick">Simulation step.</field>
+      <field type="double" name="x" units="m">Entry x.</field>
+      <field type="double" name="y" units="m">Entry y.</field>
     </message>
     <message id="52030" name="RANGE_SCAN">
       <description>World to robot: a block of range-sensor rays (Ch. 8-10), taken on request.</description>

@@ -1,0 +1,78 @@
+"""The IGD intruder node (igd.md): it waits for its appearance time, then — knowing the robots'
+current positions — picks the entry with the least detection risk by eq. 7.16/7.19 (the point of
+∂L1 farthest from every robot; a hider: the cell farthest from every robot), tells the world
+(INTRUDER_ENTRY), and crosses straight to ∂L2 at v_I (a hider stays, or creeps away from the
+nearest robot at v_I). ``random_entry`` picks the entry uniformly from (seed, intruder) instead."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from comms import keys
+from comms.mavlink import mav
+from picket import nodes, rng
+from picket.corridor import least_risk_cell, least_risk_entry
+
+
+class IgdIntruderNode:
+    def __init__(self, sc: Any, run_id: str, index: int, telemetry: Any = None):
+        self.sc = sc
+        self.run_id = run_id
+        self.j = index
+        self.name = nodes.intruder(index)
+        self.spec = sc.intruders[index - 1]
+        self.c = sc.corridor.build()
+        self.tick = -1
+        self.placed = False
+        self.status = "waiting"
+
+    def subscriptions(self) -> list[tuple[str, bool]]:
+        return [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
+
+    def on_obs(self, msgs: list[Any]) -> list[tuple[str, list[Any]]]:
+        n = self.sc.n_robots
+        rxy = np.zeros((n, 2))
+        pos = None
+        t = 0.0
+        for m in msgs:
+            typ = m.get_type()
+            if typ == "PICKET_TICK":
+                self.tick, t = m.tick, m.time_us * 1e-6
+            elif typ == "ROBOT_TRUTH" and 1 <= m.index <= n:
+                rxy[m.index - 1] = (m.x, m.y)
+            elif typ == "INTRUDER_SIGHTING" and m.intruder == self.j:
+                pos = np.asarray([m.x, m.y]) if m.status == mav.PICKET_NODE_ALIVE else None
+        out: list[Any] = []
+        spec = self.spec
+        if not self.placed and t + 1e-9 >= spec.appear:
+            if spec.kind == "crosser":
+                if spec.policy == "least_risk":
+                    x = least_risk_entry(self.c, rxy)
+                else:
+                    x = rng.uniform(self.sc.seed, "igd.entry", self.j) * self.c.width
+                entry = (x, 0.0)
+            else:
+                if spec.policy == "least_risk":
+                    cell = least_risk_cell(self.c, rxy)
+                else:
+                    cell = int(rng.uniform(self.sc.seed, "igd.entry", self.j) * self.c.n_cells)
+                entry = tuple(self.c.centre(cell))
+            out.append(mav.MAVLink_intruder_entry_message(self.tick, float(entry[0]), float(entry[1])))
+            self.placed = True
+            pos = np.asarray(entry)
+        vx = vy = 0.0
+        if self.placed and pos is not None:
+            if spec.kind == "crosser":
+                vy = spec.v
+            elif spec.creep:
+                d = pos - rxy[int(np.argmin(np.hypot(*(rxy - pos).T)))]
+                nrm = float(np.hypot(*d))
+                if nrm > 1e-12:
+                    vx, vy = d[0] / nrm * spec.v, d[1] / nrm * spec.v
+        out.append(mav.MAVLink_velocity_cmd_message(self.tick, float(vx), float(vy)))
+        return [(keys.cmd(self.run_id, self.name), out)]
+
+    def result(self) -> dict[str, Any]:
+        return {"node": self.name, "kind": self.spec.kind, "appear": self.spec.appear, "last_tick": self.tick}

@@ -1,0 +1,217 @@
+"""IGD scenarios (thesis Ch. 7, ``shared/spec/igd.md``): ``kind = "igd"`` in the scenario file.
+
+    kind = "igd"
+    name = "igd_k0"
+    seed = 1
+    dt = 0.05              # s, the world's fine step (detection is checked on it)
+    duration = 120.0       # s, the mission
+    [corridor]
+    R = 1.0                # sensing radius; cells of side √2·R (Assumption 7.1)
+    k = 0                  # 0: one 3×3 block; k >= 1: 2k blocks (eq. 7.3)
+    [robots]
+    policy = "igd"         # igd | sweep (the standard sweeping baseline)
+    v = 1.0                # m/s, constant speed (eq. 7.5)
+    deployment = "formation"   # formation (diagonal, Prop. 7.1) | poisson (7.1.1)
+    mu4 = "age"            # age | distance (the literal eq. 7.16)
+    lam = 0.5              # Poisson intrusion rate per m² per s
+    [[intruders]]
+    kind = "crosser"       # crosser | hider
+    policy = "least_risk"  # least_risk (eq. 7.16) | random_entry
+    v = 2.0
+
+Every length is in metres; the decision epoch (T-step) is the time of one diagonal move,
+√2·a / v, so every move ends within its epoch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from picket import rng
+from picket.config import ConfigError, load
+from picket.corridor import Corridor
+from picket.faultspec import FaultSpec
+
+
+def _pos(path: str, v: float) -> None:
+    if not v > 0:
+        raise ConfigError(path, f"must be > 0, not {v!r}")
+
+
+@dataclass(frozen=True)
+class CorridorSpec:
+    R: float = 1.0
+    k: int = 0
+
+    def __post_init__(self) -> None:
+        _pos("R", self.R)
+        if not 0 <= self.k <= 8:
+            raise ConfigError("k", f"must be in 0..8, not {self.k}")
+
+    def build(self) -> Corridor:
+        return Corridor(self.R, self.k)
+
+
+@dataclass(frozen=True)
+class IgdRobotsSpec:
+    """``n`` = 0 means eq. 7.4: 3 robots for k = 0, 6k for k >= 1."""
+
+    policy: Literal["igd", "sweep"] = "igd"
+    n: int = 0
+    v: float = 1.0
+    deployment: Literal["formation", "poisson"] = "formation"
+    mu4: Literal["age", "distance"] = "age"
+    lam: float = 0.5
+    w1: float = 0.5
+    w2: float = 1.0
+    w3: float = 1.0
+    w4: float = 10.0
+    link_timeout_epochs: int = 2
+    absent_timeout_epochs: int = 4
+    exhaustive_limit: int = 4
+    start: tuple[int, ...] = ()  # explicit start cells (overrides deployment)
+
+    def __post_init__(self) -> None:
+        if self.n < 0:
+            raise ConfigError("n", f"must be >= 0, not {self.n}")
+        _pos("v", self.v)
+        _pos("lam", self.lam)
+        if not 0 < self.w1 < 1:
+            raise ConfigError("w1", f"must be in (0, 1) (thesis: w1 ∈ (0,1)), not {self.w1}")
+        if self.link_timeout_epochs < 1 or self.absent_timeout_epochs < 1:
+            raise ConfigError("link_timeout_epochs", "timeouts must be >= 1 epoch")
+
+
+@dataclass(frozen=True)
+class IgdIntruderSpec:
+    """An intruder process. It appears at a time uniform in [appear_min, appear_max] (s; default
+    the whole mission), from the seed. ``deadline`` (s, hider): found only if detected within it
+    (0: one sweep period)."""
+
+    kind: Literal["crosser", "hider"] = "crosser"
+    policy: Literal["least_risk", "random_entry"] = "least_risk"
+    v: float = 2.0
+    appear_min: float = 0.0
+    appear_max: float = -1.0  # -1: the mission's end minus the crossing time
+    creep: bool = False
+    deadline: float = 0.0
+    # resolved
+    appear: float = -1.0
+
+    def __post_init__(self) -> None:
+        _pos("v", self.v)
+
+
+@dataclass(frozen=True)
+class IgdRuntimeSpec:
+    command_deadline: float = 5.0
+    neighbour_deadline: float = 5.0
+    startup_timeout: float = 60.0
+    stop_when_done: bool = True
+
+
+@dataclass(frozen=True)
+class IgdTelemetrySpec:
+    enabled: bool = True
+    w_step: float = 0.02  # unused by IGD (kept for the shared telemetry code)
+
+
+@dataclass(frozen=True)
+class IgdScenario:
+    name: str
+    kind: Literal["igd"] = "igd"
+    description: str = ""
+    seed: int = 0
+    dt: float = 0.05
+    duration: float = 120.0
+    corridor: CorridorSpec = CorridorSpec()
+    robots: IgdRobotsSpec = IgdRobotsSpec()
+    intruders: tuple[IgdIntruderSpec, ...] = (IgdIntruderSpec(),)
+    runtime: IgdRuntimeSpec = IgdRuntimeSpec()
+    telemetry: IgdTelemetrySpec = IgdTelemetrySpec()
+    faults: tuple[FaultSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        _pos("dt", self.dt)
+        _pos("duration", self.duration)
+        if not self.intruders:
+            raise ConfigError("intruders", "at least one [[intruders]] is needed")
+        c = self.corridor.build()
+        n = self.n_robots
+        if n > c.n_cells:
+            raise ConfigError("robots.n", f"{n} robots do not fit in {c.n_cells} cells")
+        if self.robots.start and len(self.robots.start) != n:
+            raise ConfigError("robots.start", f"must list {n} cells, not {len(self.robots.start)}")
+        if self.robots.start and (len(set(self.robots.start)) != n or
+                                  not all(0 <= s < c.n_cells for s in self.robots.start)):
+            raise ConfigError("robots.start", "cells must be distinct and inside the corridor")
+        if self.robots.policy == "sweep" and n % 3:
+            raise ConfigError("robots.n", "the sweeping baseline needs 3 robots a line (one per row)")
+        if self.epoch_ticks < 1:
+            raise ConfigError("dt", "dt must be shorter than one decision epoch")
+
+    @property
+    def n_robots(self) -> int:
+        return self.robots.n or self.corridor.build().default_robots()
+
+    @property
+    def epoch(self) -> float:
+        """The T-step (s): one diagonal move at speed v."""
+        c = self.corridor.build()
+        return math.sqrt(2.0) * c.a / self.robots.v
+
+    @property
+    def epoch_ticks(self) -> int:
+        return int(math.ceil(self.epoch / self.dt - 1e-9))
+
+    @property
+    def ticks(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def sweep_period(self) -> float:
+        """Epochs of one boustrophedon sweep there and back, in s: 2·(columns per line − 1) epochs."""
+        c = self.corridor.build()
+        cols = c.cols // max(1, self.n_robots // 3) if self.robots.policy == "sweep" else 3
+        return max(1, 2 * (cols - 1)) * self.epoch
+
+
+def parse(data: dict[str, Any]) -> IgdScenario:
+    return load(IgdScenario, data)
+
+
+def resolve(sc: IgdScenario, seed: int | None = None) -> IgdScenario:
+    """Draw the intruders' appearance times and (poisson deployment) the start cells."""
+    if seed is not None:
+        sc = dataclasses.replace(sc, seed=int(seed))
+    c = sc.corridor.build()
+    n = sc.n_robots
+    robots = sc.robots
+    if not robots.start:
+        if robots.deployment == "formation" or robots.policy == "sweep":
+            if robots.policy == "sweep":  # one line per block, in the block's first column
+                start = [c.cell(r, 3 * b) for b in range(n // 3) for r in range(3)]
+            else:
+                diag = c.diagonal_formation()
+                start = diag[:n] if n <= len(diag) else diag + [x for x in range(c.n_cells) if x not in diag][: n - len(diag)]
+        else:  # a 2-D Poisson drop: n distinct cells drawn uniformly (the seed only)
+            g = rng.generator(sc.seed, "igd.deploy")
+            start = [int(x) for x in g.choice(c.n_cells, n, replace=False)]
+        robots = dataclasses.replace(robots, n=n, start=tuple(start))
+    its = []
+    for j, it in enumerate(sc.intruders):
+        cross = c.height / it.v
+        hi = it.appear_max if it.appear_max >= 0 else max(it.appear_min, sc.duration - cross - sc.epoch)
+        u = rng.uniform(sc.seed, "igd.appear", j + 1)
+        its.append(dataclasses.replace(it, appear=it.appear_min + u * (hi - it.appear_min)))
+    return dataclasses.replace(sc, robots=robots, intruders=tuple(its))
+
+
+def comm_range(sc: IgdScenario) -> FaultSpec:
+    """The communication model of igd.md: robots talk only when their sensing disks intersect
+    (distance <= 2R; diagonal neighbours, exactly 2R apart, can)."""
+    return FaultSpec("range", radius=2.0 * sc.corridor.R * (1 + 1e-9))
