@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from agents.laws import LAWS, NEEDS_CELL
+from agents.peers import PeerInbox
 from agents.laws.intercept import InterceptInput, LawOutput
 from comms import keys
 from comms.mavlink import mav
@@ -30,7 +31,7 @@ class Belief:
     received: int = 0
 
 
-class RobotNode:
+class RobotNode(PeerInbox):
     def __init__(self, sc: Scenario, run_id: str, index: int, telemetry: Any = None):
         self.sc = sc
         self.run_id = run_id
@@ -50,8 +51,7 @@ class RobotNode:
         self.xy = (0.0, 0.0)
         self.intruder: tuple[float, float] | None = None
         self.intruder_vi = sc.intruders[0].v_max
-        self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
-        self._future: dict[int, list[tuple[int, Any]]] = {}
+        self._init_inbox()
         self.stale_uses = 0  # neighbour values used that were not of the current tick
         self.last: LawOutput | None = None
         self.dead: set[int] = set()
@@ -87,10 +87,7 @@ class RobotNode:
             elif typ == "NODE_STATUS" and m.status != mav.PICKET_NODE_ALIVE and 2 <= m.node <= self.n + 1:
                 self.dead.add(m.node - 1)  # robot i has system id 1 + i
         self.intruder = intr
-        for j, m in self._future.pop(self.tick, []):
-            self._take(j, m)
-        self._future = {t: v for t, v in self._future.items() if t > self.tick}
-        self._arrivals = {t: v for t, v in self._arrivals.items() if t >= self.tick}
+        self._advance_inbox()
         st = mav.MAVLink_neighbour_state_message(self.tick, self.i, mav.PICKET_NODE_ALIVE, self.c,
                                                  self.xy[0], self.xy[1], 0.0, float(self.u))
         return [(self.state_key(), [st])]
@@ -103,30 +100,11 @@ class RobotNode:
             b.c, b.tick = float(m.c), int(m.tick)
             b.received += 1
 
-    def on_peer(self, sender: str, tick: int, delivered: list[Any], arrived: bool = True) -> None:
-        """A neighbour's batch arrived (``delivered``: what the fault model let through)."""
-        j = nodes.index_of(sender)
-        if j not in self.beliefs:
-            return
-        for m in delivered:
-            if m.get_type() != "NEIGHBOUR_STATE" or m.index != j:
-                continue
-            if m.tick > self.tick:
-                self._future.setdefault(int(m.tick), []).append((j, m))
-            else:
-                self._take(j, m)
-        if arrived and tick >= self.tick:
-            self._arrivals.setdefault(int(tick), set()).add(j)
+    def _known_peer(self, j: int) -> bool:
+        return j in self.beliefs
 
-    def on_delayed(self, sender: str, m: Any) -> None:
-        """A frame released by a latency fault (an old value)."""
-        j = nodes.index_of(sender)
-        if m.get_type() == "NEIGHBOUR_STATE" and m.index == j:
-            self._take(j, m)
-
-    def waiting_for(self) -> set[str]:
-        got = self._arrivals.get(self.tick, set())
-        return {nodes.robot(j) for j in self.neighbours if j not in got and j not in self.dead}
+    def _accept(self, j: int, m: Any) -> bool:
+        return m.get_type() == "NEIGHBOUR_STATE" and m.index == j
 
     def decide(self) -> list[tuple[str, list[Any]]]:
         """The law's command for the current tick (u = 0 before the intruder is visible)."""

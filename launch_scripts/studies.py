@@ -198,6 +198,32 @@ def dropout_study(n_seeds: int, ps: tuple[float, ...] = (0.0, 0.5, 0.8, 0.9, 0.9
     return out
 
 
+def igd_table(n_seeds: int, k: int, kind: str = "crosser", v_i: float = 2.0) -> dict[str, Any]:
+    """Table 7.1 measured (in-process engine): detection rate of IGD and of sweeping, and the mean
+    T-steps (epochs) to a full scan, over ``n_seeds`` seeds (the intruder's appearance time and the
+    seed's draws), for corridor k, with the intruder kind and speed given."""
+    from launch_scripts.engine import run_inprocess
+    from picket import scenario as S
+
+    out: dict[str, Any] = {"k": k, "kind": kind, "v_i": v_i, "seeds": n_seeds, "arms": {}}
+    for policy in ("igd", "sweep"):
+        det, eps, t0 = 0, [], time.monotonic()
+        for seed in range(n_seeds):
+            sc = S.resolve(S.parse({"kind": "igd", "name": f"t71_{policy}_k{k}", "duration": 120.0,
+                                    "corridor": {"R": 1.0, "k": k}, "robots": {"policy": policy},
+                                    "intruders": [{"kind": kind, "v": v_i}]}), seed)
+            r = run_inprocess(sc)
+            det += r["detected"]
+            eps += [p["epochs"] for p in r["periods"]]
+        lo, hi = wilson(det, n_seeds)
+        out["arms"][policy] = {"detected": det, "rate": det / n_seeds, "ci95": [lo, hi],
+                               "mean_epochs_per_full_scan": float(np.mean(eps)) if eps else None,
+                               "periods": len(eps), "wall_s": round(time.monotonic() - t0, 1)}
+        print(f"k={k} {kind} v_I={v_i} {policy:5s}: detected {det}/{n_seeds} ({lo:.2f}-{hi:.2f}), "
+              f"T-steps per full scan {out['arms'][policy]['mean_epochs_per_full_scan']}", file=sys.stderr)
+    return out
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f} %"
 
@@ -230,13 +256,20 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m launch_scripts.studies")
-    ap.add_argument("study", choices=["intercept", "dropout"])
+    ap.add_argument("study", choices=["intercept", "dropout", "igd"])
+    ap.add_argument("--k", type=int, default=0)
+    ap.add_argument("--intruder", default="crosser")
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs/results/intercept.json"))
     ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
     a = ap.parse_args(argv)
+    if a.study == "igd":
+        res = igd_table(a.seeds, a.k, a.intruder)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(res, indent=1))
+        return 0
     if a.study == "dropout":
         res = dropout_study(a.seeds)
         a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -35,6 +35,7 @@ from picket import rng
 from picket.config import ConfigError, load
 from picket.corridor import Corridor
 from picket.faultspec import FaultSpec
+from picket.scenario import RuntimeSpec, TelemetrySpec
 
 
 def _pos(path: str, v: float) -> None:
@@ -107,20 +108,6 @@ class IgdIntruderSpec:
 
 
 @dataclass(frozen=True)
-class IgdRuntimeSpec:
-    command_deadline: float = 5.0
-    neighbour_deadline: float = 5.0
-    startup_timeout: float = 60.0
-    stop_when_done: bool = True
-
-
-@dataclass(frozen=True)
-class IgdTelemetrySpec:
-    enabled: bool = True
-    w_step: float = 0.02  # unused by IGD (kept for the shared telemetry code)
-
-
-@dataclass(frozen=True)
 class IgdScenario:
     name: str
     kind: Literal["igd"] = "igd"
@@ -131,8 +118,8 @@ class IgdScenario:
     corridor: CorridorSpec = CorridorSpec()
     robots: IgdRobotsSpec = IgdRobotsSpec()
     intruders: tuple[IgdIntruderSpec, ...] = (IgdIntruderSpec(),)
-    runtime: IgdRuntimeSpec = IgdRuntimeSpec()
-    telemetry: IgdTelemetrySpec = IgdTelemetrySpec()
+    runtime: RuntimeSpec = RuntimeSpec()
+    telemetry: TelemetrySpec = TelemetrySpec()
     faults: tuple[FaultSpec, ...] = ()
 
     def __post_init__(self) -> None:

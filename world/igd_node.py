@@ -13,10 +13,11 @@ from comms.faults import FaultTimeline, spec_to_dict
 from comms.mavlink import mav
 from picket import nodes
 from picket.igd_scenario import IgdScenario, comm_range
+from world.fault_apply import FaultApplier
 from world.igd_sim import IgdWorldCore
 
 
-class IgdWorldNode:
+class IgdWorldNode(FaultApplier):
     def __init__(self, sc: IgdScenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
         self.sc = sc
@@ -30,9 +31,7 @@ class IgdWorldNode:
         self.table = nodes.sysid_table(self.n, self.m)
         self.sysid_of = {v: k for k, v in self.table.items()}
         self.faults = FaultTimeline(sc.seed, sc.dt, (comm_range(sc),) + tuple(sc.faults))
-        self.kill_requests: list[str] = []
-        self.killed: dict[str, int] = {}
-        self.pending: list[Any] = []
+        self._init_faults()
         self._rv = np.zeros((self.n, 2))
         self._iv = np.zeros((self.m, 2))
         self._got: set[str] = set()
@@ -43,43 +42,10 @@ class IgdWorldNode:
             self.tel.set_tick(0, sc.dt)
             self.tel.igd_static(self.core.c, self.n)
 
-    def on_fault_event(self, msgs: list[Any]) -> None:  # runtime injection: as in world/node.py
-        from comms.faults import spec_from_event
-
-        for m in msgs:
-            if m.get_type() == "FAULT_EVENT":
-                try:
-                    self.pending.append(spec_from_event(m, 0, self.sc.dt, self.table))
-                except Exception as e:
-                    self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": str(e)})
-
-    def _apply_faults(self, t: int) -> list[Any]:
-        import dataclasses
-
-        from comms.faults import event_from_spec
-
-        frames = []
-        for spec in self.pending:
-            dur = None if spec.end is None else spec.end - spec.start
-            spec = dataclasses.replace(spec, start=t * self.sc.dt, end=None if dur is None else t * self.sc.dt + dur)
-            self.faults.add(spec)
-            frames.append(event_from_spec(spec, t, self.sc.dt, self.sysid_of))
-            self.emit({"type": "fault_injected", "tick": t, "fault": spec_to_dict(spec)})
-        self.pending = []
-        for node in self.faults.kills_at(t):
-            if node in self.robots and node not in self.killed:
-                self.core.failed[self.robots.index(node)] = True
-                self.killed[node] = t
-                self.kill_requests.append(node)
-                self.emit({"type": "node_killed", "tick": t, "node": node})
-        for node in self.killed:
-            frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], mav.PICKET_NODE_KILLED))
-        return frames
-
     def observations(self) -> list[tuple[str, list[Any]]]:
         core = self.core
         t = core.tick
-        frames = self._apply_faults(t)
+        frames = self._apply_faults(t, core.failed)
         tus = int(round(t * self.sc.dt * 1e6))
         out = []
         for i in range(self.n):

@@ -18,13 +18,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-import dataclasses
-
 from comms import keys
-from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event, spec_to_dict
+from comms.faults import FaultTimeline, spec_to_dict
 from comms.mavlink import mav
 from picket import nodes
 from picket.scenario import Scenario
+from world.fault_apply import FaultApplier
 from world.sim import WorldCore
 
 STATUS_KILLED = mav.PICKET_NODE_KILLED
@@ -58,7 +57,7 @@ class TickRecord:
     xi: list[list[float]]
 
 
-class WorldNode:
+class WorldNode(FaultApplier):
     def __init__(self, sc: Scenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
         self.sc = sc
@@ -83,9 +82,7 @@ class WorldNode:
         self.table = nodes.sysid_table(self.n, self.m)
         self.sysid_of = {v: k for k, v in self.table.items()}
         self.faults = FaultTimeline(sc.seed, sc.dt, sc.faults)
-        self.pending: list[FaultSpec] = []  # runtime injections, applied at the next tick
-        self.kill_requests: list[str] = []  # for the process shell: end these processes
-        self.killed: dict[str, int] = {}
+        self._init_faults()
         self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks
         self.pairs = [(nodes.robot(a), nodes.robot(b)) for a in range(1, self.n + 1)
                       for b in range(1, self.n + 1) if a != b and abs(a - b) <= self.core.k]
@@ -95,62 +92,6 @@ class WorldNode:
             self.tel.world_static(self.core.region.outline(),
                                   curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
                                   self.n, self.m)
-
-    # ---- runtime injections
-    def on_fault_event(self, msgs: list[Any]) -> None:
-        """FAULT_EVENT frames from ``picket fault``: queued, applied at the start of the next tick."""
-        for m in msgs:
-            if m.get_type() != "FAULT_EVENT":
-                continue
-            try:
-                spec = spec_from_event(m, 0, self.sc.dt, self.table)
-            except Exception as e:  # a bad injection is an event, never a crash
-                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": str(e)})
-                continue
-            if spec.kind == "kill" and spec.node not in self.robots:
-                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": "kill: no such robot"})
-                continue
-            self.pending.append(spec)
-
-    def _apply_faults(self, t: int) -> list[Any]:
-        """Apply this tick's injections and kills; return the frames every robot must get."""
-        dt = self.sc.dt
-        frames: list[Any] = []
-        for spec in self.pending:
-            dur = None if spec.end is None else spec.end - spec.start
-            spec = dataclasses.replace(spec, start=t * dt, end=None if dur is None else t * dt + dur)
-            self.faults.add(spec)
-            frames.append(event_from_spec(spec, t, dt, self.sysid_of))
-            ev = {"type": "fault_injected", "tick": t, "fault": spec_to_dict(spec)}
-            self.emit(ev)
-            self._text(f"tick {t}: runtime fault {spec.kind} {spec_to_dict(spec)}", "WARN")
-        self.pending = []
-        for spec in self.faults.specs:
-            if spec.source == "runtime" or spec.kind == "kill":
-                continue
-            if spec.start_tick(dt) == t:
-                self.emit({"type": "fault_start", "tick": t, "fault": spec_to_dict(spec)})
-                self._text(f"tick {t}: fault {spec.kind} starts", "WARN")
-            if spec.end_tick(dt) == t:
-                self.emit({"type": "fault_end", "tick": t, "fault": spec_to_dict(spec)})
-                self._text(f"tick {t}: fault {spec.kind} ends", "INFO")
-        st = self.core.state
-        for node in self.faults.kills_at(t):
-            if node in self.killed or node not in self.robots:
-                continue
-            i = self.robots.index(node)
-            st.failed[i] = True
-            self.killed[node] = t
-            self.kill_requests.append(node)
-            self.emit({"type": "node_killed", "tick": t, "node": node})
-            self._text(f"tick {t}: {node} killed", "WARN")
-        for node in self.killed:
-            frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], STATUS_KILLED))
-        return frames
-
-    def _text(self, msg: str, level: str) -> None:
-        if self.tel is not None:
-            self.tel.text("events", msg, level)
 
     def _comms_view(self) -> None:
         """Evaluate the link model for every neighbour link this tick (exactly what the receivers
@@ -185,7 +126,7 @@ class WorldNode:
     def observations(self) -> list[tuple[str, list[Any]]]:
         core, st = self.core, self.core.state
         t = st.tick
-        fault_frames = self._apply_faults(t)
+        fault_frames = self._apply_faults(t, st.failed)
         self._comms_view()
         tus = int(round(t * self.sc.dt * 1e6))
         vis = core.visible()

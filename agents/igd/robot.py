@@ -25,6 +25,7 @@ import numpy as np
 
 from agents.igd.game import (Knowledge, Weights, absent_move, components, joint_action, link_up,
                              noncoop_move, payoffs, predicted_targets)
+from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
@@ -56,7 +57,7 @@ class Teammate:
     mask_tick: int = -1
 
 
-class IgdRobotNode:
+class IgdRobotNode(PeerInbox):
     def __init__(self, sc: Any, run_id: str, index: int, telemetry: Any = None):
         self.sc = sc
         self.run_id = run_id
@@ -82,8 +83,7 @@ class IgdRobotNode:
         self.mode = MODE_SWEEP if r.policy == "sweep" else MODE_COOP
         self.modes = {name: 0 for name in MODE_NAMES.values()}
         self.dead: set[int] = set()
-        self._arrivals: dict[int, set[int]] = {}
-        self._future: dict[int, list[tuple[int, Any]]] = {}
+        self._init_inbox()
         self.epochs = 0
         self.last_payoffs: list[float] = []
         self.last_joint: dict[int, int] = {}  # the component's joint action, as this robot computed it
@@ -118,9 +118,7 @@ class IgdRobotNode:
             self.known.add(sc)
             self.last_scan[sc] = self.tick * self.sc.dt
         self._period_check()
-        for j, m in self._future.pop(self.tick, []):
-            self._take(j, m)
-        self._arrivals = {t: v for t, v in self._arrivals.items() if t >= self.tick}
+        self._advance_inbox()
         # what it shares this tick, kept as sent: every member of a component computes the joint
         # action from the same snapshots
         self._sent = (set(self.mine), set(self.known), self.last_scan.copy(), self.cell)
@@ -182,28 +180,11 @@ class IgdRobotNode:
         elif t == "LINK_STATE":
             tm.up_mask, tm.mask_tick = int(m.up_mask), int(m.tick)
 
-    def on_peer(self, sender: str, tick: int, delivered: list[Any], arrived: bool = True) -> None:
-        j = nodes.index_of(sender)
-        if j not in self.team:
-            return
-        for m in delivered:
-            if not hasattr(m, "tick") or getattr(m, "robot", getattr(m, "index", j)) != j:
-                continue  # start-up heartbeats; frames about another robot
-            if m.tick > self.tick:
-                self._future.setdefault(int(m.tick), []).append((j, m))
-            else:
-                self._take(j, m)
-        if arrived and tick >= self.tick:
-            self._arrivals.setdefault(int(tick), set()).add(j)
+    def _known_peer(self, j: int) -> bool:
+        return j in self.team
 
-    def on_delayed(self, sender: str, m: Any) -> None:
-        j = nodes.index_of(sender)
-        if j in self.team:
-            self._take(j, m)
-
-    def waiting_for(self) -> set[str]:
-        got = self._arrivals.get(self.tick, set())
-        return {nodes.robot(j) for j in self.neighbours if j not in got and j not in self.dead}
+    def _accept(self, j: int, m: Any) -> bool:
+        return getattr(m, "robot", getattr(m, "index", j)) == j
 
     # ---- decisions
     def _knowledge(self) -> Knowledge:

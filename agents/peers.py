@@ -1,0 +1,52 @@
+"""What every robot node does with its teammates' frames: the tick bookkeeping of arrivals.
+
+A frame of a tick the robot has not reached yet is kept until it has; the arrival of a teammate's
+batch of the current tick (whatever the fault model let through) is what the robot waits for.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from picket import nodes
+
+
+class PeerInbox:
+    """Mix-in. The node provides ``tick``, ``neighbours``, ``dead``, ``_known_peer(j)``,
+    ``_accept(j, m)`` (is this frame j's own?) and ``_take(j, m)`` (use it)."""
+
+    def _init_inbox(self) -> None:
+        self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
+        self._future: dict[int, list[tuple[int, Any]]] = {}
+
+    def _advance_inbox(self) -> None:
+        """Call when a new tick begins: use the frames that were early for it, drop old arrivals."""
+        for j, m in self._future.pop(self.tick, []):
+            self._take(j, m)
+        self._future = {t: v for t, v in self._future.items() if t > self.tick}
+        self._arrivals = {t: v for t, v in self._arrivals.items() if t >= self.tick}
+
+    def on_peer(self, sender: str, tick: int, delivered: list[Any], arrived: bool = True) -> None:
+        """A teammate's batch arrived (``delivered``: what the fault model let through)."""
+        j = nodes.index_of(sender)
+        if not self._known_peer(j):
+            return
+        for m in delivered:
+            if not hasattr(m, "tick") or not self._accept(j, m):
+                continue  # start-up heartbeats; frames that are not the sender's own
+            if m.tick > self.tick:
+                self._future.setdefault(int(m.tick), []).append((j, m))
+            else:
+                self._take(j, m)
+        if arrived and tick >= self.tick:
+            self._arrivals.setdefault(int(tick), set()).add(j)
+
+    def on_delayed(self, sender: str, m: Any) -> None:
+        """A frame released by a latency fault (an old value)."""
+        j = nodes.index_of(sender)
+        if self._known_peer(j) and hasattr(m, "tick") and self._accept(j, m):
+            self._take(j, m)
+
+    def waiting_for(self) -> set[str]:
+        got = self._arrivals.get(self.tick, set())
+        return {nodes.robot(j) for j in self.neighbours if j not in got and j not in self.dead}
