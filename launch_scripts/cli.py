@@ -191,12 +191,21 @@ def cmd_fault(a: argparse.Namespace) -> int:
 def cmd_sweep(a: argparse.Namespace) -> int:
     from launch_scripts import sweep
 
+    sets = {}
+    for item in a.set or []:
+        if "=" not in item:
+            return _err(f"--set wants KEY=VALUE, not {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            sets[k.strip()] = json.loads(v)
+        except ValueError:
+            sets[k.strip()] = v
     try:
-        sweep.read_experiment(a.experiment)
+        sweep.read_experiment(a.experiment, a.seeds, sets)
     except ConfigError as e:
         return _err(f"{a.experiment}: {e}")
     try:
-        sd = sweep.sweep(a.experiment, a.out, a.jobs)
+        sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets)
     except KeyboardInterrupt:
         print("picket: sweep interrupted; run the same command again to resume", file=sys.stderr)
         return 130
@@ -296,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("experiment")
     sw.add_argument("--jobs", type=int, default=1, help="runs at once (each is a multi-process run)")
     sw.add_argument("--out", default="sweeps")
+    sw.add_argument("--seeds", type=int, default=None, help="override the number of seeds (reduced runs)")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario parameter for every run, e.g. duration=20")
     sw.set_defaults(fn=cmd_sweep)
 
     rp = sub.add_parser("report", help="write SWEEP_DIR/report.md (tables and figures)")

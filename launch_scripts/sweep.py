@@ -54,9 +54,9 @@ from typing import Any
 from picket.config import ConfigError, load
 from picket.stats import mean_ci, wilson
 
-COLUMNS = ["run_id", "point", "seed", "status", "reason", "crossings", "escapes", "intercepted",
+COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "escapes", "intercepted",
            "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
-           "killed"]
+           "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share"]
 
 
 @dataclass(frozen=True)
@@ -132,8 +132,10 @@ def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def read_experiment(path: str | Path) -> tuple[Experiment, dict[str, Any], Path]:
-    """The experiment, the base scenario table, and the scenario's directory. ConfigError on bad input."""
+def read_experiment(path: str | Path, seeds: int | None = None,
+                    sets: dict[str, Any] | None = None) -> tuple[Experiment, dict[str, Any], Path]:
+    """The experiment, the base scenario table, and the scenario's directory. ConfigError on bad
+    input. ``seeds`` and ``sets`` (path -> value) override the file (reduced-size runs)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError("experiment", f"file not found: {path}")
@@ -141,11 +143,15 @@ def read_experiment(path: str | Path) -> tuple[Experiment, dict[str, Any], Path]
         data = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError("experiment", f"TOML syntax error: {e}") from None
+    if seeds is not None:
+        data["seeds"] = seeds
     ex = load(Experiment, data)
     sp = (p.parent / ex.scenario).resolve()
     if not sp.is_file():
         raise ConfigError("scenario", f"file not found: {ex.scenario}")
     base = _merge(tomllib.loads(sp.read_text()), ex.base)
+    for k, v in (sets or {}).items():
+        set_path(base, k, v)
     # every point must give a valid scenario: check them all before anything runs
     from launch_scripts.launcher import validate_file
 
@@ -205,13 +211,27 @@ def row_from_summary(task: Task, s: dict[str, Any] | None, status: str, reason: 
         cr = s.get("crossings") or []
         cond = (s.get("condition_t0") or [{}])[0]
         links = [v for k, v in (s.get("links") or {}).items() if k.startswith("r")]
-        row.update(crossings=len(cr), escapes=s.get("escapes"), intercepted=s.get("intercepted"),
+        row.update(kind="intercept", crossings=len(cr), escapes=s.get("escapes"), intercepted=s.get("intercepted"),
                    min_margin=(min(c["margin"] for c in cr) if cr else ""),
                    condition_holds=cond.get("holds", ""), W_t0=cond.get("W_t0", ""),
                    W_rose=s.get("W_rose"), ticks=s.get("ticks"),
                    dropped=sum(v["dropped_total"] for v in links), lost=sum(v["lost"] for v in links),
                    delivered=sum(v["delivered"] for v in links),
                    killed=",".join(sorted((s.get("killed") or {}).keys())))
+        g = s.get("igd")
+        if g:  # IGD: a "crossing" is an intruder that appeared; an "escape" one never detected
+            appeared = [x for x in g["intruders"] if x["appeared"] is not None]
+            det = sum(1 for x in appeared if x["status"] == "detected")
+            modes: dict[str, int] = {}
+            for a in (s.get("agents") or {}).values():
+                for k, v in (a or {}).get("modes", {}).items():
+                    modes[k] = modes.get(k, 0) + v
+            tot = sum(modes.values()) or 1
+            row.update(kind="igd", crossings=len(appeared), escapes=len(appeared) - det, intercepted=det,
+                       epochs_per_full_scan=g.get("mean_epochs_per_period") or "",
+                       coop_share=round(modes.get("coop", 0) / tot, 6),
+                       noncoop_share=round(modes.get("noncoop", 0) / tot, 6),
+                       absent_share=round(modes.get("absent", 0) / tot, 6))
     return row
 
 
@@ -285,13 +305,17 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
     return row_from_summary(task, s, "failed", str(reason)), wall
 
 
-def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False) -> Path:
-    ex, base, base_dir = read_experiment(path)
+def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False,
+          seeds: int | None = None, sets: dict[str, Any] | None = None) -> Path:
+    ex, base, base_dir = read_experiment(path, seeds, sets)
     sd = Path(out) / ex.name
     (sd / "cfg").mkdir(parents=True, exist_ok=True)
     runs = sd / "runs"
     runs.mkdir(exist_ok=True)
-    (sd / "experiment.toml").write_text(Path(path).read_text())
+    text = Path(path).read_text()
+    if seeds is not None:  # the report reads the experiment back: keep the override visible
+        text = re.sub(r"(?m)^seeds\s*=.*$", f"seeds = {seeds}", text)
+    (sd / "experiment.toml").write_text(text)
     cfgs = {}
     for point in points(ex):
         c = sd / "cfg" / f"{point_key(point)}.json"
@@ -369,6 +393,10 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
         esc = sum(1 for r in crossed if int(r["escapes"] or 0) > 0)
         lo, hi = wilson(esc, len(crossed))
         mean, half = mean_ci([float(r["min_margin"]) for r in crossed if r["min_margin"] != ""])
+        def mean_of(col: str) -> float:
+            xs = [float(r[col]) for r in ok if r.get(col, "") not in ("", None)]
+            return sum(xs) / len(xs) if xs else math.nan
+
         hold = [r for r in crossed if r["condition_holds"] == "True"]
         esc_h = sum(1 for r in hold if int(r["escapes"] or 0) > 0)
         out.append({**{k: json.dumps(v) if not isinstance(v, (int, float, str)) else v for k, v in point.items()},
@@ -376,10 +404,14 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
                     "escapes": esc, "escape_rate": esc / len(crossed) if crossed else math.nan,
                     "escape_ci_lo": lo, "escape_ci_hi": hi, "mean_min_margin": mean,
                     "margin_ci": half, "holds_runs": len(hold),
-                    "escape_rate_when_holds": esc_h / len(hold) if hold else math.nan})
+                    "escape_rate_when_holds": esc_h / len(hold) if hold else math.nan,
+                    "epochs_per_full_scan": mean_of("epochs_per_full_scan"),
+                    "coop_share": mean_of("coop_share"), "noncoop_share": mean_of("noncoop_share"),
+                    "absent_share": mean_of("absent_share")})
     cols = list(ex.grid) + ["point", "runs", "failed", "crossed", "escapes", "escape_rate", "escape_ci_lo",
                             "escape_ci_hi", "mean_min_margin", "margin_ci", "holds_runs",
-                            "escape_rate_when_holds"]
+                            "escape_rate_when_holds", "epochs_per_full_scan", "coop_share",
+                            "noncoop_share", "absent_share"]
     _csv_atomic(sd / "stats.csv", out, cols)
     return out
 
@@ -400,6 +432,12 @@ def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list
         pt = json.loads(st["point"])
         label = ", ".join(f"{k}={pt[k]}" for k in others) or ex.name
         groups.setdefault(label, []).append({**st, "_x": pt[x]})
+    xvals = ex.grid[x]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xvals)
+
+    def xpos(v: Any) -> float:  # categorical axes (strings, lists) plot at their grid index
+        return float(v) if numeric else float(next(k for k, w in enumerate(xvals) if w == v))
+
     made = []
     for ykey, lo, hi, fname, ylabel in [("escape_rate", "escape_ci_lo", "escape_ci_hi", "escape_rate.png",
                                          "escape rate (95 % CI)"),
@@ -407,14 +445,17 @@ def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list
                                          "mean minimum margin, m (95 % CI)")]:
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
         for label, g in groups.items():
-            g = sorted(g, key=lambda r: r["_x"])
-            xs = [r["_x"] for r in g]
+            g = sorted(g, key=lambda r: xpos(r["_x"]))
+            xs = [xpos(r["_x"]) for r in g]
             ys = [r[ykey] for r in g]
             if lo:
                 err = [[max(0.0, r[ykey] - r[lo]) for r in g], [max(0.0, r[hi] - r[ykey]) for r in g]]
             else:
                 err = [r["margin_ci"] for r in g]
             ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=label)
+        if not numeric:
+            ax.set_xticks(range(len(xvals)))
+            ax.set_xticklabels([_short(v) for v in xvals], fontsize=7)
         ax.set_xlabel(x)
         ax.set_ylabel(ylabel)
         ax.set_title(ex.name)
@@ -427,6 +468,43 @@ def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list
     return made
 
 
+def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
+    """The report of an IGD sweep: detection rate (1 − escape rate), T-steps, game-mode shares."""
+    def pct(x: float) -> str:
+        return "–" if x != x else f"{100 * x:.1f} %"
+
+    lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
+             f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
+             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`.", "",
+             "| " + " | ".join(list(ex.grid) + ["runs", "detected", "detection rate (95 % CI)",
+                                                "T-steps per full scan", "coop", "non-coop", "absent"]) + " |",
+             "|" + "---|" * (len(ex.grid) + 7)]
+    for st in stats:
+        pt = json.loads(st["point"])
+        er = st["escape_rate"]
+        det = st["crossed"] - st["escapes"]
+        ci = "–" if er != er else f"{pct(1 - er)} ({pct(1 - st['escape_ci_hi'])}–{pct(1 - st['escape_ci_lo'])})"
+        eps = st["epochs_per_full_scan"]
+        lines.append("| " + " | ".join([_short(pt[k]) for k in ex.grid] + [
+            str(st["runs"]), f"{det}/{st['crossed']}", ci, "–" if eps != eps else f"{eps:.2f}",
+            pct(st["coop_share"]), pct(st["noncoop_share"]), pct(st["absent_share"])]) + " |")
+    lines += ["", "Detection rate = 1 − the escape rate of `stats.csv`; `escape_rate.png` plots the escape rate.",
+              "", "![escape rate](escape_rate.png)", ""]
+    failed = [r for r in rows if r["status"] != "finished"]
+    if failed:
+        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
+        lines += [f"| {r['run_id']} | {r['reason']} |" for r in failed]
+    out = sd / "report.md"
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, list):
+        return f"{len(v)} item{'s' if len(v) != 1 else ''}" if not v or isinstance(v[0], dict) else str(v)
+    return str(v)
+
+
 def report(sd: Path) -> Path:
     """SWEEP_DIR/report.md: the statistics table, the figures, the failures."""
     sd = Path(sd)
@@ -435,6 +513,8 @@ def report(sd: Path) -> Path:
     stats = write_stats(sd, ex)
     write_figures(sd, ex, stats)
     rows = read_rows(sd)
+    if any(r.get("kind") == "igd" for r in rows):
+        return _report_igd(sd, ex, stats, rows)
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
              f"{ex.seeds} seeds per point, scenario `{ex.scenario}`.", "",

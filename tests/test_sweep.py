@@ -1,6 +1,8 @@
 """The experiment runner: resumable, failures recorded, bad files rejected."""
 
 import os
+
+import pytest
 import signal
 import time
 from pathlib import Path
@@ -107,3 +109,20 @@ def test_review_opens_the_recording(cli, tmp_path):
     assert r.returncode == 0 and r.stdout.strip().endswith(str(run_dir / "recording.rrd"))
     r = cli.run("review", str(tmp_path), timeout=30)
     assert r.returncode == 2 and "no recording" in r.stderr
+
+
+@pytest.mark.parametrize("name", ["igd_table71", "igd_speed", "igd_dropout", "igd_jam", "igd_killed"])
+def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
+    """Issue #4's experiment files, end to end as real multi-process runs: 1 seed a point, 12 s
+    missions. Every run finishes and the report has the detection table."""
+    import csv
+
+    r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
+                "--seeds", "1", "--set", "duration=12", timeout=600)
+    assert r.returncode == 0, r.stderr
+    sd = tmp_path / name
+    rows = list(csv.DictReader(open(sd / "results.csv")))
+    assert rows and all(x["status"] == "finished" for x in rows), [x["reason"] for x in rows]
+    assert all(x["kind"] == "igd" for x in rows)
+    rep = (sd / "report.md").read_text()
+    assert "detection rate (95 % CI)" in rep and (sd / "escape_rate.png").stat().st_size > 0
