@@ -10,7 +10,7 @@ tick stays at its last received value (stale); before anything arrives it is the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

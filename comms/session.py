@@ -8,7 +8,7 @@ Several hosts: give ``connect`` endpoints of a router (``picket router``, or ``z
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import zenoh
 

@@ -3,9 +3,6 @@ they are geometric; and the whole chain in real processes."""
 
 import json
 import math
-import os
-import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -14,11 +11,10 @@ import pytest
 
 from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event
 from comms.mavlink import mav
-from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
+from conftest import SCENARIOS, load_summary, only_run_dir, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import nodes
-from picket.config import ConfigError
 from picket.scenario import resolve
 
 

@@ -1,10 +1,6 @@
 """IGD in the runtime (issue #4, in progress): the world, the agents, the game modes under faults."""
 
-import json
-import math
-
 import numpy as np
-import pytest
 
 from conftest import SCENARIOS, load_summary, only_run_dir
 from launch_scripts.engine import run_inprocess

@@ -5,7 +5,6 @@ import os
 import pytest
 import signal
 import time
-from pathlib import Path
 
 from conftest import ROOT, wait_gone
 

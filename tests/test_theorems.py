@@ -8,7 +8,6 @@ from launch_scripts.engine import run_inprocess
 from launch_scripts.studies import condition_t0, configs, random_config
 from picket.geometry import cell_condition
 from picket.scenario import IntruderSpec, RobotsSpec, Scenario, resolve
-from launch_scripts.studies import CURVES
 
 
 @pytest.mark.parametrize("curve", ["straight", "curved"])

@@ -29,7 +29,7 @@ from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.corridor import MOVES, STAY, scanned_cell
+from picket.corridor import scanned_cell
 
 MODE_COOP, MODE_NONCOOP, MODE_ABSENT, MODE_SWEEP = 0, 1, 2, 3
 MODE_NAMES = {MODE_COOP: "coop", MODE_NONCOOP: "noncoop", MODE_ABSENT: "absent", MODE_SWEEP: "sweep"}
