@@ -204,6 +204,12 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         sweep.read_experiment(a.experiment, a.seeds, sets)
     except ConfigError as e:
         return _err(f"{a.experiment}: {e}")
+    import signal
+
+    def _term(_s: int, _f: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)  # SIGTERM stops a sweep as Ctrl-C does: resumable
     try:
         sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets)
     except KeyboardInterrupt:

@@ -490,6 +490,11 @@ def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
             pct(st["coop_share"]), pct(st["noncoop_share"]), pct(st["absent_share"])]) + " |")
     lines += ["", "Detection rate = 1 − the escape rate of `stats.csv`; `escape_rate.png` plots the escape rate.",
               "", "![escape rate](escape_rate.png)", ""]
+    return _write_report(sd, lines, rows)
+
+
+def _write_report(sd: Path, lines: list[str], rows: list[dict[str, str]]) -> Path:
+    """Append the failed runs, if any, and write SWEEP_DIR/report.md."""
     failed = [r for r in rows if r["status"] != "finished"]
     if failed:
         lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
@@ -534,10 +539,4 @@ def report(sd: Path) -> Path:
             f"{100 * st['escape_rate_when_holds']:.1f} % of {st['holds_runs']}"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "![escape rate](escape_rate.png)", "", "![margin](margin.png)", ""]
-    failed = [r for r in rows if r["status"] != "finished"]
-    if failed:
-        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
-        lines += [f"| {r['run_id']} | {r['reason']} |" for r in failed]
-    out = sd / "report.md"
-    out.write_text("\n".join(lines) + "\n")
-    return out
+    return _write_report(sd, lines, rows)
