@@ -142,8 +142,6 @@ class Encoder:
     def pack(self, msg: Any) -> bytes:
         frame = msg.pack(self._m)
         self._m.seq = (self._m.seq + 1) % 256
-        if self._m.signing.sign_outgoing:
-            pass  # pymavlink advances the signing timestamp inside pack()
         return bytes(frame)
 
     def batch(self, msgs: list[Any]) -> bytes:

@@ -10,7 +10,6 @@ WORLD_SYSID = 1
 #: ``picket fault`` (runtime injections) sends as this system.
 OPERATOR = "operator"
 OPERATOR_SYSID = 250
-#: The launcher (kill requests are sent to it, it sends nothing on the bus).
 
 
 def robot(i: int) -> str:
