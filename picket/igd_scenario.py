@@ -19,8 +19,9 @@
     policy = "least_risk"  # least_risk (eq. 7.16) | random_entry
     v = 2.0
 
-Every length is in metres; the decision epoch (T-step) is the time of one diagonal move,
-√2·a / v, so every move ends within its epoch.
+Every length is in metres; the decision epoch (T-step) is a consensus round of ``relay_ticks``
+ticks (the shared data of the epoch's first tick relayed across the component) followed by the
+time of one diagonal move, √2·a / v, so every move ends within its epoch.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ class IgdRobotsSpec:
     link_timeout_epochs: int = 2
     absent_timeout_epochs: int = 4
     exhaustive_limit: int = 4
+    relay_ticks: int = -1  # the consensus round at each epoch's start (ticks); -1: n − 2 (IGD), 0 (sweep)
     start: tuple[int, ...] = ()  # explicit start cells (overrides deployment)
 
     def __post_init__(self) -> None:
@@ -84,6 +86,8 @@ class IgdRobotsSpec:
             raise ConfigError("w1", f"must be in (0, 1) (thesis: w1 ∈ (0,1)), not {self.w1}")
         if self.link_timeout_epochs < 1 or self.absent_timeout_epochs < 1:
             raise ConfigError("link_timeout_epochs", "timeouts must be >= 1 epoch")
+        if self.relay_ticks < -1:
+            raise ConfigError("relay_ticks", f"must be >= 0 (or -1: automatic), not {self.relay_ticks}")
 
 
 @dataclass(frozen=True)
@@ -145,14 +149,28 @@ class IgdScenario:
         return self.robots.n or self.corridor.build().default_robots()
 
     @property
-    def epoch(self) -> float:
-        """The T-step (s): one diagonal move at speed v."""
+    def move_ticks(self) -> int:
+        """Ticks of one diagonal move (√2·a at speed v)."""
         c = self.corridor.build()
-        return math.sqrt(2.0) * c.a / self.robots.v
+        return int(math.ceil(math.sqrt(2.0) * c.a / self.robots.v / self.dt - 1e-9))
+
+    @property
+    def relay_ticks(self) -> int:
+        """The consensus round at the start of each epoch: ticks in which the shared data of the
+        epoch's first tick is relayed across a component (a chain of n robots needs n − 2)."""
+        if self.robots.relay_ticks >= 0:
+            return self.robots.relay_ticks
+        return 0 if self.robots.policy == "sweep" else max(0, self.n_robots - 2)
 
     @property
     def epoch_ticks(self) -> int:
-        return int(math.ceil(self.epoch / self.dt - 1e-9))
+        """Ticks of one decision epoch: the consensus round, then one diagonal move."""
+        return self.relay_ticks + self.move_ticks
+
+    @property
+    def epoch(self) -> float:
+        """The T-step (s): the consensus round plus one diagonal move at speed v."""
+        return self.epoch_ticks * self.dt
 
     @property
     def ticks(self) -> int:

@@ -34,20 +34,43 @@ def nodes_of(sc):
     return r, made
 
 
-def test_component_members_compute_identical_joint_actions():
-    """Robots on cells 0, 1, 3 all hear each other (distances a, a, 2R): one component, and every
-    member computes the same joint action at every epoch it is cooperative."""
-    sc = igd(robots={"start": [0, 1, 3]}, duration=12.0)
+def _identical_joint_actions(sc, n):
+    """Every epoch at which members of one component all held each other's snapshots of the
+    epoch's first tick: they computed the same joint action. Returns the robots and the number of
+    such epochs that needed a relayed snapshot (a member out of another's range)."""
     _, robots = nodes_of(sc)
-    logs = [dict((t, (m, c)) for t, m, c in r.mode_log) for r in robots]
-    assert logs[0][0] == ("coop", (1, 2, 3))
-    # epochs where the three form one component and each has the others' data of that tick
-    # (a clique); with a multi-hop component a member lacks fresh data of the far end (no relaying)
-    together = [t for t in logs[0] if all(lg.get(t) == ("coop", (1, 2, 3)) for lg in logs)
-                and all(t in r.joint_log for r in robots)]
-    assert len(together) >= 2
-    for t in together:  # at every such epoch the three computed the same joint action
-        assert robots[0].joint_log[t] == robots[1].joint_log[t] == robots[2].joint_log[t], t
+    ep = sc.epoch_ticks
+    by = {r.i: r for r in robots}
+    comps = [{t - t % ep: c for t, m, c in r.mode_log if m == "coop"} for r in robots]
+    checked = relayed = 0
+    for t0 in sorted(set().union(*comps)):
+        for comp in {c.get(t0) for c in comps} - {None}:
+            members = [by[q] for q in comp]
+            if all(comps[q - 1].get(t0) == comp and t0 in by[q].joint_log for q in comp):
+                assert all(m.joint_log[t0] == members[0].joint_log[t0] for m in members), (t0, comp)
+                assert set(members[0].joint_log[t0]) == set(comp)
+                checked += 1
+                relayed += all(t0 in m.multi_hop for m in members)
+    n_epochs = len(robots[0].mode_log)
+    assert checked >= n_epochs // 2, (checked, n_epochs)
+    return robots, relayed
+
+
+def test_clique_members_compute_identical_joint_actions():
+    """Robots starting on cells 0, 1, 3 (distances a, a, 2R: all in range): at every epoch the
+    members of one component held each other's data of the epoch, they computed the same joint
+    action."""
+    robots, _ = _identical_joint_actions(igd(robots={"start": [0, 1, 3]}, duration=24.0), 3)
+    assert all(r.relayed_frames > 0 for r in robots)
+
+
+def test_multi_hop_component_computes_identical_joint_actions_by_relaying():
+    """The diagonal formation of k = 1 (6 robots, links at exactly 2R make chains): members out of
+    each other's range get the epoch's snapshots relayed, and all compute the same joint action."""
+    sc = igd(corridor={"R": 1.0, "k": 1}, duration=40.0)
+    assert sc.relay_ticks == 4 and sc.epoch_ticks == 4 + sc.move_ticks
+    robots, relayed = _identical_joint_actions(sc, 6)
+    assert relayed >= 3  # epochs whose component was multi-hop
 
 
 def test_partition_each_side_plays_on_its_own():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from agents.igd.game import (Knowledge, Weights, absent_move, best_response, components, hungarian,
+from agents.igd.game import (Knowledge, Weights, absent_move, best_response, closure, components, hungarian,
                              joint_action, link_up, mu4_age, mu4_distance, noncoop_move, payoffs,
                              sequence_gaps)
 from picket.corridor import MOVES, STAY, Corridor, least_risk_cell, least_risk_entry
@@ -107,6 +107,12 @@ def test_link_state_components_and_sequence_gaps():
     assert components([1, 2, 3, 4], [(1, 2), (3, 4)]) == [[1, 2], [3, 4]]
     assert components([1, 2, 3], [(2, 3)]) == [[1], [2, 3]]
     assert sequence_gaps([1, 2, 5, 6]) == 2 and sequence_gaps([254, 255, 1]) == 1
+    # the closure of one epoch's link masks (bit q-1: hears q): a chain 1-2-3, 4 alone
+    masks = {1: 0b010, 2: 0b101, 3: 0b010}
+    assert closure(1, masks, 4) == [1, 2, 3] and closure(4, masks, 4) == [4]
+    assert closure(1, {1: 0b010}, 3) == [1, 2]  # 2's mask unknown: still reached through 1's
+    assert closure(1, masks, 3, dead={2}) == [1]  # a dead robot relays nothing
+    assert closure(3, {2: 0b100}, 3) == [2, 3]  # one-way (2 hears 3): an undirected edge
 
 
 def test_least_risk_entry_hider_cell_and_absent_move():

@@ -257,6 +257,21 @@ def components(ids: Iterable[int], up: Iterable[tuple[int, int]]) -> list[list[i
     return sorted(groups.values())
 
 
+def closure(me: int, masks: Mapping[int, int], n: int, dead: Iterable[int] = ()) -> list[int]:
+    """The connected component of ``me`` in the up-link graph that the link masks of one epoch
+    describe (``masks[r]``: bit q−1 set when r hears q; undirected), without the dead robots.
+
+    A member that holds the masks of every robot of its closure knows the whole component: any
+    neighbour of a member would be in that member's mask."""
+    dead = set(dead)
+    edges = [(r, q) for r, m in masks.items() if r not in dead
+             for q in range(1, n + 1) if q != r and q not in dead and m >> (q - 1) & 1]
+    for comp in components([r for r in range(1, n + 1) if r not in dead or r == me], edges):
+        if me in comp:
+            return comp
+    return [me]
+
+
 def link_up(now_tick: int, last_heard_tick: int | None, timeout_ticks: int) -> bool:
     """A link is up for robot i when it heard from j within the last ``timeout_ticks`` ticks."""
     return last_heard_tick is not None and now_tick - last_heard_tick <= timeout_ticks

@@ -1,29 +1,36 @@
 """The IGD robot node (and the sweeping baseline): transport-agnostic, like agents/robot.py.
 
-Every tick the robot tells its teammates where it is (NEIGHBOUR_STATE); at each decision epoch it
-also shares what it knows of the scans (SCAN_SET own / known, LAST_SCAN) and which teammates it
-hears (LINK_STATE). It waits for the arrival of every live teammate's frames of the tick — the
-comms model (range 2R plus any injected fault) decides at this receiver what gets through — then:
+Every tick the robot tells its teammates where it is (NEIGHBOUR_STATE). An epoch of
+``epoch_ticks`` ticks is a consensus round of ``relay_ticks`` ticks, then one move:
 
-- link state: a link is up when a frame from j was delivered within ``link_timeout`` ticks;
-- its component: the connected component of up-links (its own, and the LINK_STATE it got);
-- mode: cooperative with a non-trivial component, non-cooperative alone, Alg. 7.2 (head for the
-  centre) when alone and a teammate is absent (nothing heard for ``absent_timeout``);
-- move: the joint action of the component (cooperative) or its best response to its teammates'
-  predicted moves (non-cooperative), from agents/igd/game.py.
+- tick t0 (the epoch's first): the robot takes its *snapshot* — what it knows of the scans
+  (SCAN_SET own / known, LAST_SCAN), whom it hears and where it is (LINK_STATE) — and sends it;
+- ticks t0+1 … t0+relay_ticks: it relays the snapshots of t0 it received from teammates (frames
+  keep the originator's robot id and tick), so a snapshot crosses a chain of n robots in n − 2
+  relay ticks;
+- it decides as soon as it holds the t0 snapshot of every member of its component (the closure of
+  the t0 link masks, ``game.closure``); else at t0+relay_ticks with the members whose snapshot
+  came (a link can be "up" by its timeout while out of range: flooding gives every member of a
+  truly connected group the same snapshots, so they still agree). It holds still until it has
+  decided, and drives at speed v to the chosen cell's centre after.
 
-Between epochs it drives at speed v to the chosen cell's centre.
+The decision: link state (a link is up when a frame from j was delivered within ``link_timeout``
+ticks); mode — cooperative with a non-trivial component, non-cooperative alone, Alg. 7.2 (head for
+the centre) when alone and a teammate is absent (nothing heard for ``absent_timeout``); move —
+the joint action of the component computed from the members' t0 snapshots, the same data at every
+member (cooperative), or its best response to its teammates' predicted moves (non-cooperative),
+from agents/igd/game.py.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from agents.igd.game import (Knowledge, Weights, absent_move, components, joint_action, link_up,
+from agents.igd.game import (Knowledge, Weights, absent_move, closure, joint_action, link_up,
                              noncoop_move, payoffs, predicted_targets)
 from agents.peers import PeerInbox
 from comms import keys
@@ -42,6 +49,16 @@ def _bits(cells: set[int]) -> list[int]:
     return out
 
 
+def _copy(m: Any) -> Any:
+    """A new frame with the same payload (the relayer's own header and sequence number)."""
+    t = m.get_type()
+    if t == "SCAN_SET":
+        return mav.MAVLink_scan_set_message(m.tick, m.robot, m.period, m.which, list(m.bits))
+    if t == "LAST_SCAN":
+        return mav.MAVLink_last_scan_message(m.tick, m.robot, m.first_cell, list(m.scan_tick))
+    return mav.MAVLink_link_state_message(m.tick, m.robot, m.up_mask, m.cell)
+
+
 def _cells(bits: Any) -> set[int]:
     return {8 * k + b for k, v in enumerate(bits) for b in range(8) if v >> b & 1}
 
@@ -49,12 +66,33 @@ def _cells(bits: Any) -> set[int]:
 @dataclass
 class Teammate:
     cell: int
-    heard: int | None = None  # last tick a frame was delivered
-    own: set[int] | None = None
+    heard: int | None = None  # last tick a frame was delivered from it (direct link only)
+    own: set[int] | None = None  # its latest shared data (direct or relayed), of tick snap_tick
     known: set[int] | None = None
     last_scan: np.ndarray | None = None
     up_mask: int = 0
     mask_tick: int = -1
+    snap_tick: int = -1
+
+
+@dataclass
+class Snapshot:
+    """One robot's shared data of one epoch start, as received (parts may be lost)."""
+
+    own: set[int] | None = None
+    known: set[int] | None = None
+    last: np.ndarray | None = None
+    chunks: set[int] = field(default_factory=set)  # LAST_SCAN first_cell values received
+    mask: int | None = None
+    cell: int | None = None
+    period: int = -1
+
+    def complete(self, n_chunks: int) -> bool:
+        return (self.own is not None and self.known is not None and self.mask is not None
+                and self.cell is not None and len(self.chunks) == n_chunks)
+
+
+_SNAP_TYPES = ("SCAN_SET", "LAST_SCAN", "LINK_STATE")
 
 
 class IgdRobotNode(PeerInbox):
@@ -69,6 +107,8 @@ class IgdRobotNode(PeerInbox):
         r = sc.robots
         self.w = Weights(r.w1, r.w2, r.w3, r.w4)
         self.ep = sc.epoch_ticks
+        self.relay = sc.relay_ticks
+        self.n_chunks = (self.c.n_cells + 47) // 48
         self.neighbours = [j for j in range(1, self.n + 1) if j != index]
         start = list(r.start)
         self.team = {j: Teammate(start[j - 1]) for j in self.neighbours}
@@ -87,8 +127,15 @@ class IgdRobotNode(PeerInbox):
         self.epochs = 0
         self.last_payoffs: list[float] = []
         self.last_joint: dict[int, int] = {}  # the component's joint action, as this robot computed it
-        self.mode_log: list[tuple[int, str, tuple[int, ...]]] = []  # (tick, mode, component)
-        self.joint_log: dict[int, dict[int, int]] = {}  # tick -> the joint action it computed
+        self.mode_log: list[tuple[int, str, tuple[int, ...]]] = []  # (decision tick, mode, component)
+        self.joint_log: dict[int, dict[int, int]] = {}  # epoch start t0 -> joint action (complete data)
+        self.snaps: dict[int, dict[int, Snapshot]] = {}  # t0 -> robot -> its snapshot of t0
+        self._relay_out: list[Any] = []  # frames of other robots' t0 snapshots to pass on next tick
+        self._relayed: set[tuple[Any, ...]] = set()
+        self._decided = -1  # the t0 of the last epoch decided
+        self.relayed_frames = 0
+        self.multi_hop: set[int] = set()  # epochs (t0) whose component was not a clique
+        self.late_decisions = 0  # epochs decided at the round's end, a member's snapshot missing
         self.tol = 0.5 * r.v * sc.dt + 1e-9
 
     # ---- the interface of agents/process.py and the engine
@@ -99,8 +146,10 @@ class IgdRobotNode(PeerInbox):
     def state_key(self) -> str:
         return keys.nbr_idx(self.run_id, self.i)
 
-    def _epoch(self) -> bool:
-        return self.tick % self.ep == 0
+    @property
+    def t0(self) -> int:
+        """The first tick of the current epoch."""
+        return self.tick - self.tick % self.ep
 
     def on_obs(self, msgs: list[Any]) -> list[tuple[str, list[Any]]]:
         for m in msgs:
@@ -119,24 +168,39 @@ class IgdRobotNode(PeerInbox):
             self.last_scan[sc] = self.tick * self.sc.dt
         self._period_check()
         self._advance_inbox()
-        # what it shares this tick, kept as sent: every member of a component computes the joint
-        # action from the same snapshots
-        self._sent = (set(self.mine), set(self.known), self.last_scan.copy(), self.cell)
         out = [mav.MAVLink_neighbour_state_message(self.tick, self.i, mav.PICKET_NODE_ALIVE, 0.0,
                                                    self.xy[0], self.xy[1], 0.0, 0.0)]
-        if self._epoch() and self.mode != MODE_SWEEP:
-            out.append(mav.MAVLink_scan_set_message(self.tick, self.i, self.period, 0, _bits(self.mine)))
-            out.append(mav.MAVLink_scan_set_message(self.tick, self.i, self.period, 1, _bits(self.known)))
-            for first in range(0, self.c.n_cells, 48):
-                ls = [0] * 48
-                for k in range(48):
-                    cell = first + k
-                    if cell < self.c.n_cells and self.last_scan[cell] > -math.inf:
-                        ls[k] = int(round(self.last_scan[cell] / self.sc.dt)) + 1
-                out.append(mav.MAVLink_last_scan_message(self.tick, self.i, first, ls))
-            mask = sum(1 << (j - 1) for j in self.neighbours if self._up(j))
-            out.append(mav.MAVLink_link_state_message(self.tick, self.i, mask))
+        phase = self.tick % self.ep
+        if self.mode != MODE_SWEEP:
+            if phase == 0:
+                out += self._snapshot()
+            elif phase <= self.relay:
+                out += self._relay_out
+                self.relayed_frames += len(self._relay_out)
+            self._relay_out = []
         return [(self.state_key(), out)]
+
+    def _snapshot(self) -> list[Any]:
+        """The epoch's shared data (tick t0), kept as sent: every member of a component computes
+        the joint action from the same snapshots."""
+        t0 = self.tick
+        self.snaps = {t: v for t, v in self.snaps.items() if t >= t0}
+        mask = sum(1 << (j - 1) for j in self.neighbours if self._up(j))
+        last = self.last_scan.copy()
+        self.snaps.setdefault(t0, {})[self.i] = Snapshot(set(self.mine), set(self.known), last,
+                                                         set(range(0, self.c.n_cells, 48)), mask, self.cell,
+                                                         self.period)
+        out = [mav.MAVLink_scan_set_message(t0, self.i, self.period, 0, _bits(self.mine)),
+               mav.MAVLink_scan_set_message(t0, self.i, self.period, 1, _bits(self.known))]
+        for first in range(0, self.c.n_cells, 48):
+            ls = [0] * 48
+            for k in range(48):
+                cell = first + k
+                if cell < self.c.n_cells and last[cell] > -math.inf:
+                    ls[k] = int(round(last[cell] / self.sc.dt)) + 1
+            out.append(mav.MAVLink_last_scan_message(t0, self.i, first, ls))
+        out.append(mav.MAVLink_link_state_message(t0, self.i, mask, self.cell))
+        return out
 
     def _period_check(self) -> None:
         if len(self.known) >= self.c.n_cells:  # a monitoring period ends: scan sets reset
@@ -150,40 +214,80 @@ class IgdRobotNode(PeerInbox):
                                               self.sc.robots.link_timeout_epochs * self.ep)
 
     def _take(self, j: int, m: Any) -> None:
-        tm = self.team.get(j)
-        if tm is None:
+        """A frame delivered from j (its own, or — snapshot frames — relayed from robot m.robot)."""
+        if j not in self.team:
             return
         t = m.get_type()
-        tm.heard = max(tm.heard if tm.heard is not None else -1, int(m.tick))
-        if t == "NEIGHBOUR_STATE" and math.isfinite(m.x) and math.isfinite(m.y):
-            tm.cell = self.c.cell_of(np.asarray([m.x, m.y]))
-        elif t == "SCAN_SET":
+        self.team[j].heard = max(self.team[j].heard if self.team[j].heard is not None else -1, int(m.tick))
+        if t == "NEIGHBOUR_STATE":
+            if math.isfinite(m.x) and math.isfinite(m.y):
+                self.team[j].cell = self.c.cell_of(np.asarray([m.x, m.y]))
+            return
+        if t not in _SNAP_TYPES:
+            return
+        r = int(m.robot)
+        if r == self.i or r not in self.team:
+            return
+        tick = int(m.tick)
+        if tick == self.t0 and self.tick % self.ep < self.relay:  # pass it on in the next tick
+            key = (r, tick, t, getattr(m, "which", getattr(m, "first_cell", 0)))
+            if key not in self._relayed:
+                self._relayed.add(key)
+                self._relay_out.append(_copy(m))
+        if t == "SCAN_SET" and m.period > self.period:  # a teammate closed the period: so do we
+            self.period = int(m.period)
+            self.mine, self.known = set(), set()
+            for other in self.team.values():
+                other.own, other.known = None, None
+        snap = self.snaps.setdefault(tick, {}).setdefault(r, Snapshot()) if tick >= self.t0 else None
+        tm = self.team[r]
+        fresh = tick >= tm.snap_tick
+        if fresh:
+            tm.snap_tick = tick
+        if t == "SCAN_SET":
             cells = {c for c in _cells(m.bits) if c < self.c.n_cells}
+            if snap is not None:  # kept as sent, with its period (see _shared)
+                snap.period = int(m.period)
+                if m.which == 0:
+                    snap.own = cells
+                else:
+                    snap.known = cells
             if m.period < self.period:
                 return
-            if m.period > self.period:  # a teammate closed the period: so do we
-                self.period = int(m.period)
-                self.mine, self.known = set(), set()
-                for other in self.team.values():
-                    other.own, other.known = None, None
             if m.which == 0:
-                tm.own = cells
-            else:
+                if fresh:
+                    tm.own = cells
+            elif fresh:
                 tm.known = cells
         elif t == "LAST_SCAN":
             if tm.last_scan is None:
                 tm.last_scan = np.full(self.c.n_cells, -math.inf)
+            if snap is not None and snap.last is None:
+                snap.last = np.full(self.c.n_cells, -math.inf)
             for k, v in enumerate(m.scan_tick):
                 cell = m.first_cell + k
                 if v and cell < self.c.n_cells:
-                    tm.last_scan[cell] = (v - 1) * self.sc.dt
+                    tm.last_scan[cell] = max(tm.last_scan[cell], (v - 1) * self.sc.dt)
+                    if snap is not None:
+                        snap.last[cell] = (v - 1) * self.sc.dt
+            if snap is not None:
+                snap.chunks.add(int(m.first_cell))
         elif t == "LINK_STATE":
-            tm.up_mask, tm.mask_tick = int(m.up_mask), int(m.tick)
+            cell = int(m.cell) if m.cell < self.c.n_cells else None
+            if fresh:
+                tm.up_mask, tm.mask_tick = int(m.up_mask), tick
+                if cell is not None and r != j:
+                    tm.cell = cell
+            if snap is not None:
+                snap.mask, snap.cell = int(m.up_mask), cell
 
     def _known_peer(self, j: int) -> bool:
         return j in self.team
 
     def _accept(self, j: int, m: Any) -> bool:
+        """j's own frames; snapshot frames also relayed ones (the originator in ``robot``)."""
+        if m.get_type() in _SNAP_TYPES:
+            return 1 <= getattr(m, "robot", 0) <= self.n
         return getattr(m, "robot", getattr(m, "index", j)) == j
 
     # ---- decisions
@@ -203,21 +307,18 @@ class IgdRobotNode(PeerInbox):
         return Knowledge(me=self.i, mine=set(self.mine), team=team_cells - self.mine,
                          last_scan=last, positions=positions)
 
-    def _shared(self, r: int) -> tuple[set[int], set[int], np.ndarray, int]:
-        """Member r's shared data of this tick: (own scans, known scans, last-scan times, cell)."""
-        if r == self.i:
-            return self._sent
-        tm = self.team[r]
-        last = tm.last_scan if tm.last_scan is not None else np.full(self.c.n_cells, -math.inf)
-        return (set(tm.own or set()), set(tm.known or set()), last, tm.cell)
-
-    def _member_payoffs(self, comp: list[int], now: float) -> tuple[dict[int, list[float]], dict[int, int]]:
-        """Every member's payoffs (7.23), rebuilt by the same formula from the same shared data
-        (what each member sent this tick): r's own scan set for μ2, the union of the other members'
-        known sets for μ3, the latest last-scan time over the members for μ4."""
-        data = {r: self._shared(r) for r in comp}
-        last = np.maximum.reduce([d[2] for d in data.values()])
-        positions = {r: d[3] for r, d in data.items()}
+    def _member_payoffs(self, t0: int, comp: list[int]) -> tuple[dict[int, list[float]], dict[int, int]]:
+        """Every member's payoffs (7.23) at t0, rebuilt by the same formula from the same shared
+        data — the members' complete t0 snapshots: r's own scan set for μ2, the union of the other
+        members' known sets for μ3, the latest last-scan time over the members for μ4. Scans of a
+        period that a member has already closed no longer count."""
+        snaps = self.snaps[t0]
+        top = max(snaps[r].period for r in comp)
+        data = {r: ((snaps[r].own, snaps[r].known) if snaps[r].period == top else (set(), set()))
+                for r in comp}
+        last = np.maximum.reduce([snaps[r].last for r in comp])
+        positions = {r: int(snaps[r].cell) for r in comp}
+        now = t0 * self.sc.dt
         u = {}
         for r in comp:
             own = data[r][0]
@@ -225,19 +326,18 @@ class IgdRobotNode(PeerInbox):
             for q in comp:
                 if q != r:
                     others |= data[q][1]
-            kr = Knowledge(me=r, mine=own, team=others - own, last_scan=last, positions=positions)
+            kr = Knowledge(me=r, mine=set(own), team=others - own, last_scan=last, positions=positions)
             u[r] = payoffs(self.c, kr, now, self.sc.robots.lam, self.w, self.sc.robots.mu4)
         return u, positions
 
-    def _component(self) -> list[int]:
-        edges = [(self.i, j) for j in self.neighbours if self._up(j)]
-        for j, tm in self.team.items():
-            if self._up(j):
-                edges += [(j, q) for q in range(1, self.n + 1) if tm.up_mask >> (q - 1) & 1 and q != j]
-        for comp in components(range(1, self.n + 1), edges):
-            if self.i in comp:
-                return [r for r in comp if r not in self.dead]
-        return [self.i]
+    def _component(self, t0: int) -> tuple[list[int], bool]:
+        """The component of the t0 link masks (``game.closure``) and whether this robot holds the
+        complete t0 snapshot of every member (then it knows the whole component)."""
+        snaps = self.snaps.get(t0, {})
+        masks = {r: s.mask for r, s in snaps.items() if s.mask is not None}
+        comp = closure(self.i, masks, self.n, self.dead)
+        ready = all(r == self.i or (r in snaps and snaps[r].complete(self.n_chunks)) for r in comp)
+        return comp, ready
 
     def _sweep_target(self) -> int:
         """The standard sweeping baseline: one line of 3 robots per block, boustrophedon over the
@@ -251,25 +351,22 @@ class IgdRobotNode(PeerInbox):
         off = off if off < cols else period - off
         return self.c.cell(row, line * cols + off)
 
-    def _decide_epoch(self) -> None:
+    def _decide_epoch(self, t0: int, comp: list[int]) -> None:
         sc = self.sc
-        now = self.tick * sc.dt
-        if self.mode == MODE_SWEEP:
-            self.target = self._sweep_target()
-            self.modes["sweep"] += 1
-            return
-        comp = self._component()
+        now = t0 * sc.dt
         absent = [j for j in self.neighbours if j in self.dead or not link_up(  # never heard: from t = 0
             self.tick, self.team[j].heard if self.team[j].heard is not None else 0,
             sc.robots.absent_timeout_epochs * self.ep)]
         kn = self._knowledge()
         if len(comp) > 1:
             self.mode = MODE_COOP
-            u, positions = self._member_payoffs(comp, now)
+            u, positions = self._member_payoffs(t0, comp)
             ja = joint_action(self.c, comp, u, positions, sc.robots.exhaustive_limit)
             self.last_joint = dict(ja)
-            if all(r == self.i or self.team[r].heard == self.tick for r in comp):
-                self.joint_log[self.tick] = dict(ja)  # every member's data of this tick at hand
+            self.joint_log[t0] = dict(ja)
+            snaps = self.snaps[t0]
+            if any(not snaps[r].mask >> (q - 1) & 1 for r in comp for q in comp if q != r):
+                self.multi_hop.add(t0)  # a member out of another's hearing: relayed data used
             move = ja[self.i]
             self.last_payoffs = list(u[self.i])
         elif absent and self.cell != self.c.centre_cell():
@@ -295,8 +392,24 @@ class IgdRobotNode(PeerInbox):
         self.mode_log.append((self.tick, MODE_NAMES[self.mode], tuple(comp)))
 
     def decide(self) -> list[tuple[str, list[Any]]]:
-        if self._epoch():
-            self._decide_epoch()
+        phase, t0 = self.tick % self.ep, self.t0
+        decided = False
+        if self.mode == MODE_SWEEP:
+            if phase == 0:
+                self.target = self._sweep_target()
+                self.modes["sweep"] += 1
+                decided = True
+        elif self._decided != t0 and phase <= self.relay:
+            comp, ready = self._component(t0)
+            if ready or phase == self.relay:  # the whole component's data, or the round is over
+                if not ready:  # play with the members whose snapshot came (all of the reachable
+                    snaps = self.snaps.get(t0, {})  # ones, as flooding reaches them all)
+                    comp = [r for r in comp if r == self.i or (r in snaps and snaps[r].complete(self.n_chunks))]
+                    self.late_decisions += 1
+                self._decide_epoch(t0, comp)
+                self._decided = t0
+                decided = True
+        if decided:
             self.epochs += 1
             if self.tel is not None:
                 self.tel.set_tick(self.tick, self.sc.dt)
@@ -313,4 +426,5 @@ class IgdRobotNode(PeerInbox):
         return {"node": self.name, "epochs": self.epochs, "modes": dict(self.modes),
                 "mode_log": [list(x) for x in self.mode_log],
                 "periods": self.period, "last_tick": self.tick,
+                "relayed_frames": self.relayed_frames, "multi_hop_epochs": len(self.multi_hop), "late_decisions": self.late_decisions,
                 "heard": {nodes.robot(j): tm.heard for j, tm in self.team.items()}}

@@ -138,7 +138,7 @@
     <message id="52021" name="SCAN_SET">
       <description>Robot to teammates: its scan set of the current monitoring period, as a bit field (IGD).</description>
       <field type="uint32_t" name="tick">Simulation step.</field>
-      <field type="uint16_t" name="robot">Sender.</field>
+      <field type="uint16_t" name="robot">Whose data: the sender, or the originator of a relayed frame.</field>
       <field type="uint16_t" name="period">Monitoring period.</field>
       <field type="uint8_t" name="which">0: cells the sender scanned itself; 1: cells scanned by anyone, as it knows.</field>
       <field type="uint8_t[64]" name="bits">Bit c set when cell c was scanned in the period (512 cells).</field>
@@ -154,15 +154,16 @@
     <message id="52023" name="LAST_SCAN">
       <description>Robot to teammates: when each cell was last scanned by anyone, as it knows (IGD, mu4).</description>
       <field type="uint32_t" name="tick">Simulation step.</field>
-      <field type="uint16_t" name="robot">Sender.</field>
+      <field type="uint16_t" name="robot">Whose data: the sender, or the originator of a relayed frame.</field>
       <field type="uint16_t" name="first_cell">Cell of scan_tick[0].</field>
       <field type="uint32_t[48]" name="scan_tick">Tick of the last scan + 1 (0: never).</field>
     </message>
     <message id="52024" name="LINK_STATE">
-      <description>Robot to teammates: which teammates it hears (IGD connected components).</description>
+      <description>Robot to teammates: which teammates it hears and where it is (IGD connected components); relayed inside a component with the original robot and tick.</description>
       <field type="uint32_t" name="tick">Simulation step.</field>
-      <field type="uint16_t" name="robot">Sender.</field>
+      <field type="uint16_t" name="robot">Whose data: the sender, or the originator of a relayed frame.</field>
       <field type="uint64_t" name="up_mask">Bit j-1 set when the link from robot j is up.</field>
+      <field type="uint16_t" name="cell">The robot's cell at this tick.</field>
     </message>
     <message id="52025" name="INTRUDER_ENTRY">
       <description>Intruder to world: where it appears (IGD: its least-risk entry point or cell).</description>
