@@ -201,7 +201,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         except ValueError:
             sets[k.strip()] = v
     try:
-        sweep.read_experiment(a.experiment, a.seeds, sets)
+        sweep.read_experiment(a.experiment, a.seeds, sets, a.engine)
     except ConfigError as e:
         return _err(f"{a.experiment}: {e}")
     import signal
@@ -211,7 +211,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _term)  # SIGTERM stops a sweep as Ctrl-C does: resumable
     try:
-        sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets)
+        sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets, engine=a.engine)
     except KeyboardInterrupt:
         print("picket: sweep interrupted; run the same command again to resume", file=sys.stderr)
         return 130
@@ -312,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("--jobs", type=int, default=1, help="runs at once (each is a multi-process run)")
     sw.add_argument("--out", default="sweeps")
     sw.add_argument("--seeds", type=int, default=None, help="override the number of seeds (reduced runs)")
+    sw.add_argument("--engine", choices=["processes", "inprocess"], default=None,
+                    help="override the experiment's engine (default: real processes)")
     sw.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a scenario parameter for every run, e.g. duration=20")
     sw.set_defaults(fn=cmd_sweep)

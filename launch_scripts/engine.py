@@ -99,3 +99,71 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     res["links"] = {name: lk.report() for name, lk in links.items()}
     res["agents"] = {name: node.result() for name, node in by_name.items()}
     return res
+
+
+def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> dict[str, Any]:
+    """One run with this engine, written like a ``picket run``: ``<out>/<run_id>/summary.json``
+    (the launcher's fields that do not depend on processes, ``"engine": "inprocess"``) and
+    ``events.jsonl``. For experiment sweeps too large for real processes; the sweep's rows are
+    the same for either engine (same trajectory digest, tests/test_sweep.py)."""
+    import json
+    import time
+    from pathlib import Path
+
+    from launch_scripts.launcher import validate_file
+    from picket import runinfo
+    from picket.scenario import resolve
+
+    t0 = time.monotonic()
+    sc = resolve(validate_file(scenario_path), seed, Path(scenario_path).parent)
+    rd = Path(out) / run_id
+    rd.mkdir(parents=True, exist_ok=True)
+    r = run_inprocess(sc, run_id)
+    links = {f"{s}->{name}": c for name, rep in r["links"].items() for s, c in rep["links_in"].items()}
+    igd = getattr(sc, "kind", "intercept") == "igd"
+    summary = {
+        "run_id": run_id, "scenario": sc.name, "seed": sc.seed, "status": "finished", "exit_code": 0,
+        "reason": "", "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
+        "killed": r.get("killed"), "faults": r.get("faults"), "link_view": r.get("link_view"),
+        "ticks": r.get("ticks"), "sim_time": r.get("sim_time"),
+        "crossings": r.get("crossings", []), "escapes": r.get("escapes"),
+        "intercepted": r.get("intercepted"), "not_crossed": r.get("not_crossed"),
+        "condition_t0": r.get("condition_t0"), "W": r.get("W"), "W_rose": r.get("W_rose"),
+        "igd": {k: r.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
+                                       "scans", "epoch_s")} if igd else None,
+        "missing_commands": r.get("missing_commands"), "trajectory_digest": r["digest"],
+        "links": dict(sorted(links.items())),
+        "decode": {name: rep["decode"] for name, rep in r["links"].items()},
+        "agents": r["agents"], "recording": None,
+    }
+    with open(rd / runinfo.EVENTS, "w") as f:
+        for ev in r["events"]:
+            f.write(json.dumps(ev, sort_keys=True) + "\n")
+    runinfo.write_json_atomic(rd / runinfo.SUMMARY, summary)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m launch_scripts.engine SCENARIO --seed S --out DIR --run-id ID``"""
+    import argparse
+
+    from picket.config import ConfigError
+
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.engine")
+    ap.add_argument("scenario")
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--out", default="runs")
+    ap.add_argument("--run-id", required=True)
+    a = ap.parse_args(argv)
+    try:
+        run_to_dir(a.scenario, a.seed, a.out, a.run_id)
+    except ConfigError as e:
+        import sys
+
+        print(f"picket: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

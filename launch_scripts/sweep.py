@@ -10,6 +10,7 @@ An experiment file::
     seeds = 20                                    # seeds first_seed .. first_seed + seeds - 1
     first_seed = 0
     telemetry = true                              # a recording per run (for `picket review`)
+    engine = "processes"                          # or "inprocess": the same nodes in one process
     timeout = 300.0                               # s, per run
     [base]                                        # overrides applied to every run
     robots = { start = "random" }
@@ -20,7 +21,9 @@ An experiment file::
     [plot]
     x = "faults[0].p"                             # default: the first grid key
 
-Each (point, seed) is one `picket run` in its own process group with a deterministic run id, so
+Each (point, seed) is one `picket run` (``engine = "inprocess"``: one
+``python -m launch_scripts.engine`` run, the same nodes, frames and fault models over an in-memory
+bus — the same rows, digest included, at a fraction of the cost) in its own process group with a deterministic run id, so
 an interrupted sweep resumes where it stopped: a run whose summary says ``finished`` is not run
 again. A failed run (non-zero exit, timeout) is a row with its reason and does not stop the
 sweep. Outputs in ``<out>/<name>/``: ``runs/<run_id>/`` (each run's directory), ``results.csv``
@@ -49,14 +52,15 @@ import tomllib
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from picket.config import ConfigError, load
 from picket.stats import mean_ci, wilson
 
 COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "escapes", "intercepted",
            "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
-           "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share"]
+           "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "engine",
+           "digest"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,7 @@ class Experiment:
     grid: dict[str, Any] = field(default_factory=dict)
     plot: PlotSpec = PlotSpec()
     description: str = ""
+    engine: Literal["processes", "inprocess"] = "processes"
 
     def __post_init__(self) -> None:
         if not re.match(r"^[A-Za-z0-9_\-]{1,48}$", self.name):
@@ -132,8 +137,8 @@ def _merge(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def read_experiment(path: str | Path, seeds: int | None = None,
-                    sets: dict[str, Any] | None = None) -> tuple[Experiment, dict[str, Any], Path]:
+def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, Any] | None = None,
+                    engine: str | None = None) -> tuple[Experiment, dict[str, Any], Path]:
     """The experiment, the base scenario table, and the scenario's directory. ConfigError on bad
     input. ``seeds`` and ``sets`` (path -> value) override the file (reduced-size runs)."""
     p = Path(path)
@@ -145,6 +150,8 @@ def read_experiment(path: str | Path, seeds: int | None = None,
         raise ConfigError("experiment", f"TOML syntax error: {e}") from None
     if seeds is not None:
         data["seeds"] = seeds
+    if engine is not None:
+        data["engine"] = engine
     ex = load(Experiment, data)
     sp = (p.parent / ex.scenario).resolve()
     if not sp.is_file():
@@ -208,6 +215,7 @@ def row_from_summary(task: Task, s: dict[str, Any] | None, status: str, reason: 
     row.update(run_id=task.run_id, point=json.dumps(task.point, sort_keys=True), seed=task.seed,
                status=status, reason=reason)
     if s:
+        row.update(engine=s.get("engine", "processes"), digest=s.get("trajectory_digest") or "")
         cr = s.get("crossings") or []
         cond = (s.get("condition_t0") or [{}])[0]
         links = [v for k, v in (s.get("links") or {}).items() if k.startswith("r")]
@@ -266,10 +274,14 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
     if rd.exists():
         shutil.rmtree(rd)  # an interrupted or failed run: start it again
     t0 = time.monotonic()
-    argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
-            "--out", str(runs), "--run-id", task.run_id, "--headless"]
-    if not ex.telemetry:
-        argv.append("--no-telemetry")
+    if ex.engine == "inprocess":
+        argv = [sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", str(task.seed),
+                "--out", str(runs), "--run-id", task.run_id]
+    else:
+        argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
+                "--out", str(runs), "--run-id", task.run_id, "--headless"]
+        if not ex.telemetry:
+            argv.append("--no-telemetry")
     env = dict(os.environ, PICKET_PARENT_PID=str(os.getpid()))  # the run dies with the sweep
     p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          start_new_session=True, env=env)
@@ -306,8 +318,8 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
 
 
 def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False,
-          seeds: int | None = None, sets: dict[str, Any] | None = None) -> Path:
-    ex, base, base_dir = read_experiment(path, seeds, sets)
+          seeds: int | None = None, sets: dict[str, Any] | None = None, engine: str | None = None) -> Path:
+    ex, base, base_dir = read_experiment(path, seeds, sets, engine)
     sd = Path(out) / ex.name
     (sd / "cfg").mkdir(parents=True, exist_ok=True)
     runs = sd / "runs"
@@ -315,6 +327,9 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     text = Path(path).read_text()
     if seeds is not None:  # the report reads the experiment back: keep the override visible
         text = re.sub(r"(?m)^seeds\s*=.*$", f"seeds = {seeds}", text)
+    if engine is not None:
+        text = re.sub(r"(?m)^engine\s*=.*\n", "", text)
+        text = f'engine = "{engine}"  # --engine\n' + text
     (sd / "experiment.toml").write_text(text)
     cfgs = {}
     for point in points(ex):

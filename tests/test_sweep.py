@@ -110,14 +110,16 @@ def test_review_opens_the_recording(cli, tmp_path):
     assert r.returncode == 2 and "no recording" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["igd_table71", "igd_speed", "igd_dropout", "igd_jam", "igd_killed"])
+@pytest.mark.parametrize("name", ["igd_table71", "igd_table71_distance", "igd_speed", "igd_dropout",
+                                  "igd_jam", "igd_killed"])
 def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     """Issue #4's experiment files, end to end as real multi-process runs: 1 seed a point, 12 s
-    missions. Every run finishes and the report has the detection table."""
+    missions. Every run finishes and the report has the detection table; the in-process engine
+    gives the same rows (trajectory digests included)."""
     import csv
 
     r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
-                "--seeds", "1", "--set", "duration=12", timeout=600)
+                "--seeds", "1", "--set", "duration=12", "--engine", "processes", timeout=600)
     assert r.returncode == 0, r.stderr
     sd = tmp_path / name
     rows = list(csv.DictReader(open(sd / "results.csv")))
@@ -125,3 +127,11 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     assert all(x["kind"] == "igd" for x in rows)
     rep = (sd / "report.md").read_text()
     assert "detection rate (95 % CI)" in rep and (sd / "escape_rate.png").stat().st_size > 0
+    r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path / "inproc"),
+                "--jobs", "2", "--seeds", "1", "--set", "duration=12", "--engine", "inprocess", timeout=600)
+    assert r.returncode == 0, r.stderr
+    fast = list(csv.DictReader(open(tmp_path / "inproc" / name / "results.csv")))
+    assert {x["engine"] for x in rows} == {"processes"} and {x["engine"] for x in fast} == {"inprocess"}
+    assert all(len(x["digest"]) == 64 for x in rows)
+    strip = [{k: v for k, v in x.items() if k != "engine"} for x in rows]
+    assert strip == [{k: v for k, v in x.items() if k != "engine"} for x in fast]

@@ -130,7 +130,7 @@ class IgdRobotNode(PeerInbox):
         self.mode_log: list[tuple[int, str, tuple[int, ...]]] = []  # (decision tick, mode, component)
         self.joint_log: dict[int, dict[int, int]] = {}  # epoch start t0 -> joint action (complete data)
         self.snaps: dict[int, dict[int, Snapshot]] = {}  # t0 -> robot -> its snapshot of t0
-        self._relay_out: list[Any] = []  # frames of other robots' t0 snapshots to pass on next tick
+        self._relay_out: list[tuple[Any, Any]] = []  # (key, frame) of others' t0 snapshots, to pass on
         self._relayed: set[tuple[Any, ...]] = set()
         self._decided = -1  # the t0 of the last epoch decided
         self.relayed_frames = 0
@@ -174,8 +174,8 @@ class IgdRobotNode(PeerInbox):
         if self.mode != MODE_SWEEP:
             if phase == 0:
                 out += self._snapshot()
-            elif phase <= self.relay:
-                out += self._relay_out
+            elif phase <= self.relay:  # in a fixed order: the fault verdicts depend on the ordinal
+                out += [m for _, m in sorted(self._relay_out, key=lambda x: x[0])]
                 self.relayed_frames += len(self._relay_out)
             self._relay_out = []
         return [(self.state_key(), out)]
@@ -233,7 +233,7 @@ class IgdRobotNode(PeerInbox):
             key = (r, tick, t, getattr(m, "which", getattr(m, "first_cell", 0)))
             if key not in self._relayed:
                 self._relayed.add(key)
-                self._relay_out.append(_copy(m))
+                self._relay_out.append((key, _copy(m)))
         if t == "SCAN_SET" and m.period > self.period:  # a teammate closed the period: so do we
             self.period = int(m.period)
             self.mine, self.known = set(), set()
