@@ -298,6 +298,27 @@ class Telemetry:
             self.rec.log("world/intruders", rr.Points2D(intruders_xy[act], radii=0.12,
                                                         colors=[_RED if core.intr[k].status == "detected" else _ORANGE
                                                                 for k in act]))
+        trails = getattr(self, "_itrails", None)
+        if trails is None:
+            trails = self._itrails = {}
+        moved = False
+        for k in act:  # the intruders' paths, and where each was detected
+            st = core.intr[k]
+            tr = trails.setdefault(k, [])
+            p = [float(intruders_xy[k, 0]), float(intruders_xy[k, 1])]
+            if st.status == "active" or not tr:
+                if not tr or tr[-1] != p:
+                    tr.append(p)
+                    moved = True
+            if st.status == "detected" and f"det/x{k}" not in self._static_done:
+                self._static_done.add(f"det/x{k}")
+                self.rec.log(f"world/detections/x{k + 1}", rr.Points2D(
+                    [p], radii=0.25, colors=[_RED],
+                    labels=[f"x{k + 1} detected by r{st.detected_by} at t = {st.detected_at:.2f} s"]))
+        if moved:
+            strips = [np.asarray(tr) for tr in trails.values() if len(tr) >= 2]
+            if strips:
+                self.rec.log("world/intruder_paths", rr.LineStrips2D(strips, colors=[_ORANGE], radii=0.04))
 
     def igd_agent(self, mode: int, payoffs: list[float], target_xy: np.ndarray) -> None:
         """A robot's game mode (0 coop, 1 non-coop, 2 absent, 3 sweep) and its payoff per move."""

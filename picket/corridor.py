@@ -99,6 +99,19 @@ class Corridor:
         (cells (row r, col 3b + r)); 3 robots a block."""
         return [self.cell(r, 3 * b + r) for b in range(self.blocks) for r in range(self.rows)]
 
+    def formation(self, n: int) -> list[int]:
+        """The start cells of n robots in the diagonal formation (Prop. 7.1); robots beyond 3 a
+        block take the free cells in index order."""
+        diag = self.diagonal_formation()
+        return diag[:n] if n <= len(diag) else diag + [x for x in range(self.n_cells) if x not in diag][: n - len(diag)]
+
+    def line_formation(self, n: int) -> list[int]:
+        """Eq. 7.17: the robots in a line perpendicular to ∂L1 — in each block, its middle column
+        from ∂L1 to ∂L2 (cells (row r, col 3b + 1)); robot slot s of n, in the order of
+        :meth:`formation`, so slot s moves at most one cell from its line cell to its diagonal cell."""
+        line = [self.cell(r, 3 * b + 1) for b in range(self.blocks) for r in range(self.rows)]
+        return line[:n] if n <= len(line) else line + self.formation(n)[len(line):]
+
     def centre_cell(self) -> int:
         """The cell at the centre of the area (Alg. 7.2 sends a robot alone there)."""
         return self.cell(1, self.cols // 2)

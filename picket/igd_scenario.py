@@ -200,8 +200,7 @@ def resolve(sc: IgdScenario, seed: int | None = None) -> IgdScenario:
             if robots.policy == "sweep":  # one line per block, in the block's first column
                 start = [c.cell(r, 3 * b) for b in range(n // 3) for r in range(3)]
             else:
-                diag = c.diagonal_formation()
-                start = diag[:n] if n <= len(diag) else diag + [x for x in range(c.n_cells) if x not in diag][: n - len(diag)]
+                start = c.formation(n)
         else:  # a 2-D Poisson drop: n distinct cells drawn uniformly (the seed only)
             g = rng.generator(sc.seed, "igd.deploy")
             start = [int(x) for x in g.choice(c.n_cells, n, replace=False)]

@@ -136,5 +136,38 @@ def test_igd_multiprocess_matches_the_engine_and_records(cli, tmp_path):
     ok, msg = telemetry.verify(run_dir / "recording.rrd")
     assert ok, msg
     ents = telemetry.read_entities(run_dir / "recording.rrd")
-    for e in ("/world/cells", "/world/robots", "/agents/r1/mode", "/agents/r1/payoff", "/world/sensing"):
+    for e in ("/world/cells", "/world/robots", "/agents/r1/mode", "/agents/r1/payoff", "/world/sensing",
+              "/world/comms", "/world/intruder_paths"):
         assert ents.get(e, 0) > 0, e
+    # the comms graph: r1-r2 and r2-r3 in range (diagonal neighbours at exactly 2R), r1-r3 not
+    lv = s["link_view"]
+    assert lv["r1->r2"].get("up", 0) > 0 and lv["r1->r3"].get("range", 0) > 0
+
+
+def test_poisson_deployment_wander_line_diagonal_then_the_game():
+    """7.1.1 / eq. 7.17 / Prop. 7.1: from a Poisson drop the robots wander until all are connected,
+    form the line perpendicular to ∂L1, step to the diagonal formation, and play from there."""
+    for k, seed in ((0, 0), (1, 2)):
+        sc = S.resolve(S.parse({"kind": "igd", "name": "t", "duration": 40.0, "corridor": {"R": 1.0, "k": k},
+                                "robots": {"deployment": "poisson"},
+                                "intruders": [{"appear_min": 1e3, "appear_max": 1e3}]}), seed)
+        c = sc.corridor.build()
+        assert tuple(sc.robots.start) != tuple(c.formation(sc.n_robots))
+        res, robots = nodes_of(sc)
+        order = {"wander": 0, "line": 1, "diagonal": 2}
+        for r in robots:
+            phases = [p for _, p in r.deploy_log]
+            assert phases[0] == "wander" and phases[-1] == "diagonal" and "line" in phases
+            assert [order[p] for p in phases] == sorted(order[p] for p in phases)
+            assert r.deployed_at is not None
+            first_game = next(t for t, m, _ in r.mode_log if m != "deploy")
+            assert first_game == r.deployed_at
+        # all start the game at one epoch, every robot on its diagonal cell
+        ep = sc.epoch_ticks
+        assert len({r.deployed_at // ep for r in robots}) == 1
+        assert sorted(r.slots[r.i] for r in robots) == list(range(sc.n_robots))
+        assert all(r.slots == robots[0].slots for r in robots)
+        t_game = robots[0].deployed_at // ep * ep
+        for r in robots:
+            assert [t for t, _ in r.deploy_log][-1] == t_game - ep
+        assert res["periods"]  # and the game then scans the whole corridor

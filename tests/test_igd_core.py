@@ -125,3 +125,28 @@ def test_least_risk_entry_hider_cell_and_absent_move():
     here = c.cell(0, 0)
     nxt = c.move_target(here, absent_move(c, here))
     assert np.hypot(*(c.centre(nxt) - c.centre(cen))) < np.hypot(*(c.centre(here) - c.centre(cen)))
+
+
+def test_deployment_pure_functions():
+    from agents.igd.deploy import assign_slots, step_count, step_towards, wander_move
+
+    c = Corridor(1.0, 0)
+    assert c.line_formation(3) == [1, 4, 7] and c.formation(3) == [0, 4, 8]
+    c1 = Corridor(1.0, 1)
+    assert c1.line_formation(6) == [1, 7, 13, 4, 10, 16] and c1.formation(6) == [0, 7, 14, 3, 10, 17]
+    # every line slot is one king move from its diagonal cell (Prop. 7.1 after eq. 7.17)
+    assert all(step_count(c1, a, b) <= 1 for a, b in zip(c1.line_formation(6), c1.formation(6)))
+    # the assignment: fewest moves in total, the same whatever order the robots are listed in
+    cells = {1: 8, 2: 0, 3: 3}
+    a = assign_slots(c, cells, c.line_formation(3))
+    assert a == assign_slots(c, dict(reversed(list(cells.items()))), c.line_formation(3))
+    assert sorted(a.values()) == [0, 1, 2]
+    assert sum(step_count(c, cells[r], c.line_formation(3)[s]) for r, s in a.items()) == 3
+    assert a[1] == 2 and a[2] == 0  # r1 at 8 -> 7, r2 at 0 -> 1, r3 at 3 -> 4
+    # step_towards: one move nearer, "stay" on the goal; from 0 to 8 the diagonal NE
+    assert step_towards(c, 0, 8) == 1 and step_towards(c, 4, 4) == STAY
+    assert c.move_target(6, step_towards(c, 6, 2)) == 4
+    # wander: a feasible move, a pure function of (seed, robot, epoch)
+    m = [wander_move(c, 0, 5, 1, e) for e in range(40)]
+    assert m == [wander_move(c, 0, 5, 1, e) for e in range(40)]
+    assert set(m) <= {0, 1, 2} and len(set(m)) == 3  # from the corner: E, NE, N only

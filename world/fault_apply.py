@@ -12,10 +12,28 @@ from comms.faults import event_from_spec, spec_from_event, spec_to_dict
 from comms.mavlink import mav
 
 
+class _Probe:
+    """A stand-in NEIGHBOUR_STATE for the world's own evaluation of the link model."""
+
+    __slots__ = ("x", "y")
+    _ID = mav.MAVLINK_MSG_ID_NEIGHBOUR_STATE
+
+    def __init__(self, x: float, y: float):
+        self.x, self.y = x, y
+
+    def get_msgId(self) -> int:
+        return self._ID
+
+STATUS_ALIVE = mav.PICKET_NODE_ALIVE
+STATUS_FAILED = mav.PICKET_NODE_FAILED
+STATUS_EXITED = mav.PICKET_NODE_EXITED
+
+
 class FaultApplier:
     """Mix-in. The node provides ``sc``, ``faults`` (FaultTimeline), ``robots``, ``table``,
     ``sysid_of``, ``emit``, ``core.tick``, and ``_text(msg, level)``; it gets ``pending``,
-    ``killed``, ``kill_requests`` from :meth:`_init_faults`."""
+    ``killed``, ``kill_requests`` from :meth:`_init_faults`. For :meth:`_comms_view`: ``pairs``
+    (ordered robot-name pairs), ``link_view`` and ``tel``."""
 
     def _init_faults(self) -> None:
         self.pending: list[Any] = []  # runtime injections, applied at the next tick
@@ -74,3 +92,34 @@ class FaultApplier:
     def _text(self, msg: str, level: str) -> None:
         if getattr(self, "tel", None) is not None:
             self.tel.text("events", msg, level)
+
+    def _comms_view(self, xy: np.ndarray, failed: np.ndarray) -> None:
+        """Evaluate the link model for every pair in ``self.pairs`` this tick (what the receivers
+        decide for a frame with ordinal 0: same pure timeline, same positions), count it in
+        ``self.link_view``, and draw the comms graph. ``xy``: (n, 2) robot positions, m;
+        ``failed``: (n,) killed robots."""
+        t = self.core.tick
+        state: dict[tuple[int, int], str] = {}
+        for a, b in self.pairs:
+            ia, ib = self.robots.index(a), self.robots.index(b)
+            if failed[ia] or failed[ib]:
+                s = "dead"
+            else:
+                v = self.faults.verdict(a, b, _Probe(float(xy[ia, 0]), float(xy[ia, 1])), 0, t,
+                                        (float(xy[ib, 0]), float(xy[ib, 1])))
+                s = v.reason if not v.deliver else ("delayed" if v.delay else "up")
+            state[(ia, ib)] = s
+            d = self.link_view.setdefault(f"{a}->{b}", {})
+            d[s] = d.get(s, 0) + 1
+        if self.tel is not None:
+            up = sum(1 for v in state.values() if v in ("up", "delayed"))
+            self.tel.link_counts(up, sum(1 for v in state.values() if v not in ("up", "delayed", "dead")))
+            segs, states = [], []
+            for (ia, ib), s in state.items():
+                if ia < ib:  # one segment per pair, coloured by the worse direction
+                    back = state[(ib, ia)]
+                    if s == back == "range" and not getattr(self, "draw_out_of_range", True):
+                        continue  # IGD: pairs out of comm range are no link at all
+                    segs.append(np.asarray([xy[ia], xy[ib]]))
+                    states.append(s if s != "up" else back)
+            self.tel.comms(segs, states, self.faults.jams_at(t))

@@ -32,6 +32,10 @@ class IgdWorldNode(FaultApplier):
         self.sysid_of = {v: k for k, v in self.table.items()}
         self.faults = FaultTimeline(sc.seed, sc.dt, (comm_range(sc),) + tuple(sc.faults))
         self._init_faults()
+        # the comms graph (range 2R + faults), drawn when recording: every pair of robots
+        self.pairs = [(a, b) for a in self.robots for b in self.robots if a != b]
+        self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks (recorded runs)
+        self.draw_out_of_range = False
         self._rv = np.zeros((self.n, 2))
         self._iv = np.zeros((self.m, 2))
         self._got: set[str] = set()
@@ -46,6 +50,8 @@ class IgdWorldNode(FaultApplier):
         core = self.core
         t = core.tick
         frames = self._apply_faults(t, core.failed)
+        if self.tel is not None:
+            self._comms_view(core.xy, core.failed)
         tus = int(round(t * self.sc.dt * 1e6))
         out = []
         for i in range(self.n):
@@ -136,7 +142,8 @@ class IgdWorldNode(FaultApplier):
                                            if core.periods else None),
                 "crossings": [], "intercepted": det, "condition_t0": None, "W": [], "W_rose": None,
                 "missing_commands": self.missing_commands, "killed": self.killed,
-                "faults": [spec_to_dict(f) for f in self.faults.specs], "link_view": {}}
+                "faults": [spec_to_dict(f) for f in self.faults.specs],
+                "link_view": dict(sorted(self.link_view.items()))}
 
     def trajectory_digest(self) -> str:
         return self._digest.hexdigest()

@@ -29,23 +29,6 @@ from world.sim import WorldCore
 STATUS_KILLED = mav.PICKET_NODE_KILLED
 
 
-class _Probe:
-    """A stand-in NEIGHBOUR_STATE for the world's own evaluation of the link model."""
-
-    __slots__ = ("x", "y")
-    _ID = mav.MAVLINK_MSG_ID_NEIGHBOUR_STATE
-
-    def __init__(self, x: float, y: float):
-        self.x, self.y = x, y
-
-    def get_msgId(self) -> int:
-        return self._ID
-
-STATUS_ALIVE = mav.PICKET_NODE_ALIVE
-STATUS_FAILED = mav.PICKET_NODE_FAILED
-STATUS_EXITED = mav.PICKET_NODE_EXITED
-
-
 def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
 
@@ -93,41 +76,12 @@ class WorldNode(FaultApplier):
                                   curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
                                   self.n, self.m)
 
-    def _comms_view(self) -> None:
-        """Evaluate the link model for every neighbour link this tick (exactly what the receivers
-        will decide: same pure timeline, same positions), count it, and draw the comms graph."""
-        t = self.core.tick
-        xy = self.core.robot_xy()
-        failed = self.core.state.failed
-        state: dict[tuple[int, int], str] = {}
-        for a, b in self.pairs:
-            ia, ib = self.robots.index(a), self.robots.index(b)
-            if failed[ia] or failed[ib]:
-                s = "dead"
-            else:
-                v = self.faults.verdict(a, b, _Probe(float(xy[ia, 0]), float(xy[ia, 1])), 0, t,
-                                        (float(xy[ib, 0]), float(xy[ib, 1])))
-                s = v.reason if not v.deliver else ("delayed" if v.delay else "up")
-            state[(ia, ib)] = s
-            d = self.link_view.setdefault(f"{a}->{b}", {})
-            d[s] = d.get(s, 0) + 1
-        if self.tel is not None:
-            up = sum(1 for v in state.values() if v in ("up", "delayed"))
-            self.tel.link_counts(up, sum(1 for v in state.values() if v not in ("up", "delayed", "dead")))
-            segs, states = [], []
-            for (ia, ib), s in state.items():
-                if ia < ib:  # one segment per pair, coloured by the worse direction
-                    back = state[(ib, ia)]
-                    segs.append(np.asarray([xy[ia], xy[ib]]))
-                    states.append(s if s != "up" else back)
-            self.tel.comms(segs, states, self.faults.jams_at(t))
-
     # ---- 1. observations
     def observations(self) -> list[tuple[str, list[Any]]]:
         core, st = self.core, self.core.state
         t = st.tick
         fault_frames = self._apply_faults(t, st.failed)
-        self._comms_view()
+        self._comms_view(self.core.robot_xy(), self.core.state.failed)
         tus = int(round(t * self.sc.dt * 1e6))
         vis = core.visible()
         xy = core.robot_xy()

@@ -11,8 +11,9 @@ Every tick the robot tells its teammates where it is (NEIGHBOUR_STATE). An epoch
 - it decides as soon as it holds the t0 snapshot of every member of its component (the closure of
   the t0 link masks, ``game.closure``); else at t0+relay_ticks with the members whose snapshot
   came (a link can be "up" by its timeout while out of range: flooding gives every member of a
-  truly connected group the same snapshots, so they still agree). It holds still until it has
-  decided, and drives at speed v to the chosen cell's centre after.
+  truly connected group the same snapshots, so they still agree). It holds still until the round
+  is over (a robot that decided early would break the links at exactly 2R that carry the relay),
+  then drives at speed v to the chosen cell's centre.
 
 The decision: link state (a link is up when a frame from j was delivered within ``link_timeout``
 ticks); mode — cooperative with a non-trivial component, non-cooperative alone, Alg. 7.2 (head for
@@ -32,14 +33,16 @@ import numpy as np
 
 from agents.igd.game import (Knowledge, Weights, absent_move, closure, joint_action, link_up,
                              noncoop_move, payoffs, predicted_targets)
+from agents.igd.deploy import assign_slots, step_count, step_towards, wander_move
 from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
 from picket.corridor import scanned_cell
 
-MODE_COOP, MODE_NONCOOP, MODE_ABSENT, MODE_SWEEP = 0, 1, 2, 3
-MODE_NAMES = {MODE_COOP: "coop", MODE_NONCOOP: "noncoop", MODE_ABSENT: "absent", MODE_SWEEP: "sweep"}
+MODE_COOP, MODE_NONCOOP, MODE_ABSENT, MODE_SWEEP, MODE_DEPLOY = 0, 1, 2, 3, 4
+MODE_NAMES = {MODE_COOP: "coop", MODE_NONCOOP: "noncoop", MODE_ABSENT: "absent", MODE_SWEEP: "sweep",
+              MODE_DEPLOY: "deploy"}
 
 
 def _bits(cells: set[int]) -> list[int]:
@@ -137,6 +140,12 @@ class IgdRobotNode(PeerInbox):
         self.multi_hop: set[int] = set()  # epochs (t0) whose component was not a clique
         self.late_decisions = 0  # epochs decided at the round's end, a member's snapshot missing
         self.tol = 0.5 * r.v * sc.dt + 1e-9
+        # deployment (7.1.1, eq. 7.17, Prop. 7.1): poisson -> wander, line, diagonal, then the game
+        self.phase = "wander" if r.deployment == "poisson" and r.policy == "igd" else "igd"
+        self.slots: dict[int, int] = {}  # robot -> slot of the line / diagonal formation
+        self.schedule = (0, 0)  # epochs at which the line is formed and the game starts
+        self.deploy_log: list[tuple[int, str]] = []  # (t0, phase) at every deployment epoch
+        self.deployed_at: int | None = None if self.phase != "igd" else 0
 
     # ---- the interface of agents/process.py and the engine
     def subscriptions(self) -> list[tuple[str, bool]]:
@@ -391,6 +400,43 @@ class IgdRobotNode(PeerInbox):
         self.modes[MODE_NAMES[self.mode]] += 1
         self.mode_log.append((self.tick, MODE_NAMES[self.mode], tuple(comp)))
 
+    def _deploy_epoch(self, t0: int, comp: list[int], ready: bool) -> None:
+        """One deployment epoch: wander until the whole (live) team is one component whose t0
+        snapshots every member holds; there every member computes, from the same cells, the same
+        slots and the same schedule — the line (eq. 7.17) after as many epochs as the farthest
+        robot needs, one epoch to the diagonal formation (Prop. 7.1), then the game. No further
+        agreement is needed (the lines of 2k blocks are out of each other's range)."""
+        e = t0 // self.ep
+        if self.phase == "wander":
+            alive = [r for r in range(1, self.n + 1) if r not in self.dead]
+            if ready and comp == alive:
+                snaps = self.snaps[t0]
+                cells = {r: int(snaps[r].cell) for r in comp}
+                line = self.c.line_formation(self.n)
+                self.slots = assign_slots(self.c, cells, line)
+                far = max(step_count(self.c, cells[r], line[self.slots[r]]) for r in comp)
+                self.schedule = (e + far, e + far + 1)  # epochs: to the diagonal, to the game
+                self.phase = "line"
+        if self.phase != "wander":
+            to_diag, to_game = self.schedule
+            self.phase = "line" if e < to_diag else "diagonal" if e < to_game else "igd"
+            if self.phase == "igd":
+                self.deployed_at = self.tick
+                self._decide_epoch(t0, comp)  # in formation: the game starts this epoch
+                return
+        self.deploy_log.append((t0, self.phase))
+        if self.phase == "wander":
+            move = wander_move(self.c, self.cell, self.sc.seed, self.i, e)
+        else:
+            cells = self.c.line_formation(self.n) if self.phase == "line" else self.c.formation(self.n)
+            move = step_towards(self.c, self.cell, cells[self.slots[self.i]])
+        t = self.c.move_target(self.cell, move)
+        self.target = t if t is not None else self.cell
+        self.mode = MODE_DEPLOY
+        self.last_payoffs = []
+        self.modes["deploy"] += 1
+        self.mode_log.append((self.tick, "deploy", tuple(comp)))
+
     def decide(self) -> list[tuple[str, list[Any]]]:
         phase, t0 = self.tick % self.ep, self.t0
         decided = False
@@ -406,7 +452,10 @@ class IgdRobotNode(PeerInbox):
                     snaps = self.snaps.get(t0, {})  # ones, as flooding reaches them all)
                     comp = [r for r in comp if r == self.i or (r in snaps and snaps[r].complete(self.n_chunks))]
                     self.late_decisions += 1
-                self._decide_epoch(t0, comp)
+                if self.phase != "igd":
+                    self._deploy_epoch(t0, comp, ready)
+                else:
+                    self._decide_epoch(t0, comp)
                 self._decided = t0
                 decided = True
         if decided:
@@ -418,7 +467,9 @@ class IgdRobotNode(PeerInbox):
         d = goal - np.asarray(self.xy)
         dist = float(np.hypot(*d))
         v = self.sc.robots.v
-        vel = (0.0, 0.0) if dist < 1e-12 else tuple(d / dist * min(v, dist / self.sc.dt))
+        hold = self.mode != MODE_SWEEP and phase < self.relay  # still until the round is over: the
+        # links at exactly 2R (diagonal neighbours) carry the relay and break at the first move
+        vel = (0.0, 0.0) if dist < 1e-12 or hold else tuple(d / dist * min(v, dist / self.sc.dt))
         cmd = mav.MAVLink_velocity_cmd_message(self.tick, float(vel[0]), float(vel[1]))
         return [(keys.cmd(self.run_id, self.name), [cmd])]
 
@@ -426,5 +477,7 @@ class IgdRobotNode(PeerInbox):
         return {"node": self.name, "epochs": self.epochs, "modes": dict(self.modes),
                 "mode_log": [list(x) for x in self.mode_log],
                 "periods": self.period, "last_tick": self.tick,
+                "deployed_at": self.deployed_at, "deploy_phases": {p: sum(1 for _, q in self.deploy_log if q == p)
+                                                                 for p in ("wander", "line", "diagonal")},
                 "relayed_frames": self.relayed_frames, "multi_hop_epochs": len(self.multi_hop), "late_decisions": self.late_decisions,
                 "heard": {nodes.robot(j): tm.heard for j, tm in self.team.items()}}
