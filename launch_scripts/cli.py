@@ -230,6 +230,21 @@ def cmd_report(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(a: argparse.Namespace) -> int:
+    """Two sweeps' rows for the runs both have (e.g. real processes against the in-process engine)."""
+    from launch_scripts import sweep
+
+    for d in (a.a, a.b):
+        if not (Path(d) / "results.csv").is_file():
+            return _err(f"{d} is not a sweep directory (no results.csv)")
+    res = sweep.compare(Path(a.a), Path(a.b))
+    for rid, d in res["differ"]:
+        print(f"{rid}: " + ", ".join(f"{k} {x!r} != {y!r}" for k, (x, y) in sorted(d.items())))
+    print(f"{res['common']} runs in both; {res['identical']} identical rows (trajectory digests included); "
+          f"{len(res['differ'])} differ")
+    return 0 if res["common"] and not res["differ"] else 1
+
+
 def cmd_review(a: argparse.Namespace) -> int:
     """Open a run's recording (its blueprint included) in the Rerun viewer."""
     import os
@@ -321,6 +336,11 @@ def main(argv: list[str] | None = None) -> int:
     rp = sub.add_parser("report", help="write SWEEP_DIR/report.md (tables and figures)")
     rp.add_argument("sweep_dir")
     rp.set_defaults(fn=cmd_report)
+
+    cp = sub.add_parser("compare", help="compare two sweeps' rows run by run (e.g. processes vs in-process)")
+    cp.add_argument("a")
+    cp.add_argument("b")
+    cp.set_defaults(fn=cmd_compare)
 
     rv = sub.add_parser("review", help="open a run's recording in the Rerun viewer")
     rv.add_argument("run_dir")

@@ -130,7 +130,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
         "intercepted": r.get("intercepted"), "not_crossed": r.get("not_crossed"),
         "condition_t0": r.get("condition_t0"), "W": r.get("W"), "W_rose": r.get("W_rose"),
         "igd": {k: r.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
-                                       "scans", "epoch_s")} if igd else None,
+                                       "scans", "cells", "epoch_s")} if igd else None,
         "missing_commands": r.get("missing_commands"), "trajectory_digest": r["digest"],
         "links": dict(sorted(links.items())),
         "decode": {name: rep["decode"] for name, rep in r["links"].items()},

@@ -357,7 +357,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "W": world.get("W"),
         "W_rose": world.get("W_rose"),
         "igd": {k: world.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
-                                           "scans", "epoch_s")} if world.get("kind") == "igd" else None,
+                                           "scans", "cells", "epoch_s")} if world.get("kind") == "igd" else None,
         "missing_commands": world.get("missing_commands"),
         "trajectory_digest": world.get("trajectory_digest"),
         "links": dict(sorted(links.items())),

@@ -555,3 +555,19 @@ def report(sd: Path) -> Path:
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "![escape rate](escape_rate.png)", "", "![margin](margin.png)", ""]
     return _write_report(sd, lines, rows)
+
+
+def compare(a: Path, b: Path) -> dict[str, Any]:
+    """The rows of two sweep directories (say one run with ``engine = "processes"`` and one with
+    ``"inprocess"``) for the runs both have: which are identical in every column but the engine
+    (the trajectory digest included). Returns {"common", "identical", "differ": [(run_id,
+    {column: (a, b)})]}."""
+    ra = {r["run_id"]: r for r in read_rows(a) if r["status"] == "finished"}
+    rb = {r["run_id"]: r for r in read_rows(b) if r["status"] == "finished"}
+    common = sorted(set(ra) & set(rb))
+    differ = []
+    for rid in common:
+        d = {k: (ra[rid][k], rb[rid].get(k)) for k in ra[rid] if k != "engine" and ra[rid][k] != rb[rid].get(k)}
+        if d:
+            differ.append((rid, d))
+    return {"common": len(common), "identical": len(common) - len(differ), "differ": differ}

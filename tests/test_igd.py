@@ -1,6 +1,7 @@
 """IGD in the runtime (issue #4, in progress): the world, the agents, the game modes under faults."""
 
 import numpy as np
+import pytest
 
 from conftest import SCENARIOS, load_summary, only_run_dir
 from launch_scripts.engine import run_inprocess
@@ -83,9 +84,11 @@ def test_partition_each_side_plays_on_its_own():
         assert all(1 not in comp for _, _, comp in r.mode_log[1:])
 
 
-def test_total_loss_switches_to_noncoop_within_link_timeout_and_back():
-    sc = igd(robots={"start": [0, 1, 3]}, faults=[{"kind": "drop", "p": 1.0, "start": 10.0, "end": 24.0}],
-             duration=40.0)
+@pytest.mark.parametrize("fault", [{"kind": "drop", "p": 1.0},
+                                   {"kind": "jam", "center": [2.1, 2.1], "radius": 10.0}])
+def test_total_loss_switches_to_noncoop_within_link_timeout_and_back(fault):
+    """p = 1, or one jammer over everyone, from 10 s to 24 s."""
+    sc = igd(robots={"start": [0, 1, 3]}, faults=[{**fault, "start": 10.0, "end": 24.0}], duration=40.0)
     _, robots = nodes_of(sc)
     ep = sc.epoch
     timeout = sc.robots.link_timeout_epochs * ep
@@ -104,6 +107,9 @@ def test_killed_teammates_cells_are_taken_over_one_robot_alone_scans_everything(
     assert r["killed"] == {"r2": 80, "r3": 80}
     after = [p for p in r["periods"] if p["end"] > 4.0 + 1e-9]
     assert len(after) >= 2  # r1 alone completes monitoring periods: every cell scanned, again and again
+    assert r["cells"]["last_by"] == [1] * 9  # the dead robots' cells too, last scanned by r1
+    scans = [e for e in r["events"] if e["type"] == "scan" and e["tick"] > 80]
+    assert {e["robot"] for e in scans} == {1} and {e["cell"] for e in scans} == set(range(9))
 
 
 def test_detection_is_continuous_between_ticks():
@@ -116,7 +122,7 @@ def test_detection_is_continuous_between_ticks():
     mid = c.centre(4)
     # a fast intruder crossing near robot 1 inside one step: from 3 m left to 3 m right, 0.5 R off
     core.intr[0].status, core.intr[0].xy, core.intr[0].appeared = "active", mid + [-3.0, 0.5], 0.0
-    ev = core.step(np.zeros((3, 2)), np.array([[12.0, 0.0]]))
+    ev = [e for e in core.step(np.zeros((3, 2)), np.array([[12.0, 0.0]])) if e["type"] not in ("scan", "period_end")]
     assert [e["type"] for e in ev] == ["detection"] and ev[0]["robot"] == 1
     assert 0.0 < ev[0]["time"] < sc.dt
 

@@ -135,3 +135,11 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     assert all(len(x["digest"]) == 64 for x in rows)
     strip = [{k: v for k, v in x.items() if k != "engine"} for x in rows]
     assert strip == [{k: v for k, v in x.items() if k != "engine"} for x in fast]
+    r = cli.run("compare", str(sd), str(tmp_path / "inproc" / name), timeout=60)
+    assert r.returncode == 0 and f"{len(rows)} runs in both; {len(rows)} identical" in r.stdout, r.stdout
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    text = (tmp_path / "inproc" / name / "results.csv").read_text()
+    (bad / "results.csv").write_text(text.replace(fast[0]["digest"], "0" * 64, 1))
+    r = cli.run("compare", str(sd), str(bad), timeout=60)
+    assert r.returncode == 1 and r.stdout.startswith(fast[0]["run_id"] + ": digest"), r.stdout

@@ -123,7 +123,8 @@ class IgdWorldNode(FaultApplier):
             ixy = np.asarray([s.xy for s in self.core.intr])
             self.tel.igd_world(self.core, ixy)
             for ev in events:
-                self.tel.text("events", f"tick {ev['tick']}: {ev}", "WARN" if ev["type"] == "escape" else "INFO")
+                level = "WARN" if ev["type"] == "escape" else "DEBUG" if ev["type"] == "scan" else "INFO"
+                self.tel.text("events", f"tick {ev['tick']}: {ev}", level)
         return events
 
     def done(self) -> bool:
@@ -138,6 +139,7 @@ class IgdWorldNode(FaultApplier):
         return {"kind": "igd", "ticks": core.tick, "sim_time": core.time, "intruders": intr,
                 "detected": det, "escapes": sum(1 for s in core.intr if s.status in ("escaped", "missed")),
                 "periods": core.periods, "scans": core.scans, "epoch_s": self.sc.epoch,
+                "cells": {"scans": core.cell_scans.tolist(), "last_by": core.last_by.tolist()},
                 "mean_epochs_per_period": (float(np.mean([p["epochs"] for p in core.periods]))
                                            if core.periods else None),
                 "crossings": [], "intercepted": det, "condition_t0": None, "W": [], "W_rose": None,

@@ -40,11 +40,14 @@ class IgdWorldCore:
         self.failed = np.zeros(self.n, bool)
         self.intr = [IntruderState() for _ in range(self.m)]
         self.last_scan = np.full(self.c.n_cells, -math.inf)
+        self.last_by = np.zeros(self.c.n_cells, int)  # robot (1-based) of each cell's last scan, 0: never
+        self.cell_scans = np.zeros(self.c.n_cells, int)  # scans per cell
         self.scanned: set[int] = set()
         self.period_start = 0.0
         self.periods: list[dict[str, float]] = []
         self.scans = 0
         self.tol = 0.5 * sc.robots.v * sc.dt + 1e-9
+        self._events: list[dict[str, Any]] = []
         self._scan(0.0)
 
     @property
@@ -52,18 +55,28 @@ class IgdWorldCore:
         return self.tick * self.dt
 
     def _scan(self, t: float) -> None:
+        """Scan tracking: a robot at a cell's centre scans it (which cell, when, by whom); a
+        monitoring period ends when every cell has been scanned since the last one ended."""
         for i in range(self.n):
             if self.failed[i]:
                 continue
             cell = scanned_cell(self.c, self.xy[i], self.tol)
             if cell is None or self.last_scan[cell] == t:
                 continue
+            fresh = self.last_by[cell] == 0 or t - self.last_scan[cell] > self.dt * 1.5
             self.last_scan[cell] = t
-            self.scans += 1
+            self.last_by[cell] = i + 1
+            if fresh:  # a robot staying on a cell keeps it scanned; count the visit once
+                self.scans += 1
+                self.cell_scans[cell] += 1
+                self._events.append({"type": "scan", "tick": self.tick, "cell": int(cell), "robot": i + 1,
+                                     "period": len(self.periods)})
             self.scanned.add(cell)
         if len(self.scanned) == self.c.n_cells:
             d = t - self.period_start
             self.periods.append({"end": t, "duration": d, "epochs": d / self.sc.epoch})
+            self._events.append({"type": "period_end", "tick": self.tick, "period": len(self.periods) - 1,
+                                 "duration": round(d, 9), "epochs": round(d / self.sc.epoch, 9)})
             self.scanned = set()
             self.period_start = t
 
@@ -133,6 +146,8 @@ class IgdWorldCore:
         self.xy = r1
         self.tick += 1
         self._scan(self.time)
+        events += self._events
+        self._events = []
         return events
 
     def done(self) -> bool:
