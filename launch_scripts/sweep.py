@@ -483,6 +483,75 @@ def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list
     return made
 
 
+def write_igd_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list[Path]:
+    """IGD sweeps: ``detection_rate.png`` (1 − escape rate with its 95 % Wilson interval against the
+    plot's x, a line per combination of the other grid keys) and ``modes.png`` (the share of
+    epochs in the cooperative, non-cooperative and absent modes, for the series that play IGD)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = list(ex.grid)
+    if not keys:
+        return []
+    x = ex.plot.x or keys[0]
+    others = [k for k in keys if k != x]
+    xvals = ex.grid[x]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xvals)
+
+    def xpos(v: Any) -> float:
+        return float(v) if numeric else float(next(k for k, w in enumerate(xvals) if w == v))
+
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for st in stats:
+        pt = json.loads(st["point"])
+        label = ", ".join(f"{k}={_short(pt[k])}" for k in others) or ex.name
+        groups.setdefault(label, []).append({**st, "_x": pt[x]})
+
+    def axes_done(ax: Any, ylabel: str) -> None:
+        if not numeric:
+            ax.set_xticks(range(len(xvals)))
+            ax.set_xticklabels([_short(v) for v in xvals], fontsize=7)
+        ax.set_xlabel(x)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label, g in groups.items():
+        g = sorted(g, key=lambda r: xpos(r["_x"]))
+        ys = [1 - r["escape_rate"] for r in g]
+        err = [[max(0.0, y - (1 - r["escape_ci_hi"])) for r, y in zip(g, ys)],  # the interval of
+               [max(0.0, (1 - r["escape_ci_lo"]) - y) for r, y in zip(g, ys)]]  # 1 − p: flipped
+        ax.errorbar([xpos(r["_x"]) for r in g], ys, yerr=err, marker="o", capsize=3, label=label)
+    axes_done(ax, "detection rate (95 % CI)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(ex.name)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(sd / "detection_rate.png", dpi=110)
+    plt.close(fig)
+    made = [sd / "detection_rate.png"]
+    playing = {lb: g for lb, g in groups.items()
+               if any((r["coop_share"] or 0) + (r["noncoop_share"] or 0) > 0 for r in g)}
+    if playing:
+        fig, axs = plt.subplots(1, len(playing), figsize=(4.2 * len(playing), 3.6), squeeze=False)
+        for ax, (label, g) in zip(axs[0], playing.items()):
+            g = sorted(g, key=lambda r: xpos(r["_x"]))
+            xs = [xpos(r["_x"]) for r in g]
+            for col, name in (("coop_share", "coop"), ("noncoop_share", "non-coop"), ("absent_share", "absent")):
+                ax.plot(xs, [r[col] for r in g], marker="o", label=name)
+            axes_done(ax, "share of epochs")
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_title(label, fontsize=8)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(sd / "modes.png", dpi=110)
+        plt.close(fig)
+        made.append(sd / "modes.png")
+    return made
+
+
 def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
     """The report of an IGD sweep: detection rate (1 − escape rate), T-steps, game-mode shares."""
     def pct(x: float) -> str:
@@ -503,8 +572,10 @@ def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
         lines.append("| " + " | ".join([_short(pt[k]) for k in ex.grid] + [
             str(st["runs"]), f"{det}/{st['crossed']}", ci, "–" if eps != eps else f"{eps:.2f}",
             pct(st["coop_share"]), pct(st["noncoop_share"]), pct(st["absent_share"])]) + " |")
-    lines += ["", "Detection rate = 1 − the escape rate of `stats.csv`; `escape_rate.png` plots the escape rate.",
-              "", "![escape rate](escape_rate.png)", ""]
+    figs = write_igd_figures(sd, ex, stats)
+    lines += ["", "Detection rate = 1 − the escape rate of `stats.csv` (its 95 % Wilson interval);",
+              "modes: the mean share of epochs in each game mode (IGD rows).", ""]
+    lines += [f"![{f.stem}]({f.name})" for f in figs] + [""]
     return _write_report(sd, lines, rows)
 
 

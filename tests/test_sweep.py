@@ -126,7 +126,9 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     assert rows and all(x["status"] == "finished" for x in rows), [x["reason"] for x in rows]
     assert all(x["kind"] == "igd" for x in rows)
     rep = (sd / "report.md").read_text()
-    assert "detection rate (95 % CI)" in rep and (sd / "escape_rate.png").stat().st_size > 0
+    assert "detection rate (95 % CI)" in rep and (sd / "detection_rate.png").stat().st_size > 0
+    assert "![detection_rate](detection_rate.png)" in rep
+    assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
     r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path / "inproc"),
                 "--jobs", "2", "--seeds", "1", "--set", "duration=12", "--engine", "inprocess", timeout=600)
     assert r.returncode == 0, r.stderr
