@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -94,20 +95,32 @@ class IgdRobotsSpec:
 class IgdIntruderSpec:
     """An intruder process. It appears at a time uniform in [appear_min, appear_max] (s; default
     the whole mission), from the seed. ``deadline`` (s, hider): found only if detected within it
-    (0: one sweep period)."""
+    (0: one sweep period).
+
+    ``policy``: ``least_risk`` (eq. 7.16/7.19), ``random_entry`` (uniform from the seed),
+    ``scripted`` (enter at ``waypoints[0]``, visit the waypoints in order at v, then a crosser
+    heads for ∂L2, a hider stays), or ``plugin`` (class ``plugin_class`` of the Python file
+    ``plugin``, relative to the scenario file; see docs/plugins.md)."""
 
     kind: Literal["crosser", "hider"] = "crosser"
-    policy: Literal["least_risk", "random_entry"] = "least_risk"
+    policy: Literal["least_risk", "random_entry", "scripted", "plugin"] = "least_risk"
     v: float = 2.0
     appear_min: float = 0.0
     appear_max: float = -1.0  # -1: the mission's end minus the crossing time
     creep: bool = False
     deadline: float = 0.0
+    waypoints: tuple[tuple[float, float], ...] = ()
+    plugin: str = ""
+    plugin_class: str = ""
     # resolved
     appear: float = -1.0
 
     def __post_init__(self) -> None:
         _pos("v", self.v)
+        if self.policy == "scripted" and not self.waypoints:
+            raise ConfigError("waypoints", "policy 'scripted' needs waypoints = [[x, y], ...] (m)")
+        if self.policy == "plugin" and not (self.plugin and self.plugin_class):
+            raise ConfigError("plugin", "policy 'plugin' needs plugin = \"file.py\" and plugin_class")
 
 
 @dataclass(frozen=True)
@@ -143,6 +156,11 @@ class IgdScenario:
             raise ConfigError("robots.n", "the sweeping baseline needs 3 robots a line (one per row)")
         if self.epoch_ticks < 1:
             raise ConfigError("dt", "dt must be shorter than one decision epoch")
+        for j, it in enumerate(self.intruders):
+            for w in it.waypoints:
+                if not (0.0 <= w[0] <= c.width and 0.0 <= w[1] <= c.height):
+                    raise ConfigError(f"intruders[{j}].waypoints", f"{list(w)} is outside the corridor "
+                                      f"[0, {c.width:.6g}] x [0, {c.height:.6g}] m")
 
     @property
     def n_robots(self) -> int:
@@ -188,8 +206,9 @@ def parse(data: dict[str, Any]) -> IgdScenario:
     return load(IgdScenario, data)
 
 
-def resolve(sc: IgdScenario, seed: int | None = None) -> IgdScenario:
-    """Draw the intruders' appearance times and (poisson deployment) the start cells."""
+def resolve(sc: IgdScenario, seed: int | None = None, base_dir: Any = None) -> IgdScenario:
+    """Draw the intruders' appearance times and (poisson deployment) the start cells; plug-in
+    paths made absolute (relative to ``base_dir``, the scenario's directory)."""
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
     c = sc.corridor.build()
@@ -210,7 +229,10 @@ def resolve(sc: IgdScenario, seed: int | None = None) -> IgdScenario:
         cross = c.height / it.v
         hi = it.appear_max if it.appear_max >= 0 else max(it.appear_min, sc.duration - cross - sc.epoch)
         u = rng.uniform(sc.seed, "igd.appear", j + 1)
-        its.append(dataclasses.replace(it, appear=it.appear_min + u * (hi - it.appear_min)))
+        plug = it.plugin
+        if plug and base_dir is not None and not os.path.isabs(plug):
+            plug = os.path.abspath(os.path.join(str(base_dir), plug))
+        its.append(dataclasses.replace(it, appear=it.appear_min + u * (hi - it.appear_min), plugin=plug))
     return dataclasses.replace(sc, robots=robots, intruders=tuple(its))
 
 

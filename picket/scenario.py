@@ -253,6 +253,13 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
     """Cross-field checks (the single-field ones run in each dataclass)."""
     if getattr(sc, "kind", "intercept") == "igd":
         _check_fault_nodes(sc, sc.n_robots)
+        for j, it in enumerate(sc.intruders):
+            if it.policy == "plugin":
+                pp = Path(it.plugin)
+                if not pp.is_absolute() and base_dir is not None:
+                    pp = base_dir / pp
+                if not pp.is_file():
+                    raise ConfigError(f"intruders[{j}].plugin", f"plug-in file not found: {it.plugin}")
         return
     curve = sc.build_curve()
     L = curve.length
@@ -325,7 +332,7 @@ def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> A
     if getattr(sc, "kind", "intercept") == "igd":
         from picket import igd_scenario
 
-        return igd_scenario.resolve(sc, seed)
+        return igd_scenario.resolve(sc, seed, base_dir)
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
     if sc.unit == "dm":

@@ -177,3 +177,56 @@ def test_poisson_deployment_wander_line_diagonal_then_the_game():
         for r in robots:
             assert [t for t, _ in r.deploy_log][-1] == t_game - ep
         assert res["periods"]  # and the game then scans the whole corridor
+
+
+def _drive_intruder(sc, robots_xy, ticks):
+    """Step an IGD intruder node alone: feed it the world's frames, integrate its commands."""
+    from agents.igd.intruder import IgdIntruderNode
+    from comms.mavlink import mav
+
+    node = IgdIntruderNode(sc, "t", 1)
+    pos, path = None, []
+    for t in range(ticks):
+        msgs = [mav.MAVLink_picket_tick_message(t, int(round(t * sc.dt * 1e6)), 1, 0)]
+        msgs += [mav.MAVLink_robot_truth_message(t, i + 1, mav.PICKET_NODE_ALIVE, 0.0, float(x), float(y))
+                 for i, (x, y) in enumerate(robots_xy)]
+        if pos is not None:
+            msgs.append(mav.MAVLink_intruder_sighting_message(t, 1, mav.PICKET_NODE_ALIVE, float(pos[0]),
+                                                               float(pos[1]), 0.0, 0.0))
+        out = node.on_obs(msgs)[0][1]
+        for m in out:
+            if m.get_type() == "INTRUDER_ENTRY":
+                pos = np.array([m.x, m.y])
+                path.append(pos.copy())
+            elif m.get_type() == "VELOCITY_CMD" and pos is not None:
+                pos = pos + np.array([m.vx, m.vy]) * sc.dt
+        if pos is not None:
+            path.append(pos.copy())
+    return np.array(path)
+
+
+def test_scripted_and_plugin_igd_intruders(tmp_path):
+    """Other intruder policies stay selectable: a scripted intruder enters at its first waypoint,
+    visits the others in order at v_I, then crosses; a plug-in chooses its entry and moves."""
+    wps = [[1.0, 0.0], [1.0, 1.0], [3.0, 2.0]]
+    sc = igd(intruders=[{"policy": "scripted", "waypoints": wps, "v": 2.0, "appear_min": 0.0, "appear_max": 0.0}])
+    path = _drive_intruder(sc, [(9.0, 9.0)] * 3, 80)
+    assert np.allclose(path[0], wps[0])
+    hits = [int(np.argmin(np.hypot(*(path - w).T))) for w in wps]
+    assert hits == sorted(hits) and all(np.min(np.hypot(*(path - w).T)) < 2.0 * sc.dt + 1e-9 for w in wps)
+    speeds = np.hypot(*np.diff(path, axis=0).T) / sc.dt
+    assert np.all(speeds <= 2.0 + 1e-9)
+    assert path[-1][1] > 2.0 + 1.0 and abs(path[-1][0] - 3.0) < 1e-9  # then straight on to ∂L2
+    # the plug-in (scenarios/plugins/igd_zigzag.py): its own entry, in a real run
+    sc = S.resolve(S.read(SCENARIOS / "igd_plugin.toml"), None, SCENARIOS)
+    r = run_inprocess(sc)
+    ev = [e for e in r["events"] if e["type"] == "intruder_appears"]
+    assert len(ev) == 1 and ev[0]["y"] == 0.0
+    assert r["intruders"][0]["status"] in ("detected", "escaped")
+    # a missing plug-in file is a clear error naming the field
+    from picket.config import ConfigError
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text((SCENARIOS / "igd_plugin.toml").read_text().replace("plugins/igd_zigzag.py", "nope.py"))
+    with pytest.raises(ConfigError, match=r"intruders\[0\]\.plugin"):
+        S.read(bad)

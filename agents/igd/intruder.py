@@ -2,10 +2,13 @@
 current positions — picks the entry with the least detection risk by eq. 7.16/7.19 (the point of
 ∂L1 farthest from every robot; a hider: the cell farthest from every robot), tells the world
 (INTRUDER_ENTRY), and crosses straight to ∂L2 at v_I (a hider stays, or creeps away from the
-nearest robot at v_I). ``random_entry`` picks the entry uniformly from (seed, intruder) instead."""
+nearest robot at v_I). ``random_entry`` picks the entry uniformly from (seed, intruder) instead;
+``scripted`` enters at its first waypoint and visits the others in order; ``plugin`` asks a class
+of the scenario's Python file (docs/plugins.md: ``entry(robots_xy)`` and ``act(obs)``)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,6 +17,28 @@ from comms import keys
 from comms.mavlink import mav
 from picket import nodes, rng
 from picket.corridor import least_risk_cell, least_risk_entry
+
+
+@dataclass(frozen=True)
+class IgdIntruderContext:
+    """What an IGD intruder plug-in is told at start: the corridor (picket.corridor.Corridor; m),
+    its kind ("crosser" | "hider"), speed bound v (m/s), the run's seed, its index (1-based), dt (s)."""
+
+    corridor: Any
+    kind: str
+    v: float
+    seed: int
+    index: int
+    dt: float
+
+
+@dataclass(frozen=True)
+class IgdIntruderObs:
+    """One tick for a plug-in: time t (s), its position xy (2,) m, the robots' positions (n, 2) m."""
+
+    t: float
+    xy: np.ndarray
+    robots_xy: np.ndarray
 
 
 class IgdIntruderNode:
@@ -27,6 +52,15 @@ class IgdIntruderNode:
         self.tick = -1
         self.placed = False
         self.status = "waiting"
+        self.wp = 1  # scripted: the next waypoint
+        self.plugin = None
+        if self.spec.policy == "plugin":
+            from agents.intruders import load_plugin
+
+            cls = load_plugin(self.spec.plugin, self.spec.plugin_class)
+            if not callable(getattr(cls, "entry", None)):
+                raise TypeError(f"IGD plug-in class {self.spec.plugin_class!r} has no entry(robots_xy) method")
+            self.plugin = cls(IgdIntruderContext(self.c, self.spec.kind, self.spec.v, sc.seed, index, sc.dt))
 
     def subscriptions(self) -> list[tuple[str, bool]]:
         return [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
@@ -47,7 +81,12 @@ class IgdIntruderNode:
         out: list[Any] = []
         spec = self.spec
         if not self.placed and t + 1e-9 >= spec.appear:
-            if spec.kind == "crosser":
+            if spec.policy == "scripted":
+                entry = (float(spec.waypoints[0][0]), float(spec.waypoints[0][1]))
+            elif spec.policy == "plugin":
+                e = self.plugin.entry(rxy.copy())
+                entry = (float(e[0]), float(e[1]))
+            elif spec.kind == "crosser":
                 if spec.policy == "least_risk":
                     x = least_risk_entry(self.c, rxy)
                 else:
@@ -63,7 +102,18 @@ class IgdIntruderNode:
             self.placed = True
             pos = np.asarray(entry)
         vx = vy = 0.0
-        if self.placed and pos is not None:
+        if self.placed and pos is not None and spec.policy == "plugin":
+            v = self.plugin.act(IgdIntruderObs(t, pos.copy(), rxy.copy()))
+            vx, vy = (float(v[0]), float(v[1])) if np.all(np.isfinite(v)) else (0.0, 0.0)
+        elif self.placed and pos is not None and spec.policy == "scripted" and self.wp < len(spec.waypoints):
+            d = np.asarray(spec.waypoints[self.wp], float) - pos
+            dist = float(np.hypot(*d))
+            if dist <= spec.v * self.sc.dt + 1e-12:
+                self.wp += 1
+            step = min(spec.v, dist / self.sc.dt)
+            if dist > 1e-12:
+                vx, vy = d[0] / dist * step, d[1] / dist * step
+        elif self.placed and pos is not None:
             if spec.kind == "crosser":
                 vy = spec.v
             elif spec.creep:
