@@ -230,3 +230,18 @@ def test_scripted_and_plugin_igd_intruders(tmp_path):
     bad.write_text((SCENARIOS / "igd_plugin.toml").read_text().replace("plugins/igd_zigzag.py", "nope.py"))
     with pytest.raises(ConfigError, match=r"intruders\[0\]\.plugin"):
         S.read(bad)
+
+
+def test_link_loss_from_mavlink_sequence_gaps():
+    """Link state from the received frames: the gaps in a teammate's MAVLink sequence numbers count
+    the frames the link lost — the same number the link layer dropped (sweeping robots of rows 0 and
+    1 stay in range all mission, so every loss is the injected dropout; trailing losses unseen)."""
+    sc = igd(robots={"policy": "sweep"}, faults=[{"kind": "drop", "p": 0.5}], duration=30.0)
+    r, robots = nodes_of(sc)
+    r1 = robots[0]
+    cnt = r["links"]["r1"]["links_in"]["r2"]
+    dropped = sum(cnt["dropped"].values())
+    assert set(cnt["dropped"]) == {"drop"} and dropped > 0.4 * (dropped + cnt["delivered"])
+    assert dropped - 5 <= r1.seq_gaps[2] <= dropped
+    assert r1.frames_in[2] == cnt["delivered"]
+    assert abs(r1.result()["link_loss"]["r2"] - 0.5) < 0.05

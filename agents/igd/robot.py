@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.igd.game import (Knowledge, Weights, absent_move, closure, joint_action, link_up,
+from agents.igd.game import (Knowledge, Weights, absent_move, closure, joint_action, link_up, sequence_gaps,
                              noncoop_move, payoffs, predicted_targets)
 from agents.igd.deploy import assign_slots, step_count, step_towards, wander_move
 from agents.peers import PeerInbox
@@ -137,6 +137,9 @@ class IgdRobotNode(PeerInbox):
         self._relayed: set[tuple[Any, ...]] = set()
         self._decided = -1  # the t0 of the last epoch decided
         self.relayed_frames = 0
+        self._seq: dict[int, int] = {}  # per teammate: the MAVLink sequence number last received
+        self.seq_gaps = {j: 0 for j in self.neighbours}  # frames missing from the sequence (lost)
+        self.frames_in = {j: 0 for j in self.neighbours}
         self.multi_hop: set[int] = set()  # epochs (t0) whose component was not a clique
         self.late_decisions = 0  # epochs decided at the round's end, a member's snapshot missing
         self.tol = 0.5 * r.v * sc.dt + 1e-9
@@ -228,6 +231,12 @@ class IgdRobotNode(PeerInbox):
             return
         t = m.get_type()
         self.team[j].heard = max(self.team[j].heard if self.team[j].heard is not None else -1, int(m.tick))
+        seq = m.get_seq() if hasattr(m, "get_seq") else None
+        if seq is not None:  # link state from the frames themselves: gaps in j's sequence numbers
+            if j in self._seq:
+                self.seq_gaps[j] += sequence_gaps([self._seq[j], int(seq)])
+            self._seq[j] = int(seq)
+            self.frames_in[j] += 1
         if t == "NEIGHBOUR_STATE":
             if math.isfinite(m.x) and math.isfinite(m.y):
                 self.team[j].cell = self.c.cell_of(np.asarray([m.x, m.y]))
@@ -480,4 +489,7 @@ class IgdRobotNode(PeerInbox):
                 "deployed_at": self.deployed_at, "deploy_phases": {p: sum(1 for _, q in self.deploy_log if q == p)
                                                                  for p in ("wander", "line", "diagonal")},
                 "relayed_frames": self.relayed_frames, "multi_hop_epochs": len(self.multi_hop), "late_decisions": self.late_decisions,
-                "heard": {nodes.robot(j): tm.heard for j, tm in self.team.items()}}
+                "heard": {nodes.robot(j): tm.heard for j, tm in self.team.items()},
+                "link_loss": {nodes.robot(j): round(self.seq_gaps[j] / max(1, self.seq_gaps[j] + self.frames_in[j]), 6)
+                              for j in self.neighbours},
+                "seq_gaps": {nodes.robot(j): self.seq_gaps[j] for j in self.neighbours}}
