@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.laws import LAWS, NEEDS_CELL
+from agents.laws import LAWS, NEEDS_CELL, SIEGE_LAWS
 from agents.peers import PeerInbox
 from agents.laws.intercept import InterceptInput, LawOutput
+from agents.laws.siege import SiegeInput
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
@@ -40,6 +41,9 @@ class RobotNode(PeerInbox):
         self.n, self.k = sc.robots.n, sc.robots.k
         self.curve = sc.build_curve()
         self.law = LAWS.get(sc.robots.law)
+        self.siege = sc.robots.law in SIEGE_LAWS
+        self.ring = sc.ring() if self.siege else None
+        self.seen: tuple[tuple[float, float], ...] = ()
         self.tel = telemetry
         self.neighbours = [j for j in range(index - self.k, index + self.k + 1)
                            if j != index and 1 <= j <= self.n]
@@ -73,6 +77,8 @@ class RobotNode(PeerInbox):
     def on_obs(self, msgs: list[Any]) -> list[tuple[str, list[Any]]]:
         """The world's observation for a new tick: update own state, tell the neighbours."""
         intr = None
+        seen: list[tuple[float, float]] = []
+        vis: list[float] = []
         for m in msgs:
             typ = m.get_type()
             if typ == "PICKET_TICK":
@@ -81,12 +87,18 @@ class RobotNode(PeerInbox):
                 self.c, self.xy = float(m.c), (float(m.x), float(m.y))
             elif typ == "INTRUDER_SIGHTING":
                 # Ch. 3-4 have one intruder: follow the first one still in the run.
-                if m.status == mav.PICKET_NODE_ALIVE and intr is None and _ok(m.x, m.y):
-                    intr = (float(m.x), float(m.y))
-                    self.intruder_vi = self.sc.intruders[m.intruder - 1].v_max
+                if m.status == mav.PICKET_NODE_ALIVE and _ok(m.x, m.y) and 1 <= m.intruder <= len(self.sc.intruders):
+                    seen.append((float(m.x), float(m.y)))  # Ch. 6: every intruder counts
+                    vis.append(self.sc.intruders[m.intruder - 1].v_max)
+                    if intr is None:
+                        intr = (float(m.x), float(m.y))
+                        self.intruder_vi = self.sc.intruders[m.intruder - 1].v_max
             elif typ == "NODE_STATUS" and m.status != mav.PICKET_NODE_ALIVE and 2 <= m.node <= self.n + 1:
                 self.dead.add(m.node - 1)  # robot i has system id 1 + i
         self.intruder = intr
+        self.seen = tuple(seen)
+        if vis and self.siege:
+            self.intruder_vi = max(vis)
         self._advance_inbox()
         st = mav.MAVLink_neighbour_state_message(self.tick, self.i, mav.PICKET_NODE_ALIVE, self.c,
                                                  self.xy[0], self.xy[1], 0.0, float(self.u))
@@ -120,9 +132,15 @@ class RobotNode(PeerInbox):
                 lo = 0.0 if self.i == 1 else (c[self.i - 1] + self.c) / 2.0
                 hi = self.curve.length if self.i == self.n else (c[self.i + 1] + self.c) / 2.0
                 self.cell = (lo, hi)
-            inp = InterceptInput(self.i, self.n, self.k, c, self.intruder, self.sc.robots.v_max,
-                                 self.intruder_vi, self.sc.robots.sup_step, self.cell)
-            out = self.law(inp, self.curve, self.sc.dt)
+            if self.siege:
+                r = self.sc.robots
+                sin = SiegeInput(self.i, self.n, self.sc.m1, c, self.seen, r.v_max, self.intruder_vi, r.eta,
+                                 r.d_r or 2.0 * self.ring.radius, r.s2_sign, r.sup_step)
+                out = self.law(sin, self.ring, self.sc.dt)
+            else:
+                inp = InterceptInput(self.i, self.n, self.k, c, self.intruder, self.sc.robots.v_max,
+                                     self.intruder_vi, self.sc.robots.sup_step, self.cell)
+                out = self.law(inp, self.curve, self.sc.dt)
             self.u = float(out.u)
             flags = out.flags
         self.last = out

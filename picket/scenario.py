@@ -106,6 +106,11 @@ class RobotsSpec:
     k: int = 1
     start: tuple[float, ...] | Literal["even", "random"] = "even"
     sup_step: float = 0.02
+    # the siege ring (curve.kind = "circle", Ch. 5-6)
+    m1: int = 0  # robots 1..m1 on S1 (P1 -> P2), the others on S2; 0: n // 2
+    eta: Literal["thesis", "nearest"] = "thesis"  # the intruders' distance: (6.9) or min_k α_k
+    d_r: float = 0.0  # D_R of (6.7), m; 0: the ring's diameter
+    s2_sign: Literal["physical", "literal"] = "physical"  # how (5.21)/(6.27) is read (agents/laws/siege.py)
 
     def __post_init__(self) -> None:
         if self.n < 2:
@@ -210,6 +215,20 @@ class Scenario:
     def build_curve(self) -> Curve:
         return self.curve.build()
 
+    @property
+    def siege(self) -> bool:
+        """The siege ring of Ch. 5-6 (S a full circle)."""
+        return self.curve.kind == "circle"
+
+    def ring(self) -> Any:
+        from picket.siege import Ring
+
+        return Ring(tuple(self.curve.center), self.curve.radius, math.radians(self.curve.theta0_deg))
+
+    @property
+    def m1(self) -> int:
+        return self.robots.m1 or self.robots.n // 2
+
     def build_region(self) -> ConvexPolygon | Disk:
         return self.region.build()
 
@@ -263,9 +282,13 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         return
     curve = sc.build_curve()
     L = curve.length
-    if curve.closed:
-        raise ConfigError("curve.kind", "a full circle is the siege ring of Ch. 5-6 (not in this runtime yet)")
     r = sc.robots
+    from picket.siege import LAW_NAMES as SIEGE_LAWS
+
+    if curve.closed:
+        _check_siege(sc)
+    elif r.law in SIEGE_LAWS:
+        raise ConfigError("robots.law", f"{r.law} is a siege-ring law: it needs curve.kind = \"circle\"")
     if isinstance(r.start, tuple) and (r.start[0] < 0 or r.start[-1] > L + 1e-9):
         raise ConfigError("robots.start", f"arc lengths must lie in [0, L={L:.6g}]")
     if law_names is not None and r.law not in law_names:
@@ -279,7 +302,7 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         if policy_names is not None and it.policy != "plugin" and it.policy not in policy_names:
             raise ConfigError(f"{path}.policy", f"unknown policy {it.policy!r}; choose one of "
                               f"{sorted(policy_names + ['plugin'])}")
-        if r.law in ("eps_simplified", "k_simplified") and it.v_max < r.v_max:
+        if r.law in ("eps_simplified", "k_simplified", "siege_simplified") and it.v_max < r.v_max:
             raise ConfigError(f"{path}.v_max", f"law {r.law} needs V_I >= V_R (Assumption 3.1/4.2), "
                               f"got V_I={it.v_max} < V_R={r.v_max}")
         if isinstance(it.start, tuple) and not region.contains(np.asarray(it.start)):
@@ -293,6 +316,30 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
     _check_fault_nodes(sc, r.n)
+
+
+def _check_siege(sc: Scenario) -> None:
+    """The siege ring: a circle S around the disk R, two groups, a siege law (Ch. 5-6)."""
+    from picket.siege import LAW_NAMES as SIEGE_LAWS
+
+    r, cv, rg = sc.robots, sc.curve, sc.region
+    if r.law not in SIEGE_LAWS:
+        raise ConfigError("robots.law", f"the siege ring needs one of {sorted(SIEGE_LAWS)}, not {r.law!r}")
+    if r.k != 1:
+        raise ConfigError("robots.k", "the siege ring is ε-intercepting (k = 1)")
+    if rg.kind != "disk" or tuple(rg.center) != tuple(cv.center) or rg.radius != cv.radius:
+        raise ConfigError("region", "the siege ring's region is the disk inside S: kind = \"disk\" with "
+                          "the curve's center and radius")
+    if not 1 <= sc.m1 < r.n:
+        raise ConfigError("robots.m1", f"must be in [1, n-1] (robots on S1), not {sc.m1}")
+    if r.d_r < 0:
+        raise ConfigError("robots.d_r", f"must be >= 0 (0: the diameter), not {r.d_r}")
+    L = math.pi * cv.radius
+    if isinstance(r.start, tuple):
+        if not all(0 <= v <= L + 1e-9 for v in r.start[:sc.m1]) or \
+                not all(L - 1e-9 <= v <= 2 * L + 1e-9 for v in r.start[sc.m1:]):
+            raise ConfigError("robots.start", f"robots 1..{sc.m1} need s in [0, L={L:.6g}] (S1), the others "
+                              f"[L, 2L={2 * L:.6g}] (S2)")
 
 
 def _check_fault_nodes(sc: Any, n: int) -> None:
@@ -353,7 +400,16 @@ def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> A
     curve = sc.build_curve()
     L = curve.length
     r = sc.robots
-    if r.start == "even":
+    if sc.siege and not isinstance(r.start, tuple):  # per half: S1 = [0, L], S2 = [L, 2L]
+        hl, m1 = L / 2.0, sc.m1
+        if r.start == "even":
+            start = tuple([(i + 0.5) * hl / m1 for i in range(m1)] +
+                          [hl + (i + 0.5) * hl / (r.n - m1) for i in range(r.n - m1)])
+        else:
+            g = rng.generator(sc.seed, "robots.start")
+            start = tuple(float(x) for x in np.concatenate([np.sort(g.uniform(0.0, hl, m1)),
+                                                             np.sort(g.uniform(hl, 2 * hl, r.n - m1))]))
+    elif r.start == "even":
         start = tuple((i + 0.5) * L / r.n for i in range(r.n))
     elif r.start == "random":
         g = rng.generator(sc.seed, "robots.start")

@@ -24,10 +24,6 @@ class _Probe:
     def get_msgId(self) -> int:
         return self._ID
 
-STATUS_ALIVE = mav.PICKET_NODE_ALIVE
-STATUS_FAILED = mav.PICKET_NODE_FAILED
-STATUS_EXITED = mav.PICKET_NODE_EXITED
-
 
 class FaultApplier:
     """Mix-in. The node provides ``sc``, ``faults`` (FaultTimeline), ``robots``, ``table``,

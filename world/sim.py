@@ -84,6 +84,7 @@ class WorldCore:
             failed=np.zeros(self.n, bool),
         )
         self.crossings: list[Crossing] = []
+        self.ring = sc.ring() if sc.siege else None
         self.w = [WStat() for _ in range(self.m)]
         self.condition_t0: list[dict[str, Any]] | None = None
         if self.t0_tick == 0:
@@ -114,7 +115,12 @@ class WorldCore:
             self.state.tick >= self.sc.ticks
 
     def _condition_at_t0(self) -> None:
-        """Condition (3.7) / (4.9) at t0, per intruder: sup_P (β − α V_R/V_I) <= ε."""
+        """Condition (3.7) / (4.9) at t0, per intruder: sup_P (β − α V_R/V_I) <= ε. On the siege
+        ring: (5.10) over the whole ring (the closest robot of either half) per intruder, and for
+        the team (5.22) max 𝓗 ≤ ε with the η of ``robots.eta`` over all intruders."""
+        if self.ring is not None:
+            self.condition_t0 = self._siege_condition()
+            return
         out = []
         for j in range(self.m):
             w, s = self.w_of(j)
@@ -122,6 +128,22 @@ class WorldCore:
                         "eps": self.eps, "holds": bool(w <= self.eps), "k": self.k,
                         "equation": "3.7" if self.k == 1 else "4.9"})
         self.condition_t0 = out
+
+    def _siege_condition(self) -> list[dict[str, Any]]:
+        from picket.siege import max_h
+
+        r = self.sc.robots
+        x = self.state.xi[self.state.active]
+        v_i = max(it.v_max for it in self.sc.intruders)
+        d_r = r.d_r or 2.0 * self.ring.radius
+        mh = max_h(self.ring, self.state.c, self.sc.m1, x, r.v_max / v_i, r.eta, d_r) if len(x) else math.nan
+        out = []
+        for j in range(self.m):
+            w, s = self.w_of(j)
+            out.append({"intruder": j + 1, "tick": self.state.tick, "W_t0": w, "argsup_s": s,
+                        "eps": self.eps, "holds": bool(w <= self.eps), "k": 1, "equation": "5.10",
+                        "max_H": float(mh), "max_H_holds": bool(mh <= self.eps), "eta": r.eta})
+        return out
 
     def track_w(self) -> list[float]:
         """Evaluate W for every active intruder, count rises (the thesis's (3.11) says none)."""
@@ -167,7 +189,13 @@ class WorldCore:
         dt = self.dt
         c0 = st.c.copy()
         u = np.where(np.isfinite(u), u, 0.0)
-        c1 = curve_step(c0, u, dt, self.sc.robots.v_max, self.curve.length, compliant, st.failed)
+        if self.ring is None:
+            c1 = curve_step(c0, u, dt, self.sc.robots.v_max, self.curve.length, compliant, st.failed)
+        else:  # the siege ring: each group on its half, order kept, never past P1 / P2 (Ch. 5-6)
+            m1, L = self.sc.m1, self.ring.L
+            c1 = np.concatenate([
+                curve_step(c0[:m1], u[:m1], dt, self.sc.robots.v_max, L, compliant[:m1], st.failed[:m1]),
+                L + curve_step(c0[m1:] - L, u[m1:], dt, self.sc.robots.v_max, L, compliant[m1:], st.failed[m1:])])
         new: list[Crossing] = []
         xi1 = st.xi.copy()
         for j in range(self.m):
@@ -179,7 +207,7 @@ class WorldCore:
             if hit is not None:
                 tau, s = hit
                 c_at = c0 + tau * (c1 - c0)
-                margin, within = kth_margin(c_at, s, self.k, self.eps, self.curve.length)
+                margin, within = kth_margin(c_at, s, self.k, self.eps, self.curve.length, self.curve.closed)
                 p = x0 + tau * (x1 - x0)
                 cr = Crossing(j + 1, st.tick + 1, (st.tick + tau) * dt, s, float(p[0]), float(p[1]),
                               margin, margin >= 0, within, self.k)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from picket.registry import Registry
 
-from agents.laws import intercept
+from agents.laws import intercept, siege
+from picket.siege import LAW_NAMES
 
 LAWS: Registry = Registry("control law")
 LAWS.add("eps_general", lambda inp, curve, dt: intercept.eps_general(inp, curve))
@@ -13,9 +14,14 @@ LAWS.add("k_general", lambda inp, curve, dt: intercept.k_general(inp, curve))
 LAWS.add("k_simplified", lambda inp, curve, dt: intercept.k_simplified(inp, curve))
 LAWS.add("balanced", lambda inp, curve, dt: intercept.balanced(inp, curve, dt))
 LAWS.add("cell_guard", intercept.cell_guard)
+# the siege ring (Ch. 5-6): fn(inp: SiegeInput, ring: picket.siege.Ring, dt)
+LAWS.add("siege_simplified", lambda inp, ring, dt: siege.siege_simplified(inp, ring))
+LAWS.add("siege_general", lambda inp, ring, dt: siege.siege_general(inp, ring))
+#: Laws of the siege ring, whose input is a SiegeInput.
+SIEGE_LAWS = LAW_NAMES
 
 #: Laws that need V_I >= V_R (Assumptions 3.1 / 4.2).
-NEEDS_FAST_INTRUDER = {"eps_simplified", "k_simplified"}
+NEEDS_FAST_INTRUDER = {"eps_simplified", "k_simplified", "siege_simplified"}
 #: Laws defined for k = 1 only.
 K1_ONLY = {"eps_general", "eps_simplified", "cell_guard"}
 #: Laws that keep the cell each robot had at t0 (the robot node fixes it at the first sighting).
