@@ -172,11 +172,14 @@ class RuntimeSpec:
     neighbour_deadline: float = 5.0
     startup_timeout: float = 60.0
     stop_when_done: bool = True
+    real_time: float = 0.0  # > 0: pace the ticks, wall s per simulated s (1 = real time); 0: flat out
 
     def __post_init__(self) -> None:
         _pos("command_deadline", self.command_deadline)
         _pos("neighbour_deadline", self.neighbour_deadline)
         _pos("startup_timeout", self.startup_timeout)
+        if self.real_time < 0:
+            raise ConfigError("real_time", f"must be >= 0 (0: as fast as possible), not {self.real_time}")
 
 
 @dataclass(frozen=True)

@@ -118,6 +118,8 @@ policy = "waypoints"
 v_max = 4.2
 start = [10.0, 10.0]
 params = { points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0]] }
+[runtime]
+real_time = 0.25  # at least 15 s of wall time: still running when the test signals it, however fast the machine
 """
 
 

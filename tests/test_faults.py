@@ -196,7 +196,7 @@ def test_fault_timeline_multiprocess_jam_exact_kill_real(cli, tmp_path):
 
 LONG = (SCENARIOS / "eps_straight.toml").read_text().replace('policy = "dash"', 'policy = "waypoints"\n'
         'params = { points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0]] }'
-        ).replace("duration = 20.0", "duration = 30.0")
+        ).replace("duration = 20.0", "duration = 30.0") + "\n[runtime]\nreal_time = 0.25\n"  # >= 7.5 s of wall time
 
 
 def _wait_event(run_dir, typ, deadline_s=60):
@@ -244,7 +244,9 @@ def test_runtime_injection_reaches_the_running_swarm(cli, tmp_path):
 
 def test_a_run_with_runtime_faults_replays_exactly(cli, tmp_path):
     """Runtime injections are recorded with their tick; --replay-faults reproduces the run."""
-    p, run_dir = start_run(cli, tmp_path, LONG.replace("duration = 30.0", "duration = 12.0"), "--no-telemetry")
+    # paced at half real time (6 s of wall time): the injections land inside the run on a loaded machine
+    paced = LONG.replace("duration = 30.0", "duration = 12.0").replace("real_time = 0.25", "real_time = 0.5")
+    p, run_dir = start_run(cli, tmp_path, paced, "--no-telemetry")
     out = run_dir.parent
     sc = tmp_path / "long.toml"
     assert cli.run("fault", run_dir.name, "drop", "--p", "0.7", "--for", "2", "--out", str(out),

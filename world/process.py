@@ -100,7 +100,14 @@ def run(run_dir: Path) -> int:
               "nodes": sorted(want)})
         # ---- lock-step
         t_loop = time.monotonic()
+        pace = sc.runtime.real_time
         while not world.done():
+            if pace > 0:  # paced: tick t starts no earlier than t·dt·real_time after the first
+                due = t_loop + timing["ticks"] * sc.dt * pace
+                while (left := due - time.monotonic()) > 0:
+                    a = link.recv(left)
+                    if a is not None:
+                        take(a)
             while (a := link.recv(0.0)) is not None:  # injections that came between ticks
                 take(a)
             for key, msgs in world.observations():
