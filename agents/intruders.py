@@ -157,6 +157,44 @@ class Waypoints:
         return self.last
 
 
+def pair_targets(curve: Curve, robots_c: np.ndarray, samples: int = 720) -> tuple[float, float]:
+    """The two far-apart points a coordinated pair threatens at once (the siege ring, closed S):
+    the diametrically opposite points (s, s + |S|/2) where the team is thinnest — the largest
+    min over the two of the distance along S to the closest robot. A pure function of the robots'
+    positions, so the two intruders, who see the same robots at t0, agree without talking.
+    Returns the two arc lengths; on an open S, its two ends."""
+    if not curve.closed:
+        return 0.0, curve.length
+    L = curve.length
+    s = np.linspace(0.0, L / 2.0, samples, endpoint=False)
+    d = np.abs(np.concatenate([s, s + L / 2.0])[:, None] - np.asarray(robots_c, float)[None, :])
+    d = np.minimum(d, L - d).min(axis=1)
+    j = int(np.argmax(np.minimum(d[:samples], d[samples:])))
+    return float(s[j]), float(s[j] + L / 2.0)
+
+
+@POLICIES.register("pair")
+class CoordinatedPair:
+    """One of a coordinated pair (params.role 0 or 1): at t0 both take the pair of opposite points
+    of :func:`pair_targets` from the robots they see, and each dashes at V_I to its own point
+    (role 0 the first, role 1 the second) — two far-apart threats at once."""
+
+    def __init__(self, ctx: IntruderContext):
+        self.ctx = ctx
+        self.role = int(ctx.params.get("role", (ctx.index - 1) % 2))
+        if self.role not in (0, 1):
+            raise ValueError("pair policy: params.role must be 0 or 1")
+        self.target: np.ndarray | None = None
+
+    def act(self, obs: IntruderObs) -> tuple[float, float]:
+        if self.target is None:
+            if not obs.visible:
+                return (0.0, 0.0)
+            s = pair_targets(self.ctx.curve, obs.robots_c)[self.role]
+            self.target = _past(self.ctx.curve, s, obs.position)
+        return _towards(obs.position, self.target, self.ctx.v_i)
+
+
 def load_plugin(path: str, cls_name: str) -> type:
     """Load class ``cls_name`` from the Python file ``path`` (the plug-in policy)."""
     p = Path(path)

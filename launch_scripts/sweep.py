@@ -60,7 +60,7 @@ from picket.stats import mean_ci, wilson
 COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "escapes", "intercepted",
            "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
            "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "engine",
-           "digest"]
+           "digest", "max_H", "max_H_holds"]
 
 
 @dataclass(frozen=True)
@@ -217,11 +217,15 @@ def row_from_summary(task: Task, s: dict[str, Any] | None, status: str, reason: 
     if s:
         row.update(engine=s.get("engine", "processes"), digest=s.get("trajectory_digest") or "")
         cr = s.get("crossings") or []
-        cond = (s.get("condition_t0") or [{}])[0]
+        conds = s.get("condition_t0") or [{}]
+        cond = dict(conds[0])  # several intruders: the condition holds when it holds for each
+        if len(conds) > 1:
+            cond.update(holds=all(c.get("holds") for c in conds), W_t0=max(c.get("W_t0", -math.inf) for c in conds))
         links = [v for k, v in (s.get("links") or {}).items() if k.startswith("r")]
         row.update(kind="intercept", crossings=len(cr), escapes=s.get("escapes"), intercepted=s.get("intercepted"),
                    min_margin=(min(c["margin"] for c in cr) if cr else ""),
                    condition_holds=cond.get("holds", ""), W_t0=cond.get("W_t0", ""),
+                   max_H=cond.get("max_H", ""), max_H_holds=cond.get("max_H_holds", ""),
                    W_rose=s.get("W_rose"), ticks=s.get("ticks"),
                    dropped=sum(v["dropped_total"] for v in links), lost=sum(v["lost"] for v in links),
                    delivered=sum(v["delivered"] for v in links),
@@ -414,18 +418,23 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
 
         hold = [r for r in crossed if r["condition_holds"] == "True"]
         esc_h = sum(1 for r in hold if int(r["escapes"] or 0) > 0)
+        hold_h = [r for r in crossed if r.get("max_H_holds") == "True"]
+        esc_hh = sum(1 for r in hold_h if int(r["escapes"] or 0) > 0)
         out.append({**{k: json.dumps(v) if not isinstance(v, (int, float, str)) else v for k, v in point.items()},
                     "point": pj, "runs": len(rs), "failed": len(rs) - len(ok), "crossed": len(crossed),
                     "escapes": esc, "escape_rate": esc / len(crossed) if crossed else math.nan,
                     "escape_ci_lo": lo, "escape_ci_hi": hi, "mean_min_margin": mean,
                     "margin_ci": half, "holds_runs": len(hold),
                     "escape_rate_when_holds": esc_h / len(hold) if hold else math.nan,
+                    "max_H_holds_runs": len(hold_h),
+                    "escape_rate_when_max_H_holds": esc_hh / len(hold_h) if hold_h else math.nan,
                     "epochs_per_full_scan": mean_of("epochs_per_full_scan"),
                     "coop_share": mean_of("coop_share"), "noncoop_share": mean_of("noncoop_share"),
                     "absent_share": mean_of("absent_share")})
     cols = list(ex.grid) + ["point", "runs", "failed", "crossed", "escapes", "escape_rate", "escape_ci_lo",
                             "escape_ci_hi", "mean_min_margin", "margin_ci", "holds_runs",
-                            "escape_rate_when_holds", "epochs_per_full_scan", "coop_share",
+                            "escape_rate_when_holds", "max_H_holds_runs", "escape_rate_when_max_H_holds",
+                            "epochs_per_full_scan", "coop_share",
                             "noncoop_share", "absent_share"]
     _csv_atomic(sd / "stats.csv", out, cols)
     return out
@@ -606,16 +615,20 @@ def report(sd: Path) -> Path:
     rows = read_rows(sd)
     if any(r.get("kind") == "igd" for r in rows):
         return _report_igd(sd, ex, stats, rows)
+    siege = any(r.get("max_H", "") not in ("", None) for r in rows)
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
-             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`.", "",
+             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`. A run escapes when any of its "
+             "intruders does; its margin is the smallest over its crossings.", "",
              "| " + " | ".join(list(ex.grid) + ["runs", "crossed", "escapes", "escape rate (95 % CI)",
-                                                "mean min margin (m)", "escape rate when (3.7) holds"]) + " |",
-             "|" + "---|" * (len(ex.grid) + 6)]
+                                                "mean min margin (m)",
+                                                f"escape rate when {'(5.10)' if siege else '(3.7)'} holds"] +
+                                               (["escape rate when (5.22) holds"] if siege else [])) + " |",
+             "|" + "---|" * (len(ex.grid) + 6 + siege)]
     for st in stats:
         pt = json.loads(st["point"])
         er = st["escape_rate"]
-        cells = [str(pt[k]) for k in ex.grid] + [
+        cells = [_short(pt[k]) for k in ex.grid] + [
             str(st["runs"]), str(st["crossed"]), str(st["escapes"]),
             "–" if er != er else f"{100 * er:.1f} % ({100 * st['escape_ci_lo']:.1f}–{100 * st['escape_ci_hi']:.1f})",
             "–" if st["mean_min_margin"] != st["mean_min_margin"] else
@@ -623,6 +636,9 @@ def report(sd: Path) -> Path:
             else f"{st['mean_min_margin']:+.3f}",
             "–" if st["escape_rate_when_holds"] != st["escape_rate_when_holds"] else
             f"{100 * st['escape_rate_when_holds']:.1f} % of {st['holds_runs']}"]
+        if siege:
+            e = st["escape_rate_when_max_H_holds"]
+            cells.append("–" if e != e else f"{100 * e:.1f} % of {st['max_H_holds_runs']}")
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "![escape rate](escape_rate.png)", "", "![margin](margin.png)", ""]
     return _write_report(sd, lines, rows)

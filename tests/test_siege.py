@@ -1,0 +1,108 @@
+"""The siege ring of Ch. 5–6 in the runtime (issue #5, in progress): the groups stay on their
+halves and in order; Theorem 5.1/5.2 necessity over many seeds; sufficiency measured, with pinned
+counter-examples; for several intruders, the guarantee that holds and the one that does not."""
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS
+from launch_scripts.engine import run_inprocess
+from picket import scenario as S
+
+BASE = {"name": "s", "dt": 0.02, "duration": 10.0,
+        "curve": {"kind": "circle", "center": [0.0, 0.0], "radius": 10.0, "theta0_deg": 0.0},
+        "region": {"kind": "disk", "center": [0.0, 0.0], "radius": 10.0}}
+
+
+def siege(seed, eta="nearest", start="random", intruders=(("dash", 4.5),), n=10, m1=5, eps=1.0, **over):
+    d = {**BASE, "robots": {"n": n, "m1": m1, "v_max": 3.0, "eps": eps, "law": "siege_simplified", "eta": eta,
+                            "start": start},
+         "intruders": [{"policy": p, "v_max": v, "start": "random", "min_clearance": 3.0} for p, v in intruders]}
+    d.update(over)
+    return S.resolve(S.parse(d), seed)
+
+
+def test_groups_never_change_order_nor_leave_their_half():
+    """Every tick, robots 1..m1 are ordered inside S1 = [0, L] and the others inside S2 = [L, 2L],
+    under a coordinated pair, three probers and link dropout."""
+    from world.sim import WorldCore
+
+    seen = []
+    orig = WorldCore.step
+
+    def step(self, *a, **k):
+        out = orig(self, *a, **k)
+        seen.append((self.sc.m1, self.ring.L, self.state.c.copy()))
+        return out
+
+    WorldCore.step = step
+    try:
+        run_inprocess(S.resolve(S.read(SCENARIOS / "siege_pair.toml")))
+        run_inprocess(siege(3, eta="thesis", intruders=[("prober", 4.5)] * 3,
+                            faults=[{"kind": "drop", "p": 0.3}]))
+    finally:
+        WorldCore.step = orig
+    assert len(seen) > 100
+    for m1, L, c in seen:
+        assert np.all(np.diff(c[:m1]) >= -1e-12) and np.all(np.diff(c[m1:]) >= -1e-12)
+        assert c[0] >= 0.0 and c[m1 - 1] <= L + 1e-9 and c[m1] >= L - 1e-9 and c[-1] <= 2 * L + 1e-9
+
+
+def test_necessity_theorem_5_1_over_seeds():
+    """When (5.10) fails at t0 (the closest robot of either half), the optimal dash escapes."""
+    failing = 0
+    for seed in range(24):
+        r = run_inprocess(siege(seed, n=6, m1=3))
+        cond = r["condition_t0"][0]
+        if not cond["holds"]:
+            failing += 1
+            assert r["escapes"] == 1, (seed, cond, r["crossings"])
+    assert failing >= 12
+
+
+def test_sufficiency_holds_for_the_dash_but_not_for_the_prober():
+    """With (5.22) holding at t0 (η = min α, one intruder: the Ch. 5 law), the optimal dash of the
+    proof is intercepted; the greedy prober is not always (pinned: siege_counterexample_prober)."""
+    held = 0
+    for seed in range(12):
+        r = run_inprocess(siege(seed, start="even"))
+        if r["condition_t0"][0]["max_H_holds"]:
+            held += 1
+            assert r["escapes"] == 0, seed
+    assert held >= 10
+    r = run_inprocess(S.resolve(S.read(SCENARIOS / "siege_counterexample_prober.toml")))
+    c = r["condition_t0"][0]
+    assert c["max_H_holds"] and c["holds"] and c["max_H"] == pytest.approx(-0.021011913, abs=1e-6)
+    assert r["escapes"] == 1 and r["crossings"][0]["margin"] == pytest.approx(-0.330109, abs=1e-5)
+
+
+def test_several_intruders_the_guarantee_that_holds_and_the_one_that_does_not():
+    """Necessity holds for several intruders whatever the law: if (5.10) fails at t0 for one of
+    them (max_k W_k > ε), that one's dash escapes — in both modes. The thesis's η is not a safe
+    reading: its (5.22) holds and a single dash still escapes (siege_counterexample_thesis)."""
+    for eta in ("thesis", "nearest"):
+        failing = 0
+        for seed in range(10):
+            r = run_inprocess(siege(seed, eta=eta, n=6, m1=3, intruders=[("dash", 4.5)] * 2))
+            if not all(c["holds"] for c in r["condition_t0"]):
+                failing += 1
+                assert r["escapes"] >= 1, (eta, seed)
+        assert failing >= 5
+    r = run_inprocess(S.resolve(S.read(SCENARIOS / "siege_counterexample_thesis.toml")))
+    c = r["condition_t0"][0]
+    assert c["max_H_holds"] and c["holds"] and r["escapes"] == 1
+
+
+def test_coordinated_pair_threatens_opposite_points_where_the_team_is_thinnest():
+    from agents.intruders import pair_targets
+
+    sc = S.resolve(S.read(SCENARIOS / "siege_pair.toml"))
+    curve = sc.build_curve()
+    a, b = pair_targets(curve, np.asarray(sc.robots.start))
+    assert b - a == pytest.approx(curve.length / 2)
+    r = run_inprocess(sc)
+    cr = {c["intruder"]: c for c in r["crossings"]}
+    assert set(cr) == {1, 2}
+    d = abs(cr[1]["s"] - cr[2]["s"]) % curve.length
+    assert min(d, curve.length - d) > 0.4 * curve.length  # two far-apart points at once
+    assert abs(cr[1]["time"] - cr[2]["time"]) < 1.0
