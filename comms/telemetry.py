@@ -169,7 +169,10 @@ class Telemetry:
 
     # ---- world
     def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float,
-                     n_robots: int = 0, n_intruders: int = 0) -> None:
+                     n_robots: int = 0, n_intruders: int = 0, groups: list[int] | None = None,
+                     marks: list[tuple[str, np.ndarray]] | None = None) -> None:
+        """Static map: R, S, the robots' and intruders' styles. ``groups`` (n,): the siege ring's
+        group of each robot (1: S1, 2: S2), coloured apart; ``marks``: labelled points (P1, P2)."""
         if self.rec is None:
             return
         rr = self.rr
@@ -181,16 +184,27 @@ class Telemetry:
         self.strips("world/region", [region_outline], colors=[_GREY], radii=0.03, static=True)
         self.strips("world/S", [curve_pts], colors=[_BLUE], radii=0.08, static=True)
         self.rec.log("metrics/eps", rr.SeriesLines(names="ε", colors=[_GREY]), static=True)
-        self._style("world/robots", labels=[f"r{i + 1}" for i in range(n_robots)], colors=[_BLUE],
-                    radii=[0.25], class_ids=list(range(1, n_robots + 1)))
+        cols = [_BLUE] if groups is None else [_BLUE if g == 1 else _GREEN for g in groups]
+        labels = [f"r{i + 1}" if groups is None else f"r{i + 1} (S{groups[i]})" for i in range(n_robots)]
+        self._style("world/robots", labels=labels, colors=cols, radii=[0.25], class_ids=list(range(1, n_robots + 1)))
+        if marks:
+            self.rec.log("world/ends", rr.Points2D([m[1] for m in marks], labels=[m[0] for m in marks],
+                                                   colors=[_GREY], radii=0.3), static=True)
         self._style("world/intruders", labels=[f"x{j + 1}" for j in range(n_intruders)], radii=[0.25])
         self.send_blueprint()
 
     def world_tick(self, robots_xy: np.ndarray, intruders_xy: np.ndarray, active: np.ndarray,
-                   w: list[float], eps: float, trails: list[np.ndarray] | None) -> None:
+                   w: list[float], eps: float, trails: list[np.ndarray] | None,
+                   threat: list[tuple[int, np.ndarray]] | None = None) -> None:
+        """Per tick: robots, intruders, trails, W and ε − W per intruder; ``threat``: (intruder
+        index, its arg-sup point of W on S), one batched Points2D."""
         if self.rec is None:
             return
         t = self.tick
+        if threat:
+            self.rec.log("world/threat", self.rr.Points2D(
+                [p for _, p in threat], labels=[f"x{j + 1}: W = {w[j]:+.2f}" for j, _ in threat],
+                colors=[_RED], radii=0.18))
         self._col("world/robots", "points").add(t, robots_xy)
         cols = np.asarray([_ORANGE if a else _GREY for a in active], np.uint8).reshape(-1, 3)
         self._col("world/intruders", "points").add(t, intruders_xy, cols)
@@ -228,11 +242,12 @@ class Telemetry:
         self._col("metrics/links/up", "scalars").add(self.tick, [up])
         self._col("metrics/links/cut", "scalars").add(self.tick, [cut])
 
-    def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str) -> None:
+    def crossing(self, xy: tuple[float, float], intercepted: bool, msg: str, label: str | None = None) -> None:
+        """An escape attempt: a point on S, green (``label``: who intercepted) or red, and its text."""
         if self.rec is None:
             return
         self.points("world/crossings", np.asarray([xy]), colors=[_GREEN if intercepted else _RED],
-                    radii=0.35, labels=["intercepted" if intercepted else "escaped"])
+                    radii=0.35, labels=[label or ("intercepted" if intercepted else "escaped")])
         self.text("events", msg, "INFO" if intercepted else "WARN")
 
     # ---- agents

@@ -106,3 +106,23 @@ def test_coordinated_pair_threatens_opposite_points_where_the_team_is_thinnest()
     d = abs(cr[1]["s"] - cr[2]["s"]) % curve.length
     assert min(d, curve.length - d) > 0.4 * curve.length  # two far-apart points at once
     assert abs(cr[1]["time"] - cr[2]["time"]) < 1.0
+
+
+def test_siege_multiprocess_run_records_the_ring(cli, tmp_path):
+    """A real multi-process run of the Ch. 6 example: the engine's events, and the recording has
+    the ring, both groups, P1/P2, each intruder's threat point and the escape attempts."""
+    from comms import telemetry
+    from conftest import load_summary, only_run_dir
+
+    path = SCENARIOS / "siege_three.toml"
+    out = tmp_path / "runs"
+    r = cli.run("run", str(path), "--out", str(out), timeout=240)
+    assert r.returncode == 0, r.stderr
+    run_dir = only_run_dir(out)
+    s = load_summary(run_dir)
+    ref = run_inprocess(S.resolve(S.read(path), None, SCENARIOS))
+    assert s["trajectory_digest"] == ref["digest"] and len(s["crossings"]) == 3
+    assert s["condition_t0"][0]["eta"] == "thesis" and "max_H" in s["condition_t0"][0]
+    ents = telemetry.read_entities(run_dir / "recording.rrd")
+    for e in ("/world/S", "/world/robots", "/world/ends", "/world/threat", "/world/crossings", "/metrics/W/x3"):
+        assert ents.get(e, 0) > 0, e

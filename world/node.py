@@ -77,7 +77,8 @@ class WorldNode(FaultApplier):
             self.tel.set_tick(0, sc.dt)
             self.tel.world_static(self.core.region.outline(),
                                   curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
-                                  self.n, self.m)
+                                  self.n, self.m, groups=[1 if i < sc.m1 else 2 for i in range(self.n)] if sc.siege else None,
+                                  marks=[("P1", self.core.ring.point(0.0)), ("P2", self.core.ring.point(self.core.ring.L))] if sc.siege else None)
 
     # ---- 1. observations
     def observations(self) -> list[tuple[str, list[Any]]]:
@@ -185,12 +186,16 @@ class WorldNode(FaultApplier):
             trails = None
             if st.tick % 10 == 0 or crossings or core.done():  # trails grow: not every tick
                 trails = [np.asarray(tr) for tr in self._trails]
-            self.tel.world_tick(core.robot_xy(), st.xi, st.active, w, self.sc.robots.eps, trails)
+            thr = [(j, core.curve.point(core.w[j].last_s)) for j in range(self.m)
+                   if st.active[j] and core.w[j].last_s == core.w[j].last_s]
+            self.tel.world_tick(core.robot_xy(), st.xi, st.active, w, self.sc.robots.eps, trails, thr)
             for cr in crossings:
-                verdict = "intercepted" if cr.intercepted else "ESCAPED"
+                verdict = (f"intercepted by {', '.join(f'r{i}' for i in cr.within)}" if cr.intercepted
+                           else "ESCAPED")
                 self.tel.crossing((cr.x, cr.y), cr.intercepted,
                                   f"x{cr.intruder} crossed S at s={cr.s:.3f} m, t={cr.time:.3f} s: "
-                                  f"{verdict}, margin {cr.margin:+.3f} m, robots within ε: {cr.within}")
+                                  f"{verdict}, margin {cr.margin:+.3f} m, robots within ε: {cr.within}",
+                                  f"x{cr.intruder} {verdict}")
             for ev in events:
                 if ev["type"] == "command_missing":
                     self.tel.text("events", f"tick {ev['tick']}: no command from {ev['node']} (zero used)",

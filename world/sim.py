@@ -60,6 +60,7 @@ class WStat:
     rises: int = 0
     max_rise: float = 0.0
     first_rise_tick: int | None = None
+    last_s: float = math.nan  # arg-sup of the last W (the intruder's threat point), arc length
 
 
 class WorldCore:
@@ -152,8 +153,9 @@ class WorldCore:
             if not self.state.active[j] or not self.visible():
                 vals.append(math.nan)
                 continue
-            w, _ = self.w_of(j)
+            w, s_arg = self.w_of(j)
             st = self.w[j]
+            st.last_s = s_arg
             if st.values and not math.isnan(st.values[-1]):
                 rise = w - st.values[-1]
                 if rise > 1e-9:
