@@ -66,7 +66,7 @@ class Cli:
 
     def start(self, *args: str) -> subprocess.Popen:
         p = subprocess.Popen([*PICKET, *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, start_new_session=True)
+                             text=True, start_new_session=True, preexec_fn=_default_signals)
         self.procs.append(p)
         return p
 
@@ -105,6 +105,13 @@ def only_run_dir(out: Path) -> Path:
 
 def load_summary(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
+
+
+def _default_signals() -> None:
+    """In the child: SIGINT and SIGTERM as in a terminal, even when the test runner was started in
+    the background (which ignores SIGINT, and Python then never raises KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def start_run(cli: "Cli", tmp_path: Path, scenario_text: str, *extra: str) -> tuple[subprocess.Popen, Path]:
