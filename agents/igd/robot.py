@@ -73,8 +73,6 @@ class Teammate:
     own: set[int] | None = None  # its latest shared data (direct or relayed), of tick snap_tick
     known: set[int] | None = None
     last_scan: np.ndarray | None = None
-    up_mask: int = 0
-    mask_tick: int = -1
     snap_tick: int = -1
 
 
@@ -129,7 +127,6 @@ class IgdRobotNode(PeerInbox):
         self._init_inbox()
         self.epochs = 0
         self.last_payoffs: list[float] = []
-        self.last_joint: dict[int, int] = {}  # the component's joint action, as this robot computed it
         self.mode_log: list[tuple[int, str, tuple[int, ...]]] = []  # (decision tick, mode, component)
         self.joint_log: dict[int, dict[int, int]] = {}  # epoch start t0 -> joint action (complete data)
         self.snaps: dict[int, dict[int, Snapshot]] = {}  # t0 -> robot -> its snapshot of t0
@@ -292,10 +289,8 @@ class IgdRobotNode(PeerInbox):
                 snap.chunks.add(int(m.first_cell))
         elif t == "LINK_STATE":
             cell = int(m.cell) if m.cell < self.c.n_cells else None
-            if fresh:
-                tm.up_mask, tm.mask_tick = int(m.up_mask), tick
-                if cell is not None and r != j:
-                    tm.cell = cell
+            if fresh and cell is not None and r != j:
+                tm.cell = cell
             if snap is not None:
                 snap.mask, snap.cell = int(m.up_mask), cell
 
@@ -380,7 +375,6 @@ class IgdRobotNode(PeerInbox):
             self.mode = MODE_COOP
             u, positions = self._member_payoffs(t0, comp)
             ja = joint_action(self.c, comp, u, positions, sc.robots.exhaustive_limit)
-            self.last_joint = dict(ja)
             self.joint_log[t0] = dict(ja)
             snaps = self.snaps[t0]
             if any(not snaps[r].mask >> (q - 1) & 1 for r in comp for q in comp if q != r):
