@@ -440,50 +440,71 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
     return out
 
 
+@dataclass
+class _Series:
+    """The plot set-up both figure writers share: the x key, its grid values, one series (sorted
+    by x) per combination of the other grid keys, and where a value sits on the x axis."""
+
+    x: str
+    xvals: list[Any]
+    numeric: bool
+    groups: dict[str, list[dict[str, Any]]]
+
+    def pos(self, v: Any) -> float:  # categorical axes (strings, lists) plot at their grid index
+        return float(v) if self.numeric else float(next(k for k, w in enumerate(self.xvals) if w == v))
+
+    def finish(self, ax: Any, ylabel: str) -> None:
+        if not self.numeric:
+            ax.set_xticks(range(len(self.xvals)))
+            ax.set_xticklabels([_short(v) for v in self.xvals], fontsize=7)
+        ax.set_xlabel(self.x)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+
+
+def _series(ex: Experiment, stats: list[dict[str, Any]]) -> _Series | None:
+    keys = list(ex.grid)
+    if not keys:
+        return None
+    x = ex.plot.x or keys[0]
+    others = [k for k in keys if k != x]
+    xvals = ex.grid[x]
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xvals)
+    sr = _Series(x, xvals, numeric, {})
+    for st in stats:
+        pt = json.loads(st["point"])
+        label = ", ".join(f"{k}={_short(pt[k])}" for k in others) or ex.name
+        sr.groups.setdefault(label, []).append({**st, "_x": pt[x]})
+    for g in sr.groups.values():
+        g.sort(key=lambda r: sr.pos(r["_x"]))
+    return sr
+
+
 def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = list(ex.grid)
-    if not keys:
+    sr = _series(ex, stats)
+    if sr is None:
         return []
-    x = ex.plot.x or keys[0]
-    others = [k for k in keys if k != x]
-    groups: dict[str, list[dict[str, Any]]] = {}
-    for st in stats:
-        pt = json.loads(st["point"])
-        label = ", ".join(f"{k}={pt[k]}" for k in others) or ex.name
-        groups.setdefault(label, []).append({**st, "_x": pt[x]})
-    xvals = ex.grid[x]
-    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xvals)
-
-    def xpos(v: Any) -> float:  # categorical axes (strings, lists) plot at their grid index
-        return float(v) if numeric else float(next(k for k, w in enumerate(xvals) if w == v))
-
     made = []
     for ykey, lo, hi, fname, ylabel in [("escape_rate", "escape_ci_lo", "escape_ci_hi", "escape_rate.png",
                                          "escape rate (95 % CI)"),
                                         ("mean_min_margin", None, None, "margin.png",
                                          "mean minimum margin, m (95 % CI)")]:
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for label, g in groups.items():
-            g = sorted(g, key=lambda r: xpos(r["_x"]))
-            xs = [xpos(r["_x"]) for r in g]
+        for label, g in sr.groups.items():
+            xs = [sr.pos(r["_x"]) for r in g]
             ys = [r[ykey] for r in g]
             if lo:
                 err = [[max(0.0, r[ykey] - r[lo]) for r in g], [max(0.0, r[hi] - r[ykey]) for r in g]]
             else:
                 err = [r["margin_ci"] for r in g]
             ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=label)
-        if not numeric:
-            ax.set_xticks(range(len(xvals)))
-            ax.set_xticklabels([_short(v) for v in xvals], fontsize=7)
-        ax.set_xlabel(x)
-        ax.set_ylabel(ylabel)
+        sr.finish(ax, ylabel)
         ax.set_title(ex.name)
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(sd / fname, dpi=110)
@@ -501,39 +522,16 @@ def write_igd_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = list(ex.grid)
-    if not keys:
+    sr = _series(ex, stats)
+    if sr is None:
         return []
-    x = ex.plot.x or keys[0]
-    others = [k for k in keys if k != x]
-    xvals = ex.grid[x]
-    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xvals)
-
-    def xpos(v: Any) -> float:
-        return float(v) if numeric else float(next(k for k, w in enumerate(xvals) if w == v))
-
-    groups: dict[str, list[dict[str, Any]]] = {}
-    for st in stats:
-        pt = json.loads(st["point"])
-        label = ", ".join(f"{k}={_short(pt[k])}" for k in others) or ex.name
-        groups.setdefault(label, []).append({**st, "_x": pt[x]})
-
-    def axes_done(ax: Any, ylabel: str) -> None:
-        if not numeric:
-            ax.set_xticks(range(len(xvals)))
-            ax.set_xticklabels([_short(v) for v in xvals], fontsize=7)
-        ax.set_xlabel(x)
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for label, g in groups.items():
-        g = sorted(g, key=lambda r: xpos(r["_x"]))
+    for label, g in sr.groups.items():
         ys = [1 - r["escape_rate"] for r in g]
         err = [[max(0.0, y - (1 - r["escape_ci_hi"])) for r, y in zip(g, ys)],  # the interval of
                [max(0.0, (1 - r["escape_ci_lo"]) - y) for r, y in zip(g, ys)]]  # 1 − p: flipped
-        ax.errorbar([xpos(r["_x"]) for r in g], ys, yerr=err, marker="o", capsize=3, label=label)
-    axes_done(ax, "detection rate (95 % CI)")
+        ax.errorbar([sr.pos(r["_x"]) for r in g], ys, yerr=err, marker="o", capsize=3, label=label)
+    sr.finish(ax, "detection rate (95 % CI)")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(ex.name)
     ax.legend(fontsize=8)
@@ -541,16 +539,15 @@ def write_igd_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> 
     fig.savefig(sd / "detection_rate.png", dpi=110)
     plt.close(fig)
     made = [sd / "detection_rate.png"]
-    playing = {lb: g for lb, g in groups.items()
+    playing = {lb: g for lb, g in sr.groups.items()
                if any((r["coop_share"] or 0) + (r["noncoop_share"] or 0) > 0 for r in g)}
     if playing:
         fig, axs = plt.subplots(1, len(playing), figsize=(4.2 * len(playing), 3.6), squeeze=False)
         for ax, (label, g) in zip(axs[0], playing.items()):
-            g = sorted(g, key=lambda r: xpos(r["_x"]))
-            xs = [xpos(r["_x"]) for r in g]
+            xs = [sr.pos(r["_x"]) for r in g]
             for col, name in (("coop_share", "coop"), ("noncoop_share", "non-coop"), ("absent_share", "absent")):
                 ax.plot(xs, [r[col] for r in g], marker="o", label=name)
-            axes_done(ax, "share of epochs")
+            sr.finish(ax, "share of epochs")
             ax.set_ylim(-0.02, 1.02)
             ax.set_title(label, fontsize=8)
             ax.legend(fontsize=7)
