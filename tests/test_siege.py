@@ -126,3 +126,25 @@ def test_siege_multiprocess_run_records_the_ring(cli, tmp_path):
     ents = telemetry.read_entities(run_dir / "recording.rrd")
     for e in ("/world/S", "/world/robots", "/world/ends", "/world/threat", "/world/crossings", "/metrics/W/x3"):
         assert ents.get(e, 0) > 0, e
+
+
+def test_every_intruder_policy_runs_on_the_ring():
+    """The registry's policies and the plug-in work on the closed S: dash, prober, random walk,
+    scripted waypoints, a coordinated pair and the feint plug-in, together in one run — each
+    intruder its own node, each crossing judged against the closest robot of either half."""
+    plug = str(SCENARIOS / "plugins" / "feint.py")
+    its = [{"policy": "dash", "v_max": 4.5, "start": [2.0, 1.0]},
+           {"policy": "prober", "v_max": 4.5, "start": [-2.0, 1.0]},
+           {"policy": "random_walk", "v_max": 4.5, "start": [0.0, -3.0]},
+           {"policy": "waypoints", "v_max": 4.5, "start": [0.0, 0.0], "params": {"points": [[0.0, 5.0], [0.0, 11.0]]}},
+           {"policy": "pair", "v_max": 4.5, "start": [1.0, -1.0], "params": {"role": 0}},
+           {"policy": "pair", "v_max": 4.5, "start": [-1.0, -1.0], "params": {"role": 1}},
+           {"policy": "plugin", "plugin": plug, "plugin_class": "Feint", "v_max": 4.5, "start": [0.0, 2.0],
+            "params": {"feint_s": 10.0, "strike_s": 40.0}}]
+    d = {**BASE, "duration": 20.0, "robots": {"n": 10, "m1": 5, "v_max": 3.0, "eps": 1.0,
+                                              "law": "siege_simplified", "eta": "nearest"},
+         "intruders": its}
+    r = run_inprocess(S.resolve(S.parse(d), 4))
+    assert sorted(c["intruder"] for c in r["crossings"]) == list(range(1, 8))
+    way = next(c for c in r["crossings"] if c["intruder"] == 4)
+    assert abs(way["x"]) < 1e-6 and way["y"] == pytest.approx(10.0)  # the waypoints' line, through S
