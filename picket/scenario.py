@@ -277,11 +277,7 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         _check_fault_nodes(sc, sc.n_robots)
         for j, it in enumerate(sc.intruders):
             if it.policy == "plugin":
-                pp = Path(it.plugin)
-                if not pp.is_absolute() and base_dir is not None:
-                    pp = base_dir / pp
-                if not pp.is_file():
-                    raise ConfigError(f"intruders[{j}].plugin", f"plug-in file not found: {it.plugin}")
+                _check_plugin_file(f"intruders[{j}].plugin", it.plugin, base_dir)
         return
     curve = sc.build_curve()
     L = curve.length
@@ -311,14 +307,19 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         if isinstance(it.start, tuple) and not region.contains(np.asarray(it.start)):
             raise ConfigError(f"{path}.start", f"{list(it.start)} is outside the region R")
         if it.policy == "plugin":
-            pp = Path(it.plugin)
-            if not pp.is_absolute() and base_dir is not None:
-                pp = base_dir / pp
-            if not pp.is_file():
-                raise ConfigError(f"{path}.plugin", f"plug-in file not found: {it.plugin}")
+            _check_plugin_file(f"{path}.plugin", it.plugin, base_dir)
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
     _check_fault_nodes(sc, r.n)
+
+
+def _check_plugin_file(field: str, plugin: str, base_dir: Path | None) -> None:
+    """A plug-in file must exist (relative paths: to the scenario's directory)."""
+    pp = Path(plugin)
+    if not pp.is_absolute() and base_dir is not None:
+        pp = base_dir / pp
+    if not pp.is_file():
+        raise ConfigError(field, f"plug-in file not found: {plugin}")
 
 
 def _check_siege(sc: Scenario) -> None:
