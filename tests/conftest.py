@@ -107,6 +107,15 @@ def load_summary(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
 
 
+def run_scenario(cli: "Cli", tmp_path: Path, path: Path, timeout: float = 120.0) -> tuple[Path, dict]:
+    """``picket run`` a scenario file as real processes (it must succeed): its run dir and summary."""
+    out = tmp_path / "runs"
+    r = cli.run("run", str(path), "--out", str(out), timeout=timeout)
+    assert r.returncode == 0, r.stderr
+    run_dir = only_run_dir(out)
+    return run_dir, load_summary(run_dir)
+
+
 def _default_signals() -> None:
     """In the child: SIGINT and SIGTERM as in a terminal, even when the test runner was started in
     the background (which ignores SIGINT, and Python then never raises KeyboardInterrupt)."""

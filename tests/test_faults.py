@@ -11,7 +11,7 @@ import pytest
 
 from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event
 from comms.mavlink import mav
-from conftest import SCENARIOS, load_summary, only_run_dir, start_run, wait_gone
+from conftest import SCENARIOS, load_summary, only_run_dir, start_run, wait_gone, run_scenario
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import nodes
@@ -163,11 +163,7 @@ def test_fault_timeline_multiprocess_jam_exact_kill_real(cli, tmp_path):
     robots inside the disk during its window; r5's process is really ended and nobody hears it
     after; the run equals the in-process engine."""
     path = SCENARIOS / "eps_faults.toml"
-    out = tmp_path / "runs"
-    r = cli.run("run", str(path), "--out", str(out), timeout=120)
-    assert r.returncode == 0, r.stderr
-    run_dir = only_run_dir(out)
-    s = load_summary(run_dir)
+    run_dir, s = run_scenario(cli, tmp_path, path)
     sc = resolve(validate_file(path))
     traj = json.loads((run_dir / "results" / "trajectory.json").read_text())
     exp = _jam_expected(sc, traj, s["killed"])

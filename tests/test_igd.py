@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, load_summary, only_run_dir
+from conftest import SCENARIOS, run_scenario
 from launch_scripts.engine import run_inprocess
 from picket import scenario as S
 
@@ -129,11 +129,7 @@ def test_detection_is_continuous_between_ticks():
 
 def test_igd_multiprocess_matches_the_engine_and_records(cli, tmp_path):
     path = SCENARIOS / "igd_k0.toml"
-    out = tmp_path / "runs"
-    r = cli.run("run", str(path), "--out", str(out), timeout=180)
-    assert r.returncode == 0, r.stderr
-    run_dir = only_run_dir(out)
-    s = load_summary(run_dir)
+    run_dir, s = run_scenario(cli, tmp_path, path, timeout=180)
     ref = run_inprocess(S.resolve(S.read(path)))
     assert s["trajectory_digest"] == ref["digest"]
     assert s["igd"]["intruders"][0]["status"] == ref["intruders"][0]["status"]

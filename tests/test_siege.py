@@ -112,14 +112,10 @@ def test_siege_multiprocess_run_records_the_ring(cli, tmp_path):
     """A real multi-process run of the Ch. 6 example: the engine's events, and the recording has
     the ring, both groups, P1/P2, each intruder's threat point and the escape attempts."""
     from comms import telemetry
-    from conftest import load_summary, only_run_dir
+    from conftest import run_scenario
 
     path = SCENARIOS / "siege_three.toml"
-    out = tmp_path / "runs"
-    r = cli.run("run", str(path), "--out", str(out), timeout=240)
-    assert r.returncode == 0, r.stderr
-    run_dir = only_run_dir(out)
-    s = load_summary(run_dir)
+    run_dir, s = run_scenario(cli, tmp_path, path, timeout=240)
     ref = run_inprocess(S.resolve(S.read(path), None, SCENARIOS))
     assert s["trajectory_digest"] == ref["digest"] and len(s["crossings"]) == 3
     assert s["condition_t0"][0]["eta"] == "thesis" and "max_H" in s["condition_t0"][0]
