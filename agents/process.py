@@ -43,8 +43,10 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    igd = getattr(sc, "kind", "intercept") == "igd"
-    table = nodes.sysid_table(sc.n_robots if igd else sc.robots.n, len(sc.intruders))
+    from picket import kinds
+
+    kd = kinds.of(sc)
+    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
     idx = nodes.index_of(node_name)
     tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
                     info.grpc_url, info.telemetry and sc.telemetry.enabled)
@@ -57,31 +59,22 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     stats = {"neighbour_timeouts": 0, "ticks": 0}
     code = EXIT_ERROR
     try:
-        if kind == "robot" and igd:
-            from agents.igd.robot import IgdRobotNode
-
-            node = IgdRobotNode(sc, info.run_id, idx, tel)
+        if kd is not None:
+            cls_path = kd.robot if kind == "robot" else kd.intruder
+            if cls_path is None:
+                raise ValueError(f"a {kd.name} scenario has no {kind} nodes")
+            node = kinds.load_obj(cls_path)(sc, info.run_id, idx, tel)
         elif kind == "robot":
             from agents.robot import RobotNode
 
             node = RobotNode(sc, info.run_id, idx, tel)
-        elif igd:
-            from agents.igd.intruder import IgdIntruderNode
-
-            node = IgdIntruderNode(sc, info.run_id, idx, tel)
         else:
             from agents.intruder import IntruderNode
 
             node = IntruderNode(sc, info.run_id, idx, tel)
         from comms.faults import FaultTimeline
 
-        if igd:
-            from picket.igd_scenario import comm_range
-
-            base = (comm_range(sc),) + tuple(sc.faults)
-        else:
-            base = tuple(sc.faults)
-        fm = FaultTimeline(sc.seed, sc.dt, base) if kind == "robot" else None
+        fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
         link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm)
         for key, faulty in node.subscriptions():
             link.subscribe(key, faulty)

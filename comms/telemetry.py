@@ -345,6 +345,98 @@ class Telemetry:
             self._col(f"{base}/payoff", "scalars").add(self.tick, payoffs)
         self._col(f"{base}/target", "points").add(self.tick, np.asarray(target_xy).reshape(1, 2))
 
+    # ---- obstacle navigation (Ch. 8-10)
+    def nav_static(self, core: Any) -> None:
+        """The obstacles (outlines, labelled o0, o1, …), the goals, the robots' style."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        outl = [np.vstack([o.outline(96), o.outline(96)[:1]]) for o in core.obstacles]
+        if outl:
+            self.rec.log("world/obstacles", rr.LineStrips2D(outl, colors=[_GREY], radii=0.03,
+                                                            labels=[f"o{j}" for j in range(len(outl))]), static=True)
+        self.rec.log("world/goals", rr.Points2D(core.goals, radii=0.12, colors=[_GREEN]), static=True)
+        self._style("world/robots", labels=[f"r{i + 1}" for i in range(core.n)], colors=[_BLUE],
+                    radii=[0.1], class_ids=list(range(1, core.n + 1)))
+        self.rec.log("world/eps", rr.TextDocument(f"ε = {core.sc.robots.eps} m, μ0 = {core.sc.mu0} m, "
+                                                  f"law {core.sc.robots.law}, safety {core.sc.robots.safety}"),
+                     static=True)
+        self.send_nav_blueprint()
+
+    def nav_world(self, core: Any) -> None:
+        """Every tick: the swarm (one Points2D), and the running clearance of every robot against
+        every obstacle (one Scalars entity per robot, one series per obstacle) and the minimum."""
+        if self.rec is None:
+            return
+        t = self.tick
+        self._col("world/robots", "points").add(t, core.xy)
+        if core.m:
+            for i in range(core.n):
+                self._col(f"metrics/clearance/r{i + 1}", "scalars").add(t, core.now_clear[i])
+            self._col("metrics/min_clearance", "scalars").add(t, [float(core.now_clear.min())])
+        if t % 10 == 0:
+            tr = getattr(self, "_ntrails", None)
+            if tr is None:
+                tr = self._ntrails = [[] for _ in range(core.n)]
+            for i in range(core.n):
+                tr[i].append(core.xy[i].tolist())
+            self.rec.log("world/paths", self.rr.LineStrips2D([np.asarray(p) for p in tr if len(p) >= 2],
+                                                             colors=[_BLUE], radii=0.015))
+
+    def nav_step(self, xy: tuple[float, float], hits: np.ndarray, step: Any) -> None:
+        """A robot's switching step: the rays of its scan (robot to each hit), the switching point,
+        the planned segment, and the construction's points (p1, p2, p3, p4 or the gap ends)."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        base = f"agents/{self.node}"
+        ok = np.isfinite(hits[:, 0])
+        o = np.asarray(xy, float)
+        self.rec.log(f"{base}/rays", rr.LineStrips2D([np.asarray([o, h]) for h in hits[ok]], colors=[(250, 200, 60, 90)],
+                                                     radii=0.005))
+        self.rec.log(f"{base}/hits", rr.Points2D(hits[ok], radii=0.02, colors=[_ORANGE]))
+        sw = getattr(self, "_switch_pts", None)
+        if sw is None:
+            sw = self._switch_pts = []
+        sw.append(o.tolist())
+        self.rec.log(f"{base}/switching_points", rr.Points2D(np.asarray(sw), radii=0.05, colors=[_RED]))
+        self.rec.log(f"{base}/plan", rr.Arrows2D(origins=[o], vectors=[np.asarray(step.target) - o],
+                                                 colors=[_GREEN if not step.adjusted else _ORANGE],
+                                                 labels=[f"{step.rule} {step.length:.2f} m"]))
+        keys_ = [k for k in ("p1", "p2", "p3", "p4", "near", "far") if k in step.info]
+        if keys_:
+            self.rec.log(f"{base}/construction", rr.Points2D([step.info[k] for k in keys_], labels=keys_,
+                                                             radii=0.04, colors=[(180, 80, 220)]))
+        self._col(f"{base}/step_length", "scalars").add(self.tick, [step.length])
+
+    def nav_chain(self, me: int, pred: int, point: tuple[float, float]) -> None:
+        """A chain message: robot ``pred`` passed switching position ``point`` down to ``me``."""
+        if self.rec is None:
+            return
+        self.rec.log(f"agents/{self.node}/chain", self.rr.Points2D([point], radii=0.04, colors=[(80, 200, 220)],
+                                                                   labels=[f"from r{pred}"]))
+        self.text(f"agents/{self.node}/chain_log", f"r{pred} -> r{me}: switching position "
+                                                   f"({point[0]:.3f}, {point[1]:.3f})", "DEBUG")
+
+    def send_nav_blueprint(self) -> None:
+        if self.rec is None:
+            return
+        import rerun.blueprint as rrb
+
+        bp = rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin="/", contents=["/world/**", "/agents/**"], name="Map"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="/metrics/clearance", name="Clearance per robot and obstacle"),
+                    rrb.TimeSeriesView(origin="/metrics/min_clearance", name="Minimum clearance"),
+                    rrb.TextLogView(origin="/events", name="Events"),
+                ),
+                column_shares=[3, 2],
+            ),
+            collapse_panels=True,
+        )
+        self.rec.send_blueprint(bp)
+
     # ---- blueprint
     def send_blueprint(self) -> None:
         if self.rec is None:

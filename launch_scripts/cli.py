@@ -56,8 +56,14 @@ def cmd_run(a: argparse.Namespace) -> int:
                        viewer_url=a.viewer_url, replay_faults=a.replay_faults)
     s = out.summary
     cr = s.get("crossings") or []
-    line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
-            f"{s.get('escapes')} escapes; outputs in {out.run_dir}")
+    nv = s.get("nav")
+    if nv:
+        line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {nv.get('collisions')} collisions, "
+                f"goal {'reached' if nv.get('reached_goal') else 'not reached'}, minimum clearance "
+                f"{nv.get('min_clearance')} m (ε = {nv.get('eps')} m); outputs in {out.run_dir}")
+    else:
+        line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
+                f"{s.get('escapes')} escapes; outputs in {out.run_dir}")
     print(line, file=sys.stderr)
     if out.code != 0:
         print(f"picket: {out.reason}", file=sys.stderr)

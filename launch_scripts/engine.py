@@ -29,24 +29,21 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     unless ``fault_model`` is given. Kills are applied by the world (no process to end here)."""
     from comms.faults import FaultTimeline
 
+    from picket import kinds
+
     bus = MemoryBus()
-    igd = getattr(sc, "kind", "intercept") == "igd"
-    n = sc.n_robots if igd else sc.robots.n
+    kind = kinds.of(sc)
+    n = kinds.n_robots(sc)
     table = nodes.sysid_table(n, len(sc.intruders))
     events: list[dict[str, Any]] = []
-    if igd:
-        from agents.igd.intruder import IgdIntruderNode
-        from agents.igd.robot import IgdRobotNode
-        from picket.igd_scenario import comm_range
-        from world.igd_node import IgdWorldNode
-
-        world: Any = IgdWorldNode(sc, run_id, events.append)
-        robot_cls, intruder_cls = IgdRobotNode, IgdIntruderNode
-        base_faults = (comm_range(sc),) + tuple(sc.faults)
+    if kind is not None:
+        world: Any = kinds.load_obj(kind.world)(sc, run_id, events.append)
+        robot_cls = kinds.load_obj(kind.robot)
+        intruder_cls = kinds.load_obj(kind.intruder) if kind.intruder else None
     else:
         world = WorldNode(sc, run_id, events.append)
         robot_cls, intruder_cls = RobotNode, IntruderNode
-        base_faults = tuple(sc.faults)
+    base_faults = kinds.base_faults(sc)
     wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table)
     wlink.subscribe(keys.cmd_all(run_id))
     robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
@@ -120,7 +117,9 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     rd.mkdir(parents=True, exist_ok=True)
     r = run_inprocess(sc, run_id)
     links = {f"{s}->{name}": c for name, rep in r["links"].items() for s, c in rep["links_in"].items()}
-    igd = getattr(sc, "kind", "intercept") == "igd"
+    from picket import kinds
+
+    section = kinds.summary_section(sc, r)
     summary = {
         "run_id": run_id, "scenario": sc.name, "seed": sc.seed, "status": "finished", "exit_code": 0,
         "reason": "", "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
@@ -129,8 +128,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
         "crossings": r.get("crossings", []), "escapes": r.get("escapes"),
         "intercepted": r.get("intercepted"), "not_crossed": r.get("not_crossed"),
         "condition_t0": r.get("condition_t0"), "W": r.get("W"), "W_rose": r.get("W_rose"),
-        "igd": {k: r.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
-                                       "scans", "cells", "epoch_s")} if igd else None,
+        "igd": None, "nav": None, **({section[0]: section[1]} if section else {}),
         "missing_commands": r.get("missing_commands"), "trajectory_digest": r["digest"],
         "links": dict(sorted(links.items())),
         "decode": {name: rep["decode"] for name, rep in r["links"].items()},

@@ -27,6 +27,7 @@ from typing import Any
 
 from picket import nodes, runinfo
 from picket.config import ConfigError
+from picket import kinds
 from picket.proc import PARENT_ENV
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import Scenario, check, dumps, read, resolve
@@ -41,7 +42,7 @@ def validate_file(path: str | Path) -> Scenario:
 
     sc = read(path)
     base = Path(path).parent
-    if getattr(sc, "kind", "intercept") == "igd":
+    if getattr(sc, "kind", "intercept") != "intercept":
         return sc
     check(sc, base, LAWS.names(), POLICIES.names())
     for j, it in enumerate(sc.intruders):
@@ -73,10 +74,6 @@ def replayed_faults(events: str | Path) -> tuple:
             d["source"] = "replay"
             out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
     return tuple(out)
-
-
-def _n_robots(sc: Any) -> int:
-    return sc.n_robots if hasattr(sc, "n_robots") else sc.robots.n
 
 
 def free_port() -> int:
@@ -175,7 +172,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             pass
 
     ctl_sub = router.declare_subscriber(keys.ctl(rid), _on_ctl)
-    table = nodes.sysid_table(_n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
 
     children: list[Child] = []
     reason = "finished"
@@ -195,7 +192,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         env[PARENT_ENV] = str(os.getpid())
         env.setdefault("PYTHONUNBUFFERED", "1")
         specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
-        for i in range(1, _n_robots(sc) + 1):
+        for i in range(1, kinds.n_robots(sc) + 1):
             specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
                                            str(run_dir), "--node", nodes.robot(i)]))
         for j in range(1, len(sc.intruders) + 1):
@@ -211,7 +208,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             children.append(Child(name, argv, p, log))
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
-                  f"(world + {_n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
+                  f"(world + {kinds.n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         # ---- supervise
         world = children[0]
         by_node = {ch.node: ch for ch in children}
@@ -330,6 +327,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
             (run_dir / runinfo.PARTS).rmdir()
         except Exception as e:  # keep the parts: nothing is lost
             rec_err = f"merge failed: {e}"
+    section = kinds.summary_section(sc, world)
     timing = world.get("timing") or {}
     ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
     summary = {
@@ -356,8 +354,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "condition_t0": world.get("condition_t0"),
         "W": world.get("W"),
         "W_rose": world.get("W_rose"),
-        "igd": {k: world.get(k) for k in ("intruders", "detected", "periods", "mean_epochs_per_period",
-                                           "scans", "cells", "epoch_s")} if world.get("kind") == "igd" else None,
+        "igd": None, "nav": None, **({section[0]: section[1]} if section else {}),
         "missing_commands": world.get("missing_commands"),
         "trajectory_digest": world.get("trajectory_digest"),
         "links": dict(sorted(links.items())),

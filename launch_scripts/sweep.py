@@ -60,7 +60,8 @@ from picket.stats import mean_ci, wilson
 COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "escapes", "intercepted",
            "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
            "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "engine",
-           "digest", "max_H", "max_H_holds"]
+           "digest", "max_H", "max_H_holds", "collisions", "reached_goal", "min_clearance",
+           "claim_holds", "gap_condition", "switching_steps", "baseline_samples", "adjusted_steps"]
 
 
 @dataclass(frozen=True)
@@ -244,7 +245,30 @@ def row_from_summary(task: Task, s: dict[str, Any] | None, status: str, reason: 
                        coop_share=round(modes.get("coop", 0) / tot, 6),
                        noncoop_share=round(modes.get("noncoop", 0) / tot, 6),
                        absent_share=round(modes.get("absent", 0) / tot, 6))
+        nv = s.get("nav")
+        if nv:  # obstacle navigation (Ch. 8-10)
+            row.update(kind="nav", crossings="", escapes="", intercepted="", **nav_row(nv, s.get("agents") or {}))
     return row
+
+
+def nav_row(nv: dict[str, Any], agents: dict[str, Any]) -> dict[str, Any]:
+    """A nav run's row: collisions, goal reached, the minimum clearance over every robot and tick,
+    and whether the thesis's claim held — every switching step of every scanning robot kept
+    clearance >= ε − μ0 (Prop. 8.1 / 9.1 / 10.1) and no collision."""
+    floor = nv["eps"] - nv["mu0"]
+    steps = base = 0
+    holds = nv["collisions"] == 0
+    for rb in nv["robots"]:
+        if rb["scans"]:
+            steps += rb["scans"]
+            base += rb["baseline_samples"]
+            holds = holds and all(sg["min_clearance"] is None or sg["min_clearance"] >= floor - 1e-9
+                                  for sg in rb["segments"])
+    return {"collisions": nv["collisions"], "reached_goal": nv["reached_goal"],
+            "min_clearance": "" if nv["min_clearance"] is None else nv["min_clearance"],
+            "claim_holds": holds, "gap_condition": nv["gap_condition"], "switching_steps": steps,
+            "baseline_samples": base,
+            "adjusted_steps": sum(int((a or {}).get("adjusted_steps") or 0) for a in agents.values())}
 
 
 def _csv_atomic(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None:
@@ -420,7 +444,21 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
         esc_h = sum(1 for r in hold if int(r["escapes"] or 0) > 0)
         hold_h = [r for r in crossed if r.get("max_H_holds") == "True"]
         esc_hh = sum(1 for r in hold_h if int(r["escapes"] or 0) > 0)
+        nav = [r for r in ok if r.get("kind") == "nav"]
+        coll = sum(1 for r in nav if int(r["collisions"] or 0) > 0)
+        c_lo, c_hi = wilson(coll, len(nav))
+        reach = sum(1 for r in nav if r["reached_goal"] == "True")
+        claim = sum(1 for r in nav if r["claim_holds"] == "True")
+        gapok = [r for r in nav if r["gap_condition"] == "True"]
         out.append({**{k: json.dumps(v) if not isinstance(v, (int, float, str)) else v for k, v in point.items()},
+                    "nav_runs": len(nav), "collision_runs": coll,
+                    "collision_rate": coll / len(nav) if nav else math.nan, "collision_ci_lo": c_lo,
+                    "collision_ci_hi": c_hi, "reach_rate": reach / len(nav) if nav else math.nan,
+                    "claim_rate": claim / len(nav) if nav else math.nan, "gap_ok_runs": len(gapok),
+                    "collision_runs_gap_ok": sum(1 for r in gapok if int(r["collisions"] or 0) > 0),
+                    "mean_min_clearance": mean_of("min_clearance"),
+                    "mean_switching_steps": mean_of("switching_steps"),
+                    "mean_baseline_samples": mean_of("baseline_samples"),
                     "point": pj, "runs": len(rs), "failed": len(rs) - len(ok), "crossed": len(crossed),
                     "escapes": esc, "escape_rate": esc / len(crossed) if crossed else math.nan,
                     "escape_ci_lo": lo, "escape_ci_hi": hi, "mean_min_margin": mean,
@@ -436,6 +474,10 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
                             "escape_rate_when_holds", "max_H_holds_runs", "escape_rate_when_max_H_holds",
                             "epochs_per_full_scan", "coop_share",
                             "noncoop_share", "absent_share"]
+    if any(st["nav_runs"] for st in out):
+        cols += ["nav_runs", "collision_runs", "collision_rate", "collision_ci_lo", "collision_ci_hi",
+                 "reach_rate", "claim_rate", "gap_ok_runs", "collision_runs_gap_ok", "mean_min_clearance",
+                 "mean_switching_steps", "mean_baseline_samples"]
     _csv_atomic(sd / "stats.csv", out, cols)
     return out
 
@@ -585,6 +627,32 @@ def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
     return _write_report(sd, lines, rows)
 
 
+def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
+    """The report of an obstacle-navigation sweep (Ch. 8–10): collisions, goal reached, the claim."""
+    def pct(x: float) -> str:
+        return "–" if x != x else f"{100 * x:.1f} %"
+
+    lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
+             f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
+             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`. The claim holds in a run when every "
+             "switching step of every scanning robot kept clearance >= ε − μ0 and nothing collided.", "",
+             "| " + " | ".join(list(ex.grid) + ["runs", "runs with a collision (95 % CI)", "reached goal",
+                                                "claim holds", "gap condition", "collisions where it holds",
+                                                "mean min clearance (m)", "switching steps",
+                                                "100-ms samples"]) + " |",
+             "|" + "---|" * (len(ex.grid) + 9)]
+    for st in stats:
+        pt = json.loads(st["point"])
+        cr = st["collision_rate"]
+        lines.append("| " + " | ".join([_short(pt[k]) for k in ex.grid] + [
+            str(st["nav_runs"]),
+            "–" if cr != cr else f"{st['collision_runs']} ({pct(st['collision_ci_lo'])}–{pct(st['collision_ci_hi'])})",
+            pct(st["reach_rate"]), pct(st["claim_rate"]), str(st["gap_ok_runs"]), str(st["collision_runs_gap_ok"]),
+            "–" if st["mean_min_clearance"] != st["mean_min_clearance"] else f"{st['mean_min_clearance']:.3f}",
+            f"{st['mean_switching_steps']:.1f}", f"{st['mean_baseline_samples']:.0f}"]) + " |")
+    return _write_report(sd, lines + [""], rows)
+
+
 def _write_report(sd: Path, lines: list[str], rows: list[dict[str, str]]) -> Path:
     """Append the failed runs, if any, and write SWEEP_DIR/report.md."""
     failed = [r for r in rows if r["status"] != "finished"]
@@ -612,6 +680,8 @@ def report(sd: Path) -> Path:
     rows = read_rows(sd)
     if any(r.get("kind") == "igd" for r in rows):
         return _report_igd(sd, ex, stats, rows)
+    if any(r.get("kind") == "nav" for r in rows):
+        return _report_nav(sd, ex, stats, rows)
     siege = any(r.get("max_H", "") not in ("", None) for r in rows)
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "

@@ -242,11 +242,17 @@ class Scenario:
 
 def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
     """Build and check a scenario from a TOML dict. Raises ConfigError naming the field.
-    ``kind = "igd"`` gives an :class:`picket.igd_scenario.IgdScenario`."""
-    if isinstance(data, dict) and data.get("kind") == "igd":
-        from picket import igd_scenario
+    Another ``kind`` (picket/kinds.py: "igd", "nav") is parsed by that kind's module."""
+    from picket import kinds
 
-        sc = igd_scenario.parse(data)
+    k = kinds.of(data) if isinstance(data, dict) else None
+    if isinstance(data, dict) and data.get("kind") not in (None, "intercept") and k is None:
+        raise ConfigError("kind", f"unknown scenario kind {data.get('kind')!r}; choose one of "
+                                  f"{['intercept'] + kinds.KINDS.names()}")
+    if k is not None:
+        import importlib
+
+        sc = importlib.import_module(k.scenario).parse(data)
     else:
         sc = load(Scenario, data)
     check(sc, base_dir)
@@ -273,11 +279,19 @@ def read(path: str | Path) -> Scenario:
 def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | None = None,
           policy_names: list[str] | None = None) -> None:
     """Cross-field checks (the single-field ones run in each dataclass)."""
-    if getattr(sc, "kind", "intercept") == "igd":
+    kind = getattr(sc, "kind", "intercept")
+    if kind == "igd":
         _check_fault_nodes(sc, sc.n_robots)
         for j, it in enumerate(sc.intruders):
             if it.policy == "plugin":
                 _check_plugin_file(f"intruders[{j}].plugin", it.plugin, base_dir)
+        return
+    if kind != "intercept":
+        from picket import kinds
+
+        import importlib
+
+        importlib.import_module(kinds.KINDS.get(kind).scenario).check(sc, base_dir)
         return
     curve = sc.build_curve()
     L = curve.length
@@ -380,10 +394,13 @@ def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearan
 
 def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> Any:
     """Concrete numbers only: metres, drawn starts, absolute plug-in paths, the run's seed."""
-    if getattr(sc, "kind", "intercept") == "igd":
-        from picket import igd_scenario
+    from picket import kinds
 
-        return igd_scenario.resolve(sc, seed, base_dir)
+    k = kinds.of(sc)
+    if k is not None:
+        import importlib
+
+        return importlib.import_module(k.scenario).resolve(sc, seed, base_dir)
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
     if sc.unit == "dm":
@@ -440,8 +457,9 @@ def dumps(sc: Scenario) -> str:
 
 def loads(s: str) -> Any:
     d = json.loads(s)
-    if d.get("kind") == "igd":
-        from picket.igd_scenario import IgdScenario
+    from picket import kinds
 
-        return load(IgdScenario, d)
+    k = kinds.of(d)
+    if k is not None:
+        return load(kinds.load_obj(f"{k.scenario}:{k.cls}"), d)
     return load(Scenario, d)

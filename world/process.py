@@ -36,8 +36,10 @@ def run(run_dir: Path) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    igd = getattr(sc, "kind", "intercept") == "igd"
-    table = nodes.sysid_table(sc.n_robots if igd else sc.robots.n, len(sc.intruders))
+    from picket import kinds
+
+    kd = kinds.of(sc)
+    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
     tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
                     info.telemetry and sc.telemetry.enabled)
     ev_file = open(run_dir / runinfo.EVENTS, "a", buffering=1)
@@ -54,10 +56,8 @@ def run(run_dir: Path) -> int:
     link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table)
     link.subscribe(keys.cmd_all(info.run_id))
     link.subscribe(keys.fault(info.run_id))
-    if igd:
-        from world.igd_node import IgdWorldNode
-
-        world: Any = IgdWorldNode(sc, info.run_id, emit, tel)
+    if kd is not None:
+        world: Any = kinds.load_obj(kd.world)(sc, info.run_id, emit, tel)
     else:
         world = WorldNode(sc, info.run_id, emit, tel)
     fault_key = keys.fault(info.run_id)
@@ -150,7 +150,7 @@ def run(run_dir: Path) -> int:
             write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
             write_json_atomic(run_dir / runinfo.RESULTS / "trajectory.json",
                               [{"tick": r.tick, "c": r.c, "xi": r.xi} for r in world.trajectory]
-                              if not igd else [])
+                              if kd is None else [])
         finally:
             ev_file.close()
             tel.close()

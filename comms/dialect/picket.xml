@@ -178,7 +178,7 @@
       <field type="uint16_t" name="n_rays">Rays in the whole scan.</field>
       <field type="float" name="angle0" units="rad">Angle of ray 0 (world frame).</field>
       <field type="float" name="dangle" units="rad">Angle step between rays.</field>
-      <field type="float[32]" name="ranges" units="m">Ranges; the sensor radius R when nothing is hit.</field>
+      <field type="float[32]" name="ranges" units="m">Ranges; -1 when the ray hit nothing within R.</field>
     </message>
     <message id="52031" name="CHAIN_WAYPOINT">
       <description>Leader-follower chain (PESA, Ch. 8-9): heading and switching position passed robot k to k+1.</description>
@@ -189,6 +189,8 @@
       <field type="float" name="y" units="m">Switching position y.</field>
       <field type="float" name="heading" units="rad">Heading.</field>
       <field type="float" name="length" units="m">Segment length.</field>
+      <field type="uint16_t" name="reached">Index (in the sender's path) of the switching position the sender last reached.</field>
+      <field type="uint8_t" name="role">0 leader, 1 follower, 2 alone (Ch. 10).</field>
     </message>
   </messages>
 </mavlink>

@@ -1,0 +1,347 @@
+"""Obstacle-navigation scenarios (thesis Ch. 8–10): ``kind = "nav"`` in the scenario file.
+
+    kind = "nav"
+    name = "pesa_one"
+    dt = 0.05             # s, one tick; the world checks clearance `substeps` times a tick
+    duration = 60.0
+    unit = "m"            # "dm": every length and speed in the file is in decimetres
+    [sensor]
+    R = 3.0               # sensing radius
+    n_rays = 180          # rays evenly spaced over 2π, taken only when a robot asks (a switching point)
+    [robots]
+    law = "pesa"          # pesa (Ch. 8) | mpesa (Ch. 9): leader + followers; trap (Ch. 10): each alone
+    n = 5
+    start = [[x, y, θ], ...]   # or leave out: a line behind the first, `spacing` apart, facing the goal
+    v = 0.5               # m/s (constant, 10.1)
+    omega_max = 2.0       # rad/s (9.2)
+    eps = 1.0             # ε, the minimum allowed distance (m)
+    mu0 = 0.05            # μ0 as a fraction of ε (Table 8.1: 5 %)
+    safety = "off"        # "clearance": the safety extension (agents/laws/nav.py make_safe)
+    goal = [x, y]         # where the team goes (Ch. 8-9), the target (Ch. 10)
+    [[obstacles]]
+    kind = "circle"       # circle (centre, radius) | ellipse (centre, axes, angle) | polygon (vertices)
+    [field]               # seeded random obstacles (added to [[obstacles]])
+    n = 6
+
+A run ends when every live robot is at its goal, or at ``duration``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from picket import rng
+from picket.config import ConfigError, load
+from picket.faultspec import FaultSpec
+from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
+from picket.scenario import RuntimeSpec, TelemetrySpec
+
+LAWS = ("pesa", "mpesa", "trap")
+LEADER_LAWS = ("pesa", "mpesa")
+
+
+def _pos(path: str, v: float) -> None:
+    if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
+        raise ConfigError(path, f"must be > 0, not {v!r}")
+
+
+def _nonneg(path: str, v: float) -> None:
+    if not (isinstance(v, (int, float)) and v >= 0 and math.isfinite(v)):
+        raise ConfigError(path, f"must be >= 0, not {v!r}")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    R: float = 3.0
+    n_rays: int = 180
+    noise: float = 0.0  # std (m) of a seeded Gaussian range error
+    angle0: float = 0.0
+
+    def __post_init__(self) -> None:
+        _pos("R", self.R)
+        if not 8 <= self.n_rays <= 3600:
+            raise ConfigError("n_rays", f"must be in 8..3600, not {self.n_rays}")
+        _nonneg("noise", self.noise)
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    kind: Literal["circle", "ellipse", "polygon"] = "circle"
+    centre: tuple[float, float] = (0.0, 0.0)
+    radius: float = 1.0
+    axes: tuple[float, float] = (1.0, 0.5)
+    angle: float = 0.0  # rad
+    vertices: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind == "circle":
+            _pos("radius", self.radius)
+        elif self.kind == "ellipse":
+            if len(self.axes) != 2:
+                raise ConfigError("axes", "must be [a, b] (semi-axes)")
+            _pos("axes", min(self.axes))
+        else:
+            if len(self.vertices) < 3:
+                raise ConfigError("vertices", "a polygon needs at least 3 vertices [[x, y], ...]")
+            v = np.asarray(self.vertices, float)
+            e = np.roll(v, -1, axis=0) - v
+            cr = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+            if not (np.all(cr >= -1e-12) or np.all(cr <= 1e-12)) or abs(float(np.sum(cr))) < 1e-12:
+                raise ConfigError("vertices", "the polygon must be convex, with non-zero area")
+
+    def build(self) -> Obstacle:
+        if self.kind == "circle":
+            return CircleObs(float(self.centre[0]), float(self.centre[1]), float(self.radius))
+        if self.kind == "ellipse":
+            return EllipseObs(float(self.centre[0]), float(self.centre[1]), float(self.axes[0]),
+                              float(self.axes[1]), float(self.angle))
+        return PolygonObs(tuple((float(x), float(y)) for x, y in self.vertices))
+
+    def scaled(self, f: float) -> "ObstacleSpec":
+        return dataclasses.replace(self, centre=(self.centre[0] * f, self.centre[1] * f), radius=self.radius * f,
+                                   axes=(self.axes[0] * f, self.axes[1] * f),
+                                   vertices=tuple((x * f, y * f) for x, y in self.vertices))
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Seeded random convex obstacles in ``bounds`` ([[x0, y0], [x1, y1]]): sizes (bounding radius)
+    uniform in [r_min, r_max], kinds drawn from ``kinds``, at least ``min_gap`` (m) apart (so the gap
+    condition can hold), none within ``keep_clear`` of a robot's start or goal."""
+
+    n: int = 0
+    bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, -5.0), (20.0, 5.0))
+    r_min: float = 0.5
+    r_max: float = 1.5
+    kinds: tuple[str, ...] = ("circle", "ellipse", "polygon")
+    min_gap: float = 3.0
+    keep_clear: float = 2.0
+    tries: int = 2000
+
+    def __post_init__(self) -> None:
+        if self.n < 0:
+            raise ConfigError("n", f"must be >= 0, not {self.n}")
+        _pos("r_min", self.r_min)
+        if self.r_max < self.r_min:
+            raise ConfigError("r_max", "must be >= r_min")
+        for k in self.kinds:
+            if k not in ("circle", "ellipse", "polygon"):
+                raise ConfigError("kinds", f"unknown obstacle kind {k!r}; choose circle, ellipse, polygon")
+        _nonneg("min_gap", self.min_gap)
+        _nonneg("keep_clear", self.keep_clear)
+
+
+@dataclass(frozen=True)
+class NavRobotsSpec:
+    law: Literal["pesa", "mpesa", "trap"] = "pesa"
+    n: int = 5
+    start: tuple[tuple[float, float, float], ...] = ()
+    spacing: float = 0.5
+    v: float = 0.5
+    omega_max: float = 2.0
+    r_body: float = 0.0
+    eps: float = 1.0
+    mu0: float = 0.05
+    sojourn: float = 0.05
+    safety: Literal["off", "clearance"] = "off"
+    margin: float = 0.0
+    gap_factor: float = 1.0
+    goal: tuple[float, float] = (10.0, 0.0)
+    goal_tol: float = 0.02
+    trap_radius: float = 0.0
+    chain_timeout: float = 1.0
+    max_steps: int = 200
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n <= 64:
+            raise ConfigError("n", f"must be in 1..64, not {self.n}")
+        for f in ("v", "omega_max", "eps", "sojourn", "spacing", "goal_tol", "chain_timeout", "gap_factor"):
+            _pos(f, getattr(self, f))
+        for f in ("r_body", "mu0", "margin", "trap_radius"):
+            _nonneg(f, getattr(self, f))
+        if self.start and len(self.start) != self.n:
+            raise ConfigError("start", f"must list {self.n} poses [x, y, θ], not {len(self.start)}")
+        if any(len(s) != 3 for s in self.start):
+            raise ConfigError("start", "each pose is [x, y, θ] (m, m, rad)")
+        if len(self.goal) != 2:
+            raise ConfigError("goal", "must be [x, y]")
+
+
+@dataclass(frozen=True)
+class EnergySpec:
+    """(10.21) p_s = c_s0 + c_s1·f_s: c_s0 (W) while the sensor is on, c_s1 (J per sample). The
+    baseline samples every ``baseline_period`` s all mission long (Pioneer 3-DX: 100 ms)."""
+
+    c_s0: float = 0.5
+    c_s1: float = 0.05
+    baseline_period: float = 0.1
+
+    def __post_init__(self) -> None:
+        _nonneg("c_s0", self.c_s0)
+        _nonneg("c_s1", self.c_s1)
+        _pos("baseline_period", self.baseline_period)
+
+
+@dataclass(frozen=True)
+class NavScenario:
+    name: str
+    kind: Literal["nav"] = "nav"
+    description: str = ""
+    seed: int = 0
+    dt: float = 0.05
+    duration: float = 60.0
+    unit: Literal["m", "dm"] = "m"
+    substeps: int = 10
+    sensor: SensorSpec = SensorSpec()
+    robots: NavRobotsSpec = NavRobotsSpec()
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    field: FieldSpec = FieldSpec()
+    energy: EnergySpec = EnergySpec()
+    runtime: RuntimeSpec = RuntimeSpec()
+    telemetry: TelemetrySpec = TelemetrySpec()
+    faults: tuple[FaultSpec, ...] = ()
+    resolved: bool = False
+
+    def __post_init__(self) -> None:
+        _pos("dt", self.dt)
+        _pos("duration", self.duration)
+        if not 1 <= self.substeps <= 1000:
+            raise ConfigError("substeps", f"must be in 1..1000, not {self.substeps}")
+
+    @property
+    def n_robots(self) -> int:
+        return self.robots.n
+
+    @property
+    def intruders(self) -> tuple:
+        return ()
+
+    @property
+    def ticks(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def mu0(self) -> float:
+        """μ0 in metres."""
+        return self.robots.mu0 * self.robots.eps
+
+    def build_obstacles(self) -> list[Obstacle]:
+        return [o.build() for o in self.obstacles]
+
+    def goals(self) -> list[tuple[float, float]]:
+        """Each robot's goal: the team's goal (Ch. 8–9), or for ``trap`` with trap_radius > 0 evenly
+        spaced points on the circle round the target, given out by the robots' start bearing."""
+        g = self.robots.goal
+        n = self.n_robots
+        if self.robots.law != "trap" or self.robots.trap_radius <= 0 or n == 1:
+            return [tuple(g)] * n
+        bear = [math.atan2(s[1] - g[1], s[0] - g[0]) for s in self.robots.start]
+        order = sorted(range(n), key=lambda i: (bear[i], i))
+        base = bear[order[0]]
+        out: list[tuple[float, float]] = [tuple(g)] * n
+        for k, i in enumerate(order):
+            a = base + 2 * math.pi * k / n
+            out[i] = (g[0] + self.robots.trap_radius * math.cos(a), g[1] + self.robots.trap_radius * math.sin(a))
+        return out
+
+
+def parse(data: dict[str, Any]) -> NavScenario:
+    return load(NavScenario, data)
+
+
+def check(sc: NavScenario, base_dir: Any = None) -> None:
+    from picket.scenario import _check_fault_nodes
+
+    _check_fault_nodes(sc, sc.n_robots)
+
+
+def _scale(sc: NavScenario, f: float) -> NavScenario:
+    r = sc.robots
+    robots = dataclasses.replace(
+        r, start=tuple((x * f, y * f, th) for x, y, th in r.start), spacing=r.spacing * f, v=r.v * f,
+        r_body=r.r_body * f, eps=r.eps * f, margin=r.margin * f, goal=(r.goal[0] * f, r.goal[1] * f),
+        goal_tol=r.goal_tol * f, trap_radius=r.trap_radius * f)
+    fl = sc.field
+    field = dataclasses.replace(fl, bounds=((fl.bounds[0][0] * f, fl.bounds[0][1] * f),
+                                            (fl.bounds[1][0] * f, fl.bounds[1][1] * f)),
+                                r_min=fl.r_min * f, r_max=fl.r_max * f, min_gap=fl.min_gap * f,
+                                keep_clear=fl.keep_clear * f)
+    sensor = dataclasses.replace(sc.sensor, R=sc.sensor.R * f, noise=sc.sensor.noise * f)
+    return dataclasses.replace(sc, unit="m", robots=robots, field=field, sensor=sensor,
+                               obstacles=tuple(o.scaled(f) for o in sc.obstacles))
+
+
+def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], existing: list[Obstacle]) -> list[ObstacleSpec]:
+    """``fl.n`` random convex obstacles, a pure function of the seed (rejection sampling)."""
+    g = rng.generator(seed, "nav.field")
+    (x0, y0), (x1, y1) = fl.bounds
+    out: list[ObstacleSpec] = []
+    built: list[Obstacle] = list(existing)
+    for _ in range(fl.tries):
+        if len(out) >= fl.n:
+            break
+        kind = fl.kinds[int(g.integers(len(fl.kinds)))]
+        size = float(g.uniform(fl.r_min, fl.r_max))
+        c = (float(g.uniform(x0, x1)), float(g.uniform(y0, y1)))
+        ang = float(g.uniform(0, math.pi))
+        if kind == "circle":
+            spec = ObstacleSpec("circle", c, radius=size)
+        elif kind == "ellipse":
+            spec = ObstacleSpec("ellipse", c, axes=(size, size * float(g.uniform(0.35, 0.9))), angle=ang)
+        else:
+            k = int(g.integers(3, 7))
+            a = np.sort(g.uniform(0, 2 * math.pi, k))
+            if np.max(np.diff(np.r_[a, a[0] + 2 * math.pi])) >= math.pi:  # keep the centre inside
+                a = ang + 2 * math.pi * np.arange(k) / k
+            spec = ObstacleSpec("polygon", c, vertices=tuple((c[0] + size * math.cos(t), c[1] + size * math.sin(t))
+                                                             for t in a))
+        ob = spec.build()
+        if any(float(ob.distance(np.array([p]))[0]) < fl.keep_clear for p in keep):
+            continue
+        if any(gap_between(ob, o, 360) < fl.min_gap for o in built):
+            continue
+        out.append(spec)
+        built.append(ob)
+    return out
+
+
+def resolve(sc: NavScenario, seed: int | None = None, base_dir: Any = None) -> NavScenario:
+    """Metres, the start poses (a line behind the first robot, facing the goal, when not given),
+    and the seeded random field appended to the obstacles."""
+    if sc.resolved:
+        return sc if seed is None else dataclasses.replace(sc, seed=int(seed))
+    if seed is not None:
+        sc = dataclasses.replace(sc, seed=int(seed))
+    if sc.unit == "dm":
+        sc = _scale(sc, 0.1)
+    r = sc.robots
+    if not r.start:
+        s0 = (0.0, 0.0)
+        th = math.atan2(r.goal[1] - s0[1], r.goal[0] - s0[0])
+        start = tuple((s0[0] - k * r.spacing * math.cos(th), s0[1] - k * r.spacing * math.sin(th), th)
+                      for k in range(r.n))
+        sc = dataclasses.replace(sc, robots=dataclasses.replace(r, start=start))
+    obs = list(sc.obstacles)
+    if sc.field.n:
+        keep = [(s[0], s[1]) for s in sc.robots.start] + [tuple(sc.robots.goal)]
+        obs += random_field(sc.field, sc.seed, keep, [o.build() for o in obs])
+    sc = dataclasses.replace(sc, obstacles=tuple(obs), resolved=True)
+    built = sc.build_obstacles()
+    for i, s in enumerate(sc.robots.start):
+        for j, ob in enumerate(built):
+            if float(ob.distance(np.array([s[:2]]))[0]) <= sc.robots.r_body:
+                raise ConfigError(f"robots.start[{i}]", f"starts inside (or touching) obstacle {j}")
+    return sc
+
+
+def field_gap_ok(sc: NavScenario) -> bool:
+    """The gap condition of (9.10) over the whole field: every two obstacles at least
+    2(r_body + ε) apart (the thesis's claims assume it)."""
+    obs = sc.build_obstacles()
+    need = 2.0 * (sc.robots.r_body + sc.robots.eps)
+    return all(gap_between(a, b, 360) >= need for k, a in enumerate(obs) for b in obs[k + 1:])
