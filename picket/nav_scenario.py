@@ -155,6 +155,7 @@ class NavRobotsSpec:
     goal_tol: float = 0.02
     trap_radius: float = 0.0
     chain_timeout: float = 1.0
+    min_separation: float = -1.0  # m; -1: 2·r_body + 5 cm
     max_steps: int = 200
 
     def __post_init__(self) -> None:

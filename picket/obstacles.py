@@ -93,7 +93,7 @@ class EllipseObs:
         inside = (q[:, 0] / a) ** 2 + (q[:, 1] / b) ** 2 < 1.0
         lo = np.full(len(q), -b * b)
         hi = np.full(len(q), a * (np.hypot(q[:, 0], q[:, 1]) + a))
-        for _ in range(120):
+        for _ in range(60):  # the bracket (< 1e3 m²) shrinks below 1e-15
             mid = 0.5 * (lo + hi)
             with np.errstate(divide="ignore", invalid="ignore"):
                 fm = (a * q[:, 0] / (mid + a * a)) ** 2 + (b * q[:, 1] / (mid + b * b)) ** 2 - 1.0

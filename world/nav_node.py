@@ -162,6 +162,7 @@ class NavWorldNode(FaultApplier):
                 "min_clearance": (round(float(core.min_clear.min()), 9)
                                   if core.m and np.isfinite(core.min_clear.min()) else None),
                 "min_robot_separation": None if not math.isfinite(core.min_sep) else round(core.min_sep, 9),
+                "robot_contacts": core.robot_contacts,
                 "gap_condition": field_gap_ok(sc), "n_obstacles": core.m,
                 "obstacles": [_ob_dict(o) for o in sc.obstacles], "robots": robots,
                 "bad_commands": self.bad_commands,

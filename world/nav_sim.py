@@ -71,7 +71,9 @@ class NavWorldCore:
         self.truth = [RobotTruth() for _ in range(self.n)]
         self.min_clear = np.full((self.n, self.m), np.inf)
         self.now_clear = clearances(self.pose[:, :2], self.obstacles) if self.m else np.zeros((self.n, 0))
-        self.min_sep = math.inf  # closest approach of two live robots (m)
+        self.min_sep = math.inf  # closest approach of two robots (m), stopped ones included
+        self.robot_contacts = 0  # bodies touching (radius r_body; a stopped robot max(r_body, 5 cm))
+        self.touching: set[tuple[int, int]] = set()
         self.pending_scans: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (ranges, angle0)
         from picket.nav_scenario import LEADER_LAWS
 
@@ -144,12 +146,23 @@ class NavWorldCore:
                 if seg is not None:
                     seg.min_clear = np.minimum(seg.min_clear, low[i])
             self.now_clear = c[-1]
-        live = np.flatnonzero(~self.failed)
-        if len(live) > 1:
-            p = traj[:, live]
-            d = np.hypot(p[:, :, None, 0] - p[:, None, :, 0], p[:, :, None, 1] - p[:, None, :, 1])
-            iu = np.triu_indices(len(live), 1)
-            self.min_sep = min(self.min_sep, float(d[:, iu[0], iu[1]].min()))
+        if self.n > 1:  # robot to robot, the stopped ones included (at their place)
+            d = np.hypot(traj[:, :, None, 0] - traj[:, None, :, 0], traj[:, :, None, 1] - traj[:, None, :, 1])
+            iu = np.triu_indices(self.n, 1)
+            low_pair = d[:, iu[0], iu[1]].min(axis=0)
+            self.min_sep = min(self.min_sep, float(low_pair.min()))
+            rad = np.where(self.failed, max(r.r_body, DEAD_BODY), r.r_body)
+            for k, (a, b) in enumerate(zip(*iu)):
+                touch = low_pair[k] <= rad[a] + rad[b] and (rad[a] + rad[b]) > 0
+                key = (int(a), int(b))
+                if touch and key not in self.touching:
+                    self.robot_contacts += 1
+                    events.append({"type": "robot_contact", "tick": self.tick + 1, "robots": [int(a) + 1, int(b) + 1],
+                                   "distance": round(float(low_pair[k]), 9)})
+                if touch:
+                    self.touching.add(key)
+                else:
+                    self.touching.discard(key)
         self.tick += 1
         self._check_contact(events)
         for i in sorted(scan_req):

@@ -10,8 +10,9 @@ Roles:
   predecessor's path; the predecessor sends that path down the chain as CHAIN_WAYPOINT frames
   (index, position, the heading and length of the segment into it, and the index it last
   reached). The follower heads for its next path point only once the predecessor has reached the
-  point after it (8.12–8.13 / 9.17–9.18: head at the predecessor, travel at most its last
-  displacement), so it drives only where the leader has driven, one segment behind.
+  point after it and stands at least ``min_separation`` from it (8.12–8.13 / 9.17–9.18: head at
+  the predecessor, travel at most its last displacement), so it drives only where the leader has
+  driven, at least one segment behind.
 
 A broken chain: with no frame from its predecessor for ``chain_timeout`` s the follower stops
 where it is and holds (``chain_lost``); when frames come back it re-joins from the path points it
@@ -38,7 +39,7 @@ from picket.obstacles import hit_points
 ROLE_LEADER, ROLE_FOLLOWER, ROLE_ALONE = 0, 1, 2
 ROLE_NAMES = {ROLE_LEADER: "leader", ROLE_FOLLOWER: "follower", ROLE_ALONE: "alone"}
 #: path points resent down the chain every tick (a follower re-joins after an outage this long)
-WINDOW = 32
+WINDOW = 16
 REACHED_TOL = 1e-6  # m
 
 
@@ -72,6 +73,9 @@ class NavRobotNode(PeerInbox):
         self.target_idx: int | None = None
         self.pred_reached = -1  # in this robot's path index
         self.pred_heard: int | None = None  # tick of the predecessor's last delivered frame
+        self.pred_xy: tuple[float, float] | None = None  # its last reported position
+        #: a follower does not head for a path point its predecessor stands closer to than this
+        self.min_sep = r.min_separation if r.min_separation >= 0 else 2.0 * r.r_body + 0.05
         self.state = "scan" if self.role != ROLE_FOLLOWER else "follow"
         self.hold_left = 0
         self.side = 0
@@ -147,6 +151,10 @@ class NavRobotNode(PeerInbox):
         if j != self.pred or self.role != ROLE_FOLLOWER:
             return
         self.pred_heard = self.tick
+        if m.get_type() == "NEIGHBOUR_STATE":
+            if math.isfinite(m.x) and math.isfinite(m.y):
+                self.pred_xy = (float(m.x), float(m.y))
+            return
         if m.get_type() != "CHAIN_WAYPOINT":
             return
         if not (math.isfinite(m.x) and math.isfinite(m.y)):
@@ -261,7 +269,8 @@ class NavRobotNode(PeerInbox):
                 self.target_idx = None
         if self.target_idx is None:
             nxt = self.reached + 1
-            if nxt in self.path and self.pred_reached > nxt:
+            if nxt in self.path and self.pred_reached > nxt and self.pred_xy is not None and \
+                    math.hypot(self.path[nxt][0] - self.pred_xy[0], self.path[nxt][1] - self.pred_xy[1]) >= self.min_sep:
                 self.target_idx = nxt
         if self.target_idx is None:
             return 0.0, 0.0

@@ -1,0 +1,183 @@
+"""Obstacle navigation (Ch. 8–10), end to end: the thesis's claims measured on its scenarios and
+on seeded random fields, the pinned counterexamples, the safety extension, a broken chain, the
+energy count, and a multi-process run with its recording."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from comms.telemetry import read_entities
+from launch_scripts.engine import run_inprocess
+from launch_scripts.launcher import validate_file
+from launch_scripts.sweep import nav_row
+from picket.scenario import resolve
+from tests.conftest import load_summary, only_run_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+SCEN = ROOT / "scenarios"
+
+
+def _run(name: str, seed: int | None = None, **robots):
+    sc = resolve(validate_file(SCEN / name), seed, SCEN)
+    if robots:
+        sc = dataclasses.replace(sc, robots=dataclasses.replace(sc.robots, **robots))
+    return sc, run_inprocess(sc)
+
+
+def _claim(sc, r) -> tuple[bool, float]:
+    """(claim holds, the smallest per-step clearance of a scanning robot)."""
+    nv = {k: r[k] for k in ("eps", "mu0", "collisions", "robots", "gap_condition", "reached_goal", "min_clearance")}
+    row = nav_row(nv, r["agents"])
+    seg = [sg["min_clearance"] for rb in r["robots"] if rb["scans"] for sg in rb["segments"]
+           if sg["min_clearance"] is not None]
+    return bool(row["claim_holds"]), min(seg)
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("name", ["pesa_one.toml", "mpesa_three.toml", "trap_table101.toml"])
+def test_thesis_scenarios_keep_eps_minus_mu0(name):
+    """Prop. 8.1 / 9.1 / 10.1 on the thesis's set-ups: clearance >= ε − μ0 at every switching step of
+    every planning robot, no collision (checked on the world's fine step), the goal reached."""
+    sc, r = _run(name)
+    assert r["gap_condition"]
+    holds, low = _claim(sc, r)
+    assert r["collisions"] == 0
+    assert low >= sc.robots.eps - sc.mu0, f"{name}: a switching step at {low} m"
+    assert holds
+    assert r["reached_goal"]
+    # the followers drive only where the leader drove: never closer to an obstacle than it
+    if sc.robots.law != "trap":
+        assert min(rb["min_clearance"] for rb in r["robots"][1:]) >= r["robots"][0]["min_clearance"] - 1e-6
+        assert all(a["scans"] == 0 for k, a in r["agents"].items() if k != "r1")
+
+
+#: Seeds of scenarios/nav_random.toml (gap condition holds in every one) on which the thesis's
+#: laws, as read in docs/nav.md, break the claim (a collision or a step below ε − μ0) — measured,
+#: pinned so a change in the laws or the world shows here. Each law, seeds 0..3: PESA collides on
+#: seed 3; modified PESA passes 0.35 and 0.42 m from an obstacle (ε − μ0 = 0.45 m) on seeds 2 and 3;
+#: trapping 0.40 m on seed 2.
+PINNED = {"pesa": {3}, "mpesa": {2, 3}, "trap": {2}}
+
+
+@pytest.mark.timeout(480)
+@pytest.mark.parametrize("law", ["pesa", "mpesa", "trap"])
+def test_random_fields_claim_measured_and_safety_extension(law):
+    """On seeded random fields where the gap condition holds: the seeds where the claim fails are
+    exactly the pinned ones (reported in docs/results/obstacles.md); with the safety extension no
+    run collides."""
+    failed = set()
+    for seed in range(4):
+        sc, r = _run("nav_random.toml", seed, law=law)
+        assert r["gap_condition"]
+        holds, _ = _claim(sc, r)
+        if not holds:
+            failed.add(seed)
+        sc2, r2 = _run("nav_random.toml", seed, law=law, safety="clearance")
+        assert r2["collisions"] == 0, f"{law} seed {seed}: the safety extension collided"
+    assert failed == PINNED[law]
+
+
+@pytest.mark.timeout(240)
+def test_pinned_counterexample_collides_and_the_extension_prevents_it():
+    """scenarios/nav_counterexample_pesa.toml: PESA (Prop. 8.1) runs into an obstacle; the same
+    field with ``safety = "clearance"`` does not."""
+    sc, r = _run("nav_counterexample_pesa.toml")
+    assert r["gap_condition"]
+    assert r["collisions"] >= 1
+    ev = [e for e in r["events"] if e["type"] == "collision"]
+    assert ev and ev[0]["robot"] == 1
+    sc2, r2 = _run("nav_counterexample_pesa.toml", safety="clearance")
+    assert r2["collisions"] == 0
+    assert sum(a["adjusted_steps"] for a in r2["agents"].values()) >= 1
+
+
+@pytest.mark.timeout(240)
+def test_broken_chain_holds_rejoins_and_never_collides():
+    """scenarios/pesa_chain_faults.toml: a partition cuts r2 → r3 for 12 s, 30 % loss all along,
+    r2 killed at 40 s. r3 holds, re-joins, then leads the rest; nothing touches an obstacle or
+    another robot (bodies of 0.1 m)."""
+    sc, r = _run("pesa_chain_faults.toml")
+    a3 = r["agents"]["r3"]
+    kinds = [e[1] for e in a3["chain_events"]]
+    assert kinds[:3] == ["chain_lost", "chain_rejoined", "promoted"]
+    lost, back = a3["chain_events"][0][0], a3["chain_events"][1][0]
+    assert 8.0 / sc.dt <= lost <= (8.0 + sc.robots.chain_timeout) / sc.dt + 2
+    assert back >= 20.0 / sc.dt
+    assert a3["role"] == "leader" and a3["scans"] > 0
+    assert r["collisions"] == 0 and r["robot_contacts"] == 0
+    assert r["min_robot_separation"] > 2 * sc.robots.r_body
+    assert r["reached_goal"]  # the leader
+    # while r3 held, r4 and r5 (behind it) did not move past it either: all kept ε − μ0
+    assert r["min_clearance"] >= sc.robots.eps - sc.mu0
+
+
+@pytest.mark.timeout(240)
+def test_follower_holds_when_its_predecessor_is_silent():
+    """Every frame from r1 lost from t = 5 s on: r2 stops within chain_timeout and never moves again."""
+    from picket.faultspec import FaultSpec
+
+    sc = resolve(validate_file(SCEN / "pesa_one.toml"), None, SCEN)
+    sc = dataclasses.replace(sc, duration=30.0, faults=(FaultSpec("partition", groups=(("r1",), ("r2", "r3", "r4", "r5")),
+                                                                  start=5.0),))
+    r = run_inprocess(sc)
+    a2 = r["agents"]["r2"]
+    assert a2["chain_events"][0][1] == "chain_lost"
+    assert a2["chain_events"][0][0] <= (5.0 + sc.robots.chain_timeout) / sc.dt + 2
+    assert a2["chain_lost_ticks"] >= (30.0 - 5.0 - sc.robots.chain_timeout) / sc.dt - 2
+    assert r["collisions"] == 0
+    assert r["agents"]["r1"]["reached"] >= a2["reached"] + 3  # the leader went on alone
+
+
+@pytest.mark.timeout(240)
+def test_switching_sensing_uses_far_fewer_samples():
+    """(10.21): robot 1 of the Table 10.1 set-up scans at its switching points only; against
+    sampling every 100 ms over the same mission the count and the energy drop."""
+    sc, r = _run("trap_table101.toml")
+    rb = r["robots"][0]
+    assert rb["arrived_at"] is not None
+    assert rb["scans"] == r["agents"]["r1"]["law_evaluations"] + 0  # one law evaluation per scan
+    assert rb["baseline_samples"] == int(rb["mission_s"] / sc.energy.baseline_period + 1e-9)
+    assert rb["scans"] * 10 < rb["baseline_samples"]
+    assert rb["energy_J"] < rb["baseline_energy_J"]
+
+
+@pytest.mark.timeout(240)
+def test_bad_commands_are_counted_not_applied():
+    from comms.mavlink import mav
+    from world.nav_node import NavWorldNode
+
+    sc = resolve(validate_file(SCEN / "pesa_one.toml"), None, SCEN)
+    w = NavWorldNode(sc, "t", lambda ev: None)
+    w.observations()
+    assert not w.on_command("r1", [mav.MAVLink_unicycle_cmd_message(0, float("nan"), 0.0, 0)])
+    assert not w.on_command("x9", [mav.MAVLink_unicycle_cmd_message(0, 1.0, 0.0, 0)])
+    assert w.bad_commands == 1
+    assert w.on_command("r1", [mav.MAVLink_unicycle_cmd_message(0, 1e9, 0.0, 0)])  # clipped to v
+    w.integrate(set(w.robots) - {"r1"})
+    assert abs(w.core.pose[0, 0] - sc.robots.start[0][0]) <= sc.robots.v * sc.dt + 1e-12
+
+
+@pytest.mark.timeout(240)
+def test_nav_run_as_processes_with_recording(cli, tmp_path):
+    """A real multi-process run: the same trajectory digest as the engine, and the recording has the
+    rays, switching points, plans, chain messages and per-robot clearance series."""
+    out = tmp_path / "runs"
+    r = cli.run("run", str(SCEN / "mpesa_three.toml"), "--out", str(out), timeout=200)
+    assert r.returncode == 0, r.stderr
+    assert "collisions" in r.stderr
+    rd = only_run_dir(out)
+    s = load_summary(rd)
+    _, ref = _run("mpesa_three.toml")
+    assert s["trajectory_digest"] == ref["digest"]
+    assert s["nav"]["collisions"] == 0 and s["nav"]["reached_goal"]
+    ents = read_entities(rd / s["recording"])
+    for e in ("/agents/r1/rays", "/agents/r1/switching_points", "/agents/r1/plan", "/agents/r1/construction",
+              "/agents/r2/chain", "/metrics/clearance/r1", "/metrics/clearance/r5", "/metrics/min_clearance",
+              "/world/obstacles", "/world/robots"):
+        assert e in ents, e
+    ev = [json.loads(x) for x in (rd / "events.jsonl").read_text().splitlines()]
+    assert sum(1 for e in ev if e["type"] == "scan") == s["nav"]["robots"][0]["scans"]
