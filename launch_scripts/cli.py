@@ -7,6 +7,7 @@
     picket world --run-dir DIR                                (started by the launcher)
     picket router [--listen tcp/IP:PORT]  a Zenoh router for runs over several hosts
     picket bench-tick [SCENARIO] [--runs N]                   tick rate of a scenario
+    picket nav-tables [--out FILE]        the thesis's Tables 8.1, 9.1, 10.1 and the sensing count, measured
 
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
@@ -360,6 +361,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--seed", type=int, default=1)
     b.add_argument("--no-telemetry", action="store_true")
     b.set_defaults(fn=cmd_bench_tick)
+
+    nt = sub.add_parser("nav-tables", help="measure the thesis's Tables 8.1, 9.1, 10.1 (obstacle navigation)")
+    nt.add_argument("--out", default=None)
+    nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
+        ["--out", a.out] if a.out else []))
 
     a = ap.parse_args(argv)
     if a.cmd == "router" and not a.listen:

@@ -532,6 +532,21 @@ def write_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> list
     if sr is None:
         return []
     made = []
+    if stats and all(st.get("nav_runs") for st in stats):  # obstacle navigation: collisions, goal
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for label, g in sr.groups.items():
+            xs = [sr.pos(r["_x"]) for r in g]
+            ax.errorbar(xs, [r["collision_rate"] for r in g], marker="o", capsize=3, label=f"collision, {label}",
+                        yerr=[[max(0.0, r["collision_rate"] - r["collision_ci_lo"]) for r in g],
+                              [max(0.0, r["collision_ci_hi"] - r["collision_rate"]) for r in g]])
+            ax.plot(xs, [r["reach_rate"] for r in g], marker="s", linestyle="--", label=f"goal reached, {label}")
+        sr.finish(ax, "share of runs (collision: 95 % CI)")
+        ax.set_title(ex.name)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(sd / "collisions.png", dpi=110)
+        plt.close(fig)
+        return [sd / "collisions.png"]
     for ykey, lo, hi, fname, ylabel in [("escape_rate", "escape_ci_lo", "escape_ci_hi", "escape_rate.png",
                                          "escape rate (95 % CI)"),
                                         ("mean_min_margin", None, None, "margin.png",
@@ -650,7 +665,8 @@ def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
             pct(st["reach_rate"]), pct(st["claim_rate"]), str(st["gap_ok_runs"]), str(st["collision_runs_gap_ok"]),
             "–" if st["mean_min_clearance"] != st["mean_min_clearance"] else f"{st['mean_min_clearance']:.3f}",
             f"{st['mean_switching_steps']:.1f}", f"{st['mean_baseline_samples']:.0f}"]) + " |")
-    return _write_report(sd, lines + [""], rows)
+    lines += ["", "![collisions](collisions.png)", ""]
+    return _write_report(sd, lines, rows)
 
 
 def _write_report(sd: Path, lines: list[str], rows: list[dict[str, str]]) -> Path:

@@ -181,3 +181,39 @@ def test_nav_run_as_processes_with_recording(cli, tmp_path):
         assert e in ents, e
     ev = [json.loads(x) for x in (rd / "events.jsonl").read_text().splitlines()]
     assert sum(1 for e in ev if e["type"] == "scan") == s["nav"]["robots"][0]["scans"]
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("fault", [{"kind": "latency", "ticks": 6, "jitter": 4},
+                                   {"kind": "burst", "p_gb": 0.05, "p_bg": 0.1}])
+def test_chain_under_latency_and_burst_loss_never_collides(fault):
+    """Issue #3's faults on every chain link: late or lost switching positions never make a follower
+    cut a corner (it only drives to points its predecessor has passed) or touch a teammate."""
+    from picket.config import load
+    from picket.faultspec import FaultSpec
+
+    sc = resolve(validate_file(SCEN / "pesa_one.toml"), None, SCEN)
+    sc = dataclasses.replace(sc, duration=60.0, faults=(load(FaultSpec, fault),),
+                             robots=dataclasses.replace(sc.robots, r_body=0.1))
+    r = run_inprocess(sc)
+    assert r["collisions"] == 0 and r["robot_contacts"] == 0
+    assert r["min_robot_separation"] > 0.2
+    # every follower's path is a prefix of the leader's: never closer to the obstacle than it
+    assert min(rb["min_clearance"] for rb in r["robots"][1:]) >= r["robots"][0]["min_clearance"] - 1e-6
+    assert r["agents"]["r5"]["reached"] >= 3  # and the chain still moved
+
+
+def test_a_stopped_teammate_is_an_obstacle_to_the_sensor():
+    """Ch. 10: a failed robot within range is a static obstacle: it shows in the others' scans."""
+    import numpy as np
+
+    from world.nav_sim import DEAD_BODY, NavWorldCore
+
+    sc = resolve(validate_file(SCEN / "trap_table101.toml"), None, SCEN)
+    core = NavWorldCore(sc)
+    core.pose[1, :2] = core.pose[0, :2] + (0.3, 0.0)  # r2 0.3 m east of r1 (ray 0 of r1)
+    before, _ = core.take_scan(0)
+    core.failed[1] = True
+    after, who = core.take_scan(0)
+    assert not np.isfinite(before[0]) or before[0] > 0.3
+    assert after[0] == pytest.approx(0.3 - DEAD_BODY, abs=1e-9) and who[0] == core.m

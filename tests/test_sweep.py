@@ -1,5 +1,6 @@
 """The experiment runner: resumable, failures recorded, bad files rejected."""
 
+import json
 import os
 
 import pytest
@@ -145,3 +146,24 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     (bad / "results.csv").write_text(text.replace(fast[0]["digest"], "0" * 64, 1))
     r = cli.run("compare", str(sd), str(bad), timeout=60)
     assert r.returncode == 1 and r.stdout.startswith(fast[0]["run_id"] + ": digest"), r.stdout
+
+
+def test_nav_experiment_file_runs_at_reduced_size(cli, tmp_path):
+    """Issue #6's random-field experiment, 1 seed a point, 20-s missions, in-process: every run
+    finishes, the rows are nav rows, the report has the collision table and figure."""
+    import csv
+
+    name = "nav_random_fields"
+    r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
+                "--seeds", "1", "--set", "duration=20", timeout=600)
+    assert r.returncode == 0, r.stderr
+    sd = tmp_path / name
+    rows = list(csv.DictReader(open(sd / "results.csv")))
+    assert len(rows) == 6 and all(x["status"] == "finished" and x["kind"] == "nav" for x in rows)
+    assert {json.loads(x["point"])["robots.law"] for x in rows} == {"pesa", "mpesa", "trap"}
+    assert all(x["gap_condition"] == "True" and int(x["switching_steps"]) > 0 for x in rows)
+    rep = (sd / "report.md").read_text()
+    assert "runs with a collision (95 % CI)" in rep and "![collisions](collisions.png)" in rep
+    assert (sd / "collisions.png").stat().st_size > 0
+    stats = list(csv.DictReader(open(sd / "stats.csv")))
+    assert all(s["nav_runs"] == "1" for s in stats)

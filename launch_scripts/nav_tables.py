@@ -1,0 +1,146 @@
+"""The thesis's tables of Ch. 8–10, measured: ``picket nav-tables [--out FILE]``.
+
+Runs scenarios/pesa_one.toml (Table 8.1), mpesa_three.toml (Table 9.1) and trap_table101.toml
+(Table 10.1), each as the thesis has it (``safety = "off"``) with the in-process engine (the same
+nodes and frames as ``picket run``, the same trajectory digest — tests/test_nav.py), and writes
+markdown: per switching step the world's minimum distance of the planning robot to each obstacle
+(on the fine step, over the segment that step planned), its rule, the claim ε − μ0, and the
+sensor samples against sampling every 100 ms (10.21).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(name: str, safety: str = "off") -> tuple[Any, dict[str, Any]]:
+    from launch_scripts.engine import run_inprocess
+    from launch_scripts.launcher import validate_file
+    from picket.scenario import resolve
+
+    path = ROOT / "scenarios" / name
+    sc = resolve(validate_file(path), None, path.parent)
+    sc = dataclasses.replace(sc, robots=dataclasses.replace(sc.robots, safety=safety))
+    return sc, run_inprocess(sc)
+
+
+def _f(x: float | None, nd: int = 3) -> str:
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def table_81(sc: Any, r: dict[str, Any]) -> list[str]:
+    eps, mu0 = sc.robots.eps, sc.mu0
+    segs = r["robots"][0]["segments"]
+    rules = {s["step"]: s["rule"] for s in r["agents"]["r1"]["step_log"]}
+    d = [s["min_clearance"] for s in segs]
+    lines = ["### Table 8.1 — PESA, the leader's clearance per switching step", "",
+             f"`scenarios/pesa_one.toml`: ε = {eps} m, μ0 = {sc.robots.mu0:.0%} of ε = {mu0:.3f} m, "
+             f"R = {sc.sensor.R} m, {sc.sensor.n_rays} rays, 1 leader + {sc.n_robots - 1} followers.", "",
+             "| step | rule | min distance to the obstacle (m) | error (d − ε)/ε | within ε ± μ0 |", "|---|---|---|---|---|"]
+    for s in segs:
+        e = (s["min_clearance"] - eps) / eps
+        lines.append(f"| {s['step']} | {rules.get(s['step'], '?')} | {_f(s['min_clearance'])} | {e:+.1%} | "
+                     f"{'yes' if abs(s['min_clearance'] - eps) <= mu0 + 1e-9 else 'no'} |")
+    pesa = [s["min_clearance"] for s in segs if rules.get(s["step"]) == "pesa"]
+    lines += ["", f"All {len(d)} steps: mean {statistics.mean(d):.3f} m, sd {statistics.pstdev(d):.3f} m, "
+                  f"min {min(d):.3f} m, mean error {(statistics.mean(d) - eps) / eps:+.2%}. "
+                  f"PESA steps only ({len(pesa)}): mean {statistics.mean(pesa):.3f} m, "
+                  f"min {min(pesa):.3f} m, max {max(pesa):.3f} m, mean error "
+                  f"{(statistics.mean(pesa) - eps) / eps:+.2%} (thesis: 7 steps, mean 1.044 m, error 4.21 %). "
+                  f"Lower bound ε − μ0 = {eps - mu0:.3f} m kept at every step: "
+                  f"{'yes' if min(d) >= eps - mu0 - 1e-9 else 'NO'}; collisions: {r['collisions']}.", ""]
+    return lines
+
+
+def table_91(sc: Any, r: dict[str, Any]) -> list[str]:
+    eps, mu0 = sc.robots.eps, sc.mu0
+    segs = r["robots"][0]["segments"]
+    rules = {s["step"]: s["rule"] for s in r["agents"]["r1"]["step_log"]}
+    dm = 10.0  # the thesis's table is in decimetres
+    lines = ["### Table 9.1 — modified PESA, the leader's distance to each obstacle per switching step (dm)", "",
+             f"`scenarios/mpesa_three.toml`: ε = {eps * dm:.1f} dm, μ0 = {sc.robots.mu0:.1f} ε, "
+             f"{r['n_obstacles']} obstacles, 1 leader + {sc.n_robots - 1} followers.", "",
+             "| step | rule | " + " | ".join(f"obstacle {j + 1}" for j in range(r["n_obstacles"])) + " | >= ε − μ0 |",
+             "|---|---|" + "---|" * (r["n_obstacles"] + 1)]
+    for s in segs:
+        lines.append(f"| {s['step']} | {rules.get(s['step'], '?')} | " +
+                     " | ".join(_f(c * dm, 2) for c in s["per_obstacle"]) +
+                     f" | {'yes' if s['min_clearance'] >= eps - mu0 - 1e-9 else 'no'} |")
+    low = min(s["min_clearance"] for s in segs)
+    lines += ["", f"{len(segs)} switching steps (thesis: 11); smallest distance {low * dm:.2f} dm against "
+                  f"ε − μ0 = {(eps - mu0) * dm:.2f} dm (thesis: 0.82 dm at step 11); collisions: {r['collisions']}; "
+                  f"followers' smallest distance {min(rb['min_clearance'] for rb in r['robots'][1:]) * dm:.2f} dm.", ""]
+    return lines
+
+
+def table_101(sc: Any, r: dict[str, Any]) -> list[str]:
+    eps, mu0 = sc.robots.eps, sc.mu0
+    dm = 10.0
+    n_sw = max(len(rb["segments"]) for rb in r["robots"])
+    lines = ["### Table 10.1 — decentralised trapping, each robot's distance to its nearest obstacle per switching step (dm)", "",
+             f"`scenarios/trap_table101.toml`: ε = {eps * dm:.1f} dm, μ0 = {sc.robots.mu0:.1f} ε, "
+             f"{r['n_obstacles']} obstacles, {sc.n_robots} robots planning alone, v = {sc.robots.v * 1000:.0f} mm/s.", "",
+             "| robot (nearest obstacle) | " + " | ".join(f"SW{k + 1}" for k in range(n_sw)) + " |",
+             "|---|" + "---|" * n_sw]
+    for rb in r["robots"]:
+        cells = [f"{s['min_clearance'] * dm:.2f} (o{s['obstacle'] + 1})" for s in rb["segments"]]
+        lines.append(f"| robot {rb['robot']} | " + " | ".join(cells + [""] * (n_sw - len(cells))) + " |")
+    low = min(s["min_clearance"] for rb in r["robots"] for s in rb["segments"])
+    lines += ["", f"Smallest distance {low * dm:.2f} dm against ε − μ0 = {(eps - mu0) * dm:.2f} dm "
+                  f"(thesis: 1.52 dm, robot 3, obstacle 4); collisions: {r['collisions']}; every robot at its "
+                  f"goal: {'yes' if r['reached_goal'] else 'no'}.", ""]
+    return lines
+
+
+def energy_table(sc: Any, r: dict[str, Any]) -> list[str]:
+    e = sc.energy
+    lines = ["### Sensor samples and energy, switching sensing against sampling every 100 ms (10.21)", "",
+             f"`scenarios/trap_table101.toml`; p_s = c_s0 + c_s1·f_s with c_s0 = {e.c_s0} W (sensor on), "
+             f"c_s1 = {e.c_s1} J per sample (illustrative coefficients: the thesis gives none); the sensor is "
+             f"on for the sojourn ({sc.robots.sojourn} s) at each switching point.", "",
+             "| robot | mission (s) | path (m) | switching samples | 100-ms samples | ratio | energy (J) | 100-ms energy (J) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for rb in r["robots"]:
+        lines.append(f"| {rb['robot']} | {rb['mission_s']:.2f} | {rb['path_length']:.2f} | {rb['scans']} | "
+                     f"{rb['baseline_samples']} | {rb['baseline_samples'] / max(1, rb['scans']):.1f}× | "
+                     f"{rb['energy_J']:.3f} | {rb['baseline_energy_J']:.3f} |")
+    lines += ["", "Thesis: 256 → 8 for robot 1 (28 dm at 500 mm/s).", ""]
+    return lines
+
+
+def render() -> tuple[str, float]:
+    t0 = time.monotonic()
+    out = []
+    sc, r = _run("pesa_one.toml")
+    out += table_81(sc, r)
+    sc, r = _run("mpesa_three.toml")
+    out += table_91(sc, r)
+    sc, r = _run("trap_table101.toml")
+    out += table_101(sc, r) + energy_table(sc, r)
+    return "\n".join(out), time.monotonic() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="picket nav-tables")
+    ap.add_argument("--out", type=Path, default=None, help="write the markdown here (default: stdout)")
+    a = ap.parse_args(argv)
+    md, wall = render()
+    md += f"\n_Generated by `picket nav-tables` in {wall:.1f} s._\n"
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(md)
+    else:
+        sys.stdout.write(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
