@@ -82,17 +82,38 @@ def test_random_fields_claim_measured_and_safety_extension(law):
 
 
 @pytest.mark.timeout(240)
-def test_pinned_counterexample_collides_and_the_extension_prevents_it():
-    """scenarios/nav_counterexample_pesa.toml: PESA (Prop. 8.1) runs into an obstacle; the same
-    field with ``safety = "clearance"`` does not."""
+def test_pesa_in_a_multi_obstacle_field_collides_and_the_extension_prevents_it():
+    """scenarios/nav_counterexample_pesa.toml: the PESA leader, rounding the ellipse that blocks its
+    way (Prop. 8.1), steps into a circle it sees but the one-obstacle law ignores — outside Ch. 8's
+    setting, reported as such; ``safety = "clearance"`` prevents it."""
     sc, r = _run("nav_counterexample_pesa.toml")
     assert r["gap_condition"]
-    assert r["collisions"] >= 1
     ev = [e for e in r["events"] if e["type"] == "collision"]
-    assert ev and ev[0]["robot"] == 1
+    assert ev and ev[0]["robot"] == 1 and ev[0]["obstacle"] == 1
+    step = next(s for s in r["agents"]["r1"]["step_log"] if s["tick"] <= ev[0]["tick"] and s["rule"] == "pesa"
+                and s["tick"] == max(x["tick"] for x in r["agents"]["r1"]["step_log"] if x["tick"] <= ev[0]["tick"]))
+    assert step["clusters"] == 2  # it saw both obstacles
     sc2, r2 = _run("nav_counterexample_pesa.toml", safety="clearance")
     assert r2["collisions"] == 0
     assert sum(a["adjusted_steps"] for a in r2["agents"].values()) >= 1
+
+
+@pytest.mark.timeout(240)
+def test_modified_pesa_counterexample_to_prop_9_1():
+    """scenarios/nav_counterexample_mpesa.toml: the gap condition holds, yet modified-PESA steps
+    (9.12)–(9.15) — the thesis's rule, not our goal rule — take the leader into an ellipse: the
+    gap's ends are 2° apart seen from the robot while α1 is 1.2 rad, so (9.16)'s bracket is empty
+    and (9.14) fails. The safety extension prevents the collision."""
+    sc, r = _run("nav_counterexample_mpesa.toml")
+    assert r["gap_condition"]
+    ev = [e for e in r["events"] if e["type"] == "collision"]
+    assert ev and ev[0]["robot"] == 1 and ev[0]["obstacle"] == 5
+    log = r["agents"]["r1"]["step_log"]
+    st = max((s for s in log if s["tick"] <= ev[0]["tick"]), key=lambda s: s["tick"])
+    assert st["rule"] == "mpesa"
+    assert st["alpha1"] > st["delta"] - st["alpha2"]  # the bracket of (9.16) is empty
+    sc2, r2 = _run("nav_counterexample_mpesa.toml", safety="clearance")
+    assert r2["collisions"] == 0
 
 
 @pytest.mark.timeout(240)
