@@ -237,6 +237,12 @@ def test_random_field_is_a_function_of_the_seed_and_keeps_the_gap():
 
 
 def test_nav_scenario_errors_name_the_field():
+    from picket.scenario import parse as parse_any
+
+    with pytest.raises(ConfigError, match="^kind: unknown scenario kind 'navv'"):
+        parse_any({"kind": "navv", "name": "x"})
+    with pytest.raises(ConfigError, match="robots.bogus"):
+        parse_any({"kind": "nav", "name": "x", "robots": {"bogus": 1}})
     with pytest.raises(ConfigError, match="robots.law"):
         parse({"kind": "nav", "name": "x", "robots": {"law": "pesaa"}})
     with pytest.raises(ConfigError, match="obstacles"):
