@@ -352,7 +352,7 @@ class Telemetry:
             return
         rr = self.rr
         outl = [np.vstack([o.outline(96), o.outline(96)[:1]]) for o in core.obstacles]
-        if outl:
+        if outl and not core.moving:
             self.rec.log("world/obstacles", rr.LineStrips2D(outl, colors=[_GREY], radii=0.03,
                                                             labels=[f"o{j}" for j in range(len(outl))]), static=True)
         self.rec.log("world/goals", rr.Points2D(core.goals, radii=0.12, colors=[_GREEN]), static=True)
@@ -370,6 +370,12 @@ class Telemetry:
             return
         t = self.tick
         self._col("world/robots", "points").add(t, core.xy)
+        if core.moving:  # moving obstacles: their outlines every tick, merged ones in one colour
+            groups = [st.group for st in core.field.states]
+            pal = [(150, 150, 150), (200, 120, 60), (90, 160, 200), (170, 110, 190), (110, 170, 90)]
+            self.rec.log("world/obstacles", self.rr.LineStrips2D(
+                [np.vstack([o.outline(48), o.outline(48)[:1]]) for o in core.obstacles], radii=0.03,
+                colors=[pal[g % len(pal)] for g in groups], labels=[f"o{j} (group {g})" for j, g in enumerate(groups)]))
         if core.m:
             for i in range(core.n):
                 self._col(f"metrics/clearance/r{i + 1}", "scalars").add(t, core.now_clear[i])
@@ -408,6 +414,29 @@ class Telemetry:
             self.rec.log(f"{base}/construction", rr.Points2D([step.info[k] for k in keys_], labels=keys_,
                                                              radii=0.04, colors=[(180, 80, 220)]))
         self._col(f"{base}/step_length", "scalars").add(self.tick, [step.length])
+
+    def vff_step(self, xy: tuple[float, float], hits: np.ndarray, st: Any) -> None:
+        """Ch. 11 at each scan: the visible points, the sink particles, every force vector (repulsion
+        red, attraction green, goal blue, resultant white, scaled to the step), and the chosen step."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        base = f"agents/{self.node}"
+        o = np.asarray(xy, float)
+        ok = np.isfinite(hits[:, 0])
+        self.rec.log(f"{base}/hits", rr.Points2D(hits[ok], radii=0.02, colors=[_ORANGE]))
+        self.rec.log(f"{base}/sinks", rr.Points2D(st.particles.reshape(-1, 2), radii=0.03, colors=[_GREEN]))
+        F = st.F_r + st.F_a + st.F_goal
+        n = float(np.hypot(*F)) or 1.0
+        scale = 0.5 / n  # the resultant drawn 0.5 m long; the parts in proportion
+        vecs = [st.F_r * scale, st.F_a * scale, st.F_goal * scale, F * scale]
+        self.rec.log(f"{base}/forces", rr.Arrows2D(origins=[o] * 4, vectors=vecs, labels=["F_r", "F_a", "F_goal", "F"],
+                                                   colors=[_RED, _GREEN, _BLUE, (240, 240, 240)], radii=0.01))
+        self.rec.log(f"{base}/plan", rr.Arrows2D(origins=[o], vectors=[st.length * np.array([np.cos(st.heading),
+                                                                                          np.sin(st.heading)])],
+                                                 colors=[_ORANGE if st.outside_11_12 else _GREEN]))
+        self._col(f"{base}/psi", "scalars").add(self.tick, [st.psi])
+        self._col(f"{base}/d_min", "scalars").add(self.tick, [st.d_min if np.isfinite(st.d_min) else np.nan])
 
     def nav_chain(self, me: int, pred: int, point: tuple[float, float]) -> None:
         """A chain message: robot ``pred`` passed switching position ``point`` down to ``me``."""

@@ -61,7 +61,8 @@ COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "
            "min_margin", "condition_holds", "W_t0", "W_rose", "ticks", "dropped", "lost", "delivered",
            "killed", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "engine",
            "digest", "max_H", "max_H_holds", "collisions", "reached_goal", "min_clearance",
-           "claim_holds", "gap_condition", "switching_steps", "baseline_samples", "adjusted_steps"]
+           "claim_holds", "gap_condition", "switching_steps", "baseline_samples", "adjusted_steps",
+           "assumption_11_2", "speed_ratio", "merges", "outside_11_12"]
 
 
 @dataclass(frozen=True)
@@ -268,7 +269,10 @@ def nav_row(nv: dict[str, Any], agents: dict[str, Any]) -> dict[str, Any]:
             "min_clearance": "" if nv["min_clearance"] is None else nv["min_clearance"],
             "claim_holds": holds, "gap_condition": nv["gap_condition"], "switching_steps": steps,
             "baseline_samples": base,
-            "adjusted_steps": sum(int((a or {}).get("adjusted_steps") or 0) for a in agents.values())}
+            "adjusted_steps": sum(int((a or {}).get("adjusted_steps") or 0) for a in agents.values()),
+            "assumption_11_2": nv.get("assumption_11_2", ""), "speed_ratio": nv.get("obstacle_speed_ratio_max", ""),
+            "merges": len(nv.get("merges") or []),
+            "outside_11_12": sum(int((a or {}).get("outside_11_12") or 0) for a in agents.values())}
 
 
 def _csv_atomic(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None:
@@ -459,6 +463,10 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
                     "mean_min_clearance": mean_of("min_clearance"),
                     "mean_switching_steps": mean_of("switching_steps"),
                     "mean_baseline_samples": mean_of("baseline_samples"),
+                    "runs_11_2": sum(1 for r in nav if r.get("assumption_11_2") == "True"),
+                    "collision_runs_11_2": sum(1 for r in nav if r.get("assumption_11_2") == "True"
+                                               and int(r["collisions"] or 0) > 0),
+                    "mean_merges": mean_of("merges"),
                     "point": pj, "runs": len(rs), "failed": len(rs) - len(ok), "crossed": len(crossed),
                     "escapes": esc, "escape_rate": esc / len(crossed) if crossed else math.nan,
                     "escape_ci_lo": lo, "escape_ci_hi": hi, "mean_min_margin": mean,
@@ -477,7 +485,7 @@ def write_stats(sd: Path, ex: Experiment) -> list[dict[str, Any]]:
     if any(st["nav_runs"] for st in out):
         cols += ["nav_runs", "collision_runs", "collision_rate", "collision_ci_lo", "collision_ci_hi",
                  "reach_rate", "claim_rate", "gap_ok_runs", "collision_runs_gap_ok", "mean_min_clearance",
-                 "mean_switching_steps", "mean_baseline_samples"]
+                 "mean_switching_steps", "mean_baseline_samples", "runs_11_2", "collision_runs_11_2", "mean_merges"]
     _csv_atomic(sd / "stats.csv", out, cols)
     return out
 
@@ -647,6 +655,10 @@ def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
     def pct(x: float) -> str:
         return "–" if x != x else f"{100 * x:.1f} %"
 
+    moving = any(r.get("merges", "") not in ("", None) and r.get("assumption_11_2") not in ("", None)
+                 and r.get("speed_ratio") not in ("", "0.0", None) for r in rows)
+    if moving:
+        return _report_vff(sd, ex, stats, rows)
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
              f"{ex.seeds} seeds per point, scenario `{ex.scenario}`. The claim holds in a run when every "
@@ -665,6 +677,33 @@ def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
             pct(st["reach_rate"]), pct(st["claim_rate"]), str(st["gap_ok_runs"]), str(st["collision_runs_gap_ok"]),
             "–" if st["mean_min_clearance"] != st["mean_min_clearance"] else f"{st['mean_min_clearance']:.3f}",
             f"{st['mean_switching_steps']:.1f}", f"{st['mean_baseline_samples']:.0f}"]) + " |")
+    lines += ["", "![collisions](collisions.png)", ""]
+    return _write_report(sd, lines, rows)
+
+
+def _report_vff(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
+    """The report of a moving-obstacle sweep (Ch. 11): collisions (those where (11.2) held apart),
+    goal reached, merges, minimum clearance."""
+    def pct(x: float) -> str:
+        return "–" if x != x else f"{100 * x:.1f} %"
+
+    lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
+             f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
+             f"{ex.seeds} seeds per point, scenario `{ex.scenario}`. Theorem 11.1 covers the runs where "
+             "(11.2) held (every obstacle boundary point no faster than the robot).", "",
+             "| " + " | ".join(list(ex.grid) + ["runs", "runs with a collision (95 % CI)", "(11.2) held",
+                                                "collisions where it held", "reached goal", "mean min clearance (m)",
+                                                "mean merges"]) + " |",
+             "|" + "---|" * (len(ex.grid) + 7)]
+    for st in stats:
+        pt = json.loads(st["point"])
+        cr = st["collision_rate"]
+        lines.append("| " + " | ".join([_short(pt[k]) for k in ex.grid] + [
+            str(st["nav_runs"]),
+            "–" if cr != cr else f"{st['collision_runs']} ({pct(st['collision_ci_lo'])}–{pct(st['collision_ci_hi'])})",
+            str(st["runs_11_2"]), str(st["collision_runs_11_2"]), pct(st["reach_rate"]),
+            "–" if st["mean_min_clearance"] != st["mean_min_clearance"] else f"{st['mean_min_clearance']:.3f}",
+            f"{st['mean_merges']:.2f}"]) + " |")
     lines += ["", "![collisions](collisions.png)", ""]
     return _write_report(sd, lines, rows)
 

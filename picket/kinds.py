@@ -80,4 +80,5 @@ add(Kind("igd", "picket.igd_scenario", "IgdScenario", "world.igd_node:IgdWorldNo
 add(Kind("nav", "picket.nav_scenario", "NavScenario", "world.nav_node:NavWorldNode",
          "agents.nav.robot:NavRobotNode", None,
          ("law", "eps", "mu0", "safety", "collisions", "reached_goal", "min_clearance", "min_robot_separation", "robot_contacts",
-          "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands")))
+          "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands", "moving", "merges",
+          "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2")))

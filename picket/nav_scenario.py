@@ -41,7 +41,7 @@ from picket.faultspec import FaultSpec
 from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
 from picket.scenario import RuntimeSpec, TelemetrySpec
 
-LAWS = ("pesa", "mpesa", "trap")
+LAWS = ("pesa", "mpesa", "trap", "vff")
 LEADER_LAWS = ("pesa", "mpesa")
 
 
@@ -77,8 +77,26 @@ class ObstacleSpec:
     axes: tuple[float, float] = (1.0, 0.5)
     angle: float = 0.0  # rad
     vertices: tuple[tuple[float, float], ...] = ()
+    # motion (Ch. 11; world/obstacle_motion.py): all zero is a static obstacle
+    velocity: tuple[float, float] = (0.0, 0.0)  # m/s
+    omega: float = 0.0  # rad/s, about its centre
+    deform: float = 0.0  # relative amplitude of the size's oscillation
+    deform_period: float = 0.0  # s
+    turn_every: float = 0.0  # s; > 0: a new seeded heading (same speed) this often
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.velocity[0] or self.velocity[1] or self.omega or (self.deform and self.deform_period))
 
     def __post_init__(self) -> None:
+        if len(self.velocity) != 2 or not all(math.isfinite(v) for v in self.velocity):
+            raise ConfigError("velocity", "must be [vx, vy] (m/s)")
+        if not (math.isfinite(self.omega) and math.isfinite(self.deform)):
+            raise ConfigError("omega", "must be finite")
+        if not 0.0 <= self.deform < 1.0:
+            raise ConfigError("deform", f"must be in [0, 1), not {self.deform}")
+        _nonneg("deform_period", self.deform_period)
+        _nonneg("turn_every", self.turn_every)
         if self.kind == "circle":
             _pos("radius", self.radius)
         elif self.kind == "ellipse":
@@ -105,7 +123,8 @@ class ObstacleSpec:
     def scaled(self, f: float) -> "ObstacleSpec":
         return dataclasses.replace(self, centre=(self.centre[0] * f, self.centre[1] * f), radius=self.radius * f,
                                    axes=(self.axes[0] * f, self.axes[1] * f),
-                                   vertices=tuple((x * f, y * f) for x, y in self.vertices))
+                                   vertices=tuple((x * f, y * f) for x, y in self.vertices),
+                                   velocity=(self.velocity[0] * f, self.velocity[1] * f))
 
 
 @dataclass(frozen=True)
@@ -122,8 +141,21 @@ class FieldSpec:
     min_gap: float = 3.0
     keep_clear: float = 2.0
     tries: int = 2000
+    # motion (Ch. 11): every obstacle moves at speed_fraction × the robots' v in a seeded direction,
+    # turns at a seeded rate in [−omega_max, omega_max], deforms by `deform` over `deform_period` s,
+    # and takes a new heading every `turn_every` s (0: never)
+    speed_fraction: float = 0.0
+    omega_max: float = 0.0
+    deform: float = 0.0
+    deform_period: float = 4.0
+    turn_every: float = 0.0
+    keep_11_2: bool = True  # scale each obstacle's turning and deforming down so |v_o| <= |v_robot| holds
 
     def __post_init__(self) -> None:
+        _nonneg("speed_fraction", self.speed_fraction)
+        _nonneg("omega_max", self.omega_max)
+        if not 0.0 <= self.deform < 1.0:
+            raise ConfigError("deform", f"must be in [0, 1), not {self.deform}")
         if self.n < 0:
             raise ConfigError("n", f"must be >= 0, not {self.n}")
         _pos("r_min", self.r_min)
@@ -138,7 +170,7 @@ class FieldSpec:
 
 @dataclass(frozen=True)
 class NavRobotsSpec:
-    law: Literal["pesa", "mpesa", "trap"] = "pesa"
+    law: Literal["pesa", "mpesa", "trap", "vff"] = "pesa"
     n: int = 5
     start: tuple[tuple[float, float, float], ...] = ()
     spacing: float = 0.5
@@ -157,6 +189,12 @@ class NavRobotsSpec:
     chain_timeout: float = 1.0
     min_separation: float = -1.0  # m; -1: 2·r_body + 5 cm
     max_steps: int = 200
+    goals: tuple[tuple[float, float], ...] = ()  # one goal per robot (overrides goal)
+    # Ch. 11 (law = "vff", agents/laws/vff.py)
+    k_goal: float = 0.0  # the goal-attraction term's weight (ours); 0 reproduces the thesis
+    n_particles: int = 10  # virtual sink particles per passable gap (11.5)
+    psi_rule: Literal["half", "step", "literal"] = "half"  # how (11.16) bounds the move
+    sense_robots: bool = False  # live teammates are moving obstacles to the sensor
 
     def __post_init__(self) -> None:
         if not 1 <= self.n <= 64:
@@ -171,6 +209,11 @@ class NavRobotsSpec:
             raise ConfigError("start", "each pose is [x, y, θ] (m, m, rad)")
         if len(self.goal) != 2:
             raise ConfigError("goal", "must be [x, y]")
+        if self.goals and len(self.goals) != self.n:
+            raise ConfigError("goals", f"must list {self.n} goals [x, y], not {len(self.goals)}")
+        if not 1 <= self.n_particles <= 1000:
+            raise ConfigError("n_particles", f"must be in 1..1000, not {self.n_particles}")
+        _nonneg("k_goal", self.k_goal)
 
 
 @dataclass(frozen=True)
@@ -206,6 +249,7 @@ class NavScenario:
     runtime: RuntimeSpec = RuntimeSpec()
     telemetry: TelemetrySpec = TelemetrySpec()
     faults: tuple[FaultSpec, ...] = ()
+    arena: tuple[tuple[float, float], ...] = ()  # [[x0, y0], [x1, y1]]: walls moving obstacles bounce off
     resolved: bool = False
 
     def __post_init__(self) -> None:
@@ -213,6 +257,8 @@ class NavScenario:
         _pos("duration", self.duration)
         if not 1 <= self.substeps <= 1000:
             raise ConfigError("substeps", f"must be in 1..1000, not {self.substeps}")
+        if self.arena and (len(self.arena) != 2 or not all(self.arena[0][k] < self.arena[1][k] for k in (0, 1))):
+            raise ConfigError("arena", "must be [[x0, y0], [x1, y1]] with x0 < x1, y0 < y1")
 
     @property
     def n_robots(self) -> int:
@@ -239,6 +285,8 @@ class NavScenario:
         spaced points on the circle round the target, given out by the robots' start bearing."""
         g = self.robots.goal
         n = self.n_robots
+        if self.robots.goals:
+            return [tuple(x) for x in self.robots.goals]
         if self.robots.law != "trap" or self.robots.trap_radius <= 0 or n == 1:
             return [tuple(g)] * n
         bear = [math.atan2(s[1] - g[1], s[0] - g[0]) for s in self.robots.start]
@@ -266,7 +314,8 @@ def _scale(sc: NavScenario, f: float) -> NavScenario:
     robots = dataclasses.replace(
         r, start=tuple((x * f, y * f, th) for x, y, th in r.start), spacing=r.spacing * f, v=r.v * f,
         r_body=r.r_body * f, eps=r.eps * f, margin=r.margin * f, goal=(r.goal[0] * f, r.goal[1] * f),
-        goal_tol=r.goal_tol * f, trap_radius=r.trap_radius * f)
+        goal_tol=r.goal_tol * f, trap_radius=r.trap_radius * f,
+        goals=tuple((x * f, y * f) for x, y in r.goals))
     fl = sc.field
     field = dataclasses.replace(fl, bounds=((fl.bounds[0][0] * f, fl.bounds[0][1] * f),
                                             (fl.bounds[1][0] * f, fl.bounds[1][1] * f)),
@@ -274,11 +323,14 @@ def _scale(sc: NavScenario, f: float) -> NavScenario:
                                 keep_clear=fl.keep_clear * f)
     sensor = dataclasses.replace(sc.sensor, R=sc.sensor.R * f, noise=sc.sensor.noise * f)
     return dataclasses.replace(sc, unit="m", robots=robots, field=field, sensor=sensor,
-                               obstacles=tuple(o.scaled(f) for o in sc.obstacles))
+                               obstacles=tuple(o.scaled(f) for o in sc.obstacles),
+                               arena=tuple((x * f, y * f) for x, y in sc.arena))
 
 
-def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], existing: list[Obstacle]) -> list[ObstacleSpec]:
-    """``fl.n`` random convex obstacles, a pure function of the seed (rejection sampling)."""
+def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], existing: list[Obstacle],
+                 v_robot: float = 1.0) -> list[ObstacleSpec]:
+    """``fl.n`` random convex obstacles, a pure function of the seed (rejection sampling); moving
+    at speed_fraction × v_robot when the field says so."""
     g = rng.generator(seed, "nav.field")
     (x0, y0), (x1, y1) = fl.bounds
     out: list[ObstacleSpec] = []
@@ -306,6 +358,19 @@ def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], exis
             continue
         if any(gap_between(ob, o, 360) < fl.min_gap for o in built):
             continue
+        if fl.speed_fraction > 0 or fl.omega_max > 0 or fl.deform > 0:
+            a = float(g.uniform(0, 2 * math.pi))
+            sp = fl.speed_fraction * v_robot
+            om = float(g.uniform(-fl.omega_max, fl.omega_max)) if kind != "circle" else 0.0
+            de = fl.deform
+            rho = ob.bounding_radius()
+            extra = abs(om) * rho * (1 + de) + (rho * de * 2 * math.pi / fl.deform_period if de else 0.0)
+            if fl.keep_11_2 and sp + extra > v_robot and extra > 0:  # (11.2) for every boundary point
+                k = max(0.0, v_robot - sp) / extra
+                om, de = om * k, de * k
+            spec = dataclasses.replace(spec, velocity=(sp * math.cos(a), sp * math.sin(a)), omega=om,
+                                       deform=de, deform_period=fl.deform_period if de else 0.0,
+                                       turn_every=fl.turn_every)
         out.append(spec)
         built.append(ob)
     return out
@@ -329,8 +394,8 @@ def resolve(sc: NavScenario, seed: int | None = None, base_dir: Any = None) -> N
         sc = dataclasses.replace(sc, robots=dataclasses.replace(r, start=start))
     obs = list(sc.obstacles)
     if sc.field.n:
-        keep = [(s[0], s[1]) for s in sc.robots.start] + [tuple(sc.robots.goal)]
-        obs += random_field(sc.field, sc.seed, keep, [o.build() for o in obs])
+        keep = [(s[0], s[1]) for s in sc.robots.start] + [tuple(sc.robots.goal)] + [tuple(x) for x in sc.robots.goals]
+        obs += random_field(sc.field, sc.seed, keep, [o.build() for o in obs], sc.robots.v)
     sc = dataclasses.replace(sc, obstacles=tuple(obs), resolved=True)
     built = sc.build_obstacles()
     for i, s in enumerate(sc.robots.start):

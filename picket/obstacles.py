@@ -82,30 +82,34 @@ class EllipseObs:
         return p @ _rot(self.angle)  # rows: R^T p
 
     def distance(self, p: np.ndarray) -> np.ndarray:
-        """Exact (to ~1e-12 m) by bisection on the Lagrange parameter t of the nearest boundary
-        point (Eberly): Σ (a_i q_i / (t + a_i²))² = 1, decreasing on (−b², ∞) with b the shorter
-        semi-axis; the root is > 0 outside, in (−b², 0) inside. On the major axis inside, the
-        nearest point is off the axis (the root sits at −b²) and is found in closed form."""
+        """Exact (to ~1e-12 m): the Lagrange parameter t of the nearest boundary point solves
+        f(t) = Σ (a_i q_i / (t + a_i²))² − 1 = 0, f convex and decreasing on (−b², ∞) with b the
+        shorter semi-axis (the root is > 0 outside, in (−b², 0) inside). Newton's method from the
+        lower bound max_i(a_i q_i − a_i²) climbs to the root monotonically. On the major axis
+        inside, the nearest point is off the axis (no root above −b²): closed form."""
         q = np.abs(self._local(p))
         a, b = self.a, self.b
         if a < b:  # make y the shorter axis
             q, a, b = q[:, ::-1], b, a
         inside = (q[:, 0] / a) ** 2 + (q[:, 1] / b) ** 2 < 1.0
-        lo = np.full(len(q), -b * b)
-        hi = np.full(len(q), a * (np.hypot(q[:, 0], q[:, 1]) + a))
-        for _ in range(60):  # the bracket (< 1e3 m²) shrinks below 1e-15
-            mid = 0.5 * (lo + hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                fm = (a * q[:, 0] / (mid + a * a)) ** 2 + (b * q[:, 1] / (mid + b * b)) ** 2 - 1.0
-            pos = fm > 0
-            lo = np.where(pos, mid, lo)
-            hi = np.where(pos, hi, mid)
-        t = 0.5 * (lo + hi)
-        x = np.minimum(a, a * a * q[:, 0] / (t + a * a))
-        with np.errstate(divide="ignore", invalid="ignore"):
+        lo = -b * b
+        t = np.maximum(np.maximum(a * q[:, 0] - a * a, b * q[:, 1] - b * b), lo)
+        aq2, bq2 = (a * q[:, 0]) ** 2, (b * q[:, 1]) ** 2
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for _ in range(60):
+                ua, ub = t + a * a, t + b * b
+                f = aq2 / ua ** 2 + bq2 / ub ** 2 - 1.0
+                fp = -2.0 * (aq2 / ua ** 3 + bq2 / ub ** 3)
+                step = np.where((f > 0) & (fp < 0), f / fp, 0.0)
+                t = np.maximum(t - step, lo)
+                if float(np.max(np.abs(step))) <= 1e-15 * (1.0 + float(np.max(np.abs(t)))):
+                    break
+            x = np.minimum(a, a * a * q[:, 0] / (t + a * a))
             y = np.where(q[:, 1] > 0, b * b * q[:, 1] / (t + b * b), 0.0)
         axis = inside & (q[:, 1] < 1e-12)  # on the major axis, inside
         y = np.where(axis, b * np.sqrt(np.maximum(0.0, 1.0 - (x / a) ** 2)), y)
+        x = np.where(np.isfinite(x), x, 0.0)
+        y = np.where(np.isfinite(y), np.minimum(y, b), b)
         dist = np.hypot(q[:, 0] - x, q[:, 1] - y)
         return np.where(inside, -dist, dist)
 
@@ -152,6 +156,13 @@ class PolygonObs:
         area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
         if area2 < 0:
             object.__setattr__(self, "vertices", tuple(map(tuple, v[::-1].tolist())))
+
+    @classmethod
+    def ccw(cls, vertices: np.ndarray) -> "PolygonObs":
+        """A polygon from vertices (k, 2) already counter-clockwise (no orientation check)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "vertices", tuple(map(tuple, np.asarray(vertices, float).tolist())))
+        return obj
 
     def _v(self) -> np.ndarray:
         return np.asarray(self.vertices, float)

@@ -118,14 +118,18 @@ class NavWorldNode(FaultApplier):
         for n in missing:
             self.missing_commands[n] = self.missing_commands.get(n, 0) + 1
         events += self.core.step(self._cmd, self._scan_req, {i: self._step_of[i] for i in self._scan_req})
-        self._digest.update(repr((self.core.tick, self.core.pose.round(12).tolist())).encode())
+        if self.core.moving:
+            self._digest.update(repr((self.core.tick, self.core.pose.round(12).tolist(),
+                                      [st.centre.round(12).tolist() for st in self.core.field.states])).encode())
+        else:
+            self._digest.update(repr((self.core.tick, self.core.pose.round(12).tolist())).encode())
         for ev in events:
             self.emit(ev)
         if self.tel is not None:
             self.tel.set_tick(self.core.tick, self.sc.dt)
             self.tel.nav_world(self.core)
             for ev in events:
-                level = "WARN" if ev["type"] == "collision" else "DEBUG" if ev["type"] == "scan" else "INFO"
+                level = "WARN" if ev["type"] in ("collision", "robot_contact") else "DEBUG" if ev["type"] == "scan" else "INFO"
                 self.tel.text("events", f"tick {ev['tick']}: {ev}", level)
         return events
 
@@ -158,12 +162,16 @@ class NavWorldNode(FaultApplier):
         return {"kind": "nav", "ticks": core.tick, "sim_time": core.time, "law": sc.robots.law,
                 "eps": sc.robots.eps, "mu0": sc.mu0, "safety": sc.robots.safety,
                 "collisions": sum(tr.collisions for tr in core.truth),
-                "reached_goal": bool(goal) and all(core.truth[i].arrived_at is not None for i in goal),
+                "reached_goal": (bool(goal) and all(core.truth[i].arrived_at is not None for i in goal))
+                if core.goal_robots else None,
                 "min_clearance": (round(float(core.min_clear.min()), 9)
                                   if core.m and np.isfinite(core.min_clear.min()) else None),
                 "min_robot_separation": None if not math.isfinite(core.min_sep) else round(core.min_sep, 9),
                 "robot_contacts": core.robot_contacts,
                 "gap_condition": field_gap_ok(sc), "n_obstacles": core.m,
+                "moving": core.moving, "merges": core.field.merges, "obstacles_final": len(core.field.groups()),
+                "obstacle_speed_ratio_max": round(core.speed_ratio, 9),
+                "assumption_11_2": core.speed_ratio <= 1.0 + 1e-9,
                 "obstacles": [_ob_dict(o) for o in sc.obstacles], "robots": robots,
                 "bad_commands": self.bad_commands,
                 "crossings": [], "intercepted": None, "escapes": None, "condition_t0": None, "W": [], "W_rose": None,

@@ -23,6 +23,7 @@ from picket import rng
 from picket.nav_scenario import NavScenario
 from picket.obstacles import CircleObs, Obstacle, clearances, scan
 from world.kinematics import unicycle_step
+from world.obstacle_motion import boundary_speed, make_field
 
 #: body radius of a stopped robot as others' sensors see it (pointwise robots: 5 cm)
 DEAD_BODY = 0.05
@@ -62,8 +63,12 @@ class NavWorldCore:
         self.sc = sc
         r = sc.robots
         self.n = sc.n_robots
-        self.obstacles: list[Obstacle] = sc.build_obstacles()
+        self.field = make_field(list(sc.obstacles), tuple(map(tuple, sc.arena)) if sc.arena else None, sc.seed)
+        self.moving = any(o.moving for o in sc.obstacles)
+        self.obstacles: list[Obstacle] = self.field.shapes(0.0)
         self.m = len(self.obstacles)
+        self.tick = 0
+        self.speed_ratio = self._speed_ratio()  # (11.2): the largest boundary speed / the robots' v
         self.pose = np.asarray(r.start, float).reshape(self.n, 3)
         self.goals = np.asarray(sc.goals(), float)
         self.failed = np.zeros(self.n, bool)
@@ -79,6 +84,8 @@ class NavWorldCore:
 
         #: whose arrival ends the run: the leader (Ch. 8-9), every robot (Ch. 10)
         self.goal_robots = [0] if r.law in LEADER_LAWS else list(range(self.n))
+        if r.law == "vff" and r.k_goal == 0:
+            self.goal_robots = []  # the thesis's field has no goal: the run lasts `duration`
         self.idle = np.zeros(self.n, int)  # consecutive ticks commanded (0, 0)
         self._check_contact([])
 
@@ -90,11 +97,18 @@ class NavWorldCore:
     def xy(self) -> np.ndarray:
         return self.pose[:, :2]
 
+    def _speed_ratio(self) -> float:
+        if not self.moving:
+            return 0.0
+        return max(boundary_speed(st, self.time) for st in self.field.states) / self.sc.robots.v
+
     def sensed(self, i: int) -> list[Obstacle]:
-        """What robot i's sensor sees: the obstacles and the stopped (killed) teammates."""
-        dead = [CircleObs(float(self.pose[k, 0]), float(self.pose[k, 1]), max(self.sc.robots.r_body, DEAD_BODY))
-                for k in range(self.n) if self.failed[k] and k != i]
-        return self.obstacles + dead
+        """What robot i's sensor sees: the obstacles, the stopped (killed) teammates, and with
+        ``sense_robots`` the live ones too (moving obstacles, Ch. 11)."""
+        r = self.sc.robots
+        others = [CircleObs(float(self.pose[k, 0]), float(self.pose[k, 1]), max(r.r_body, DEAD_BODY))
+                  for k in range(self.n) if k != i and (self.failed[k] or r.sense_robots)]
+        return self.obstacles + others
 
     def take_scan(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot i's range scan now: ranges (n_rays,) m (inf: nothing within R) and the hit ids."""
@@ -138,7 +152,11 @@ class NavWorldCore:
                 traj[k, i] = st[:2]
             self.pose[i] = st
         if self.m:
-            c = clearances(traj.reshape(-1, 2), self.obstacles).reshape(ns, self.n, self.m)
+            if self.moving:  # the obstacles where they are at each sub-step
+                t0 = self.time
+                c = np.stack([clearances(traj[k], self.field.shapes(t0, (k + 1) * h)) for k in range(ns)])
+            else:
+                c = clearances(traj.reshape(-1, 2), self.obstacles).reshape(ns, self.n, self.m)
             low = c.min(axis=0)
             self.min_clear = np.minimum(self.min_clear, low)
             for i in range(self.n):
@@ -163,6 +181,10 @@ class NavWorldCore:
                     self.touching.add(key)
                 else:
                     self.touching.discard(key)
+        if self.moving:
+            events += self.field.advance(self.time, sc.dt, self.tick)
+            self.obstacles = self.field.shapes(self.time + sc.dt)
+            self.speed_ratio = max(self.speed_ratio, self._speed_ratio())
         self.tick += 1
         self._check_contact(events)
         for i in sorted(scan_req):
@@ -181,7 +203,7 @@ class NavWorldCore:
                            "step": steps.get(i, tr.scans)})
         for i in range(self.n):
             tr = self.truth[i]
-            if tr.arrived_at is None and not self.failed[i] and \
+            if tr.arrived_at is None and not self.failed[i] and i in self.goal_robots and \
                     math.hypot(*(self.pose[i, :2] - self.goals[i])) <= r.goal_tol + 1e-9:
                 tr.arrived_at = self.time
                 events.append({"type": "arrived", "tick": self.tick, "robot": i + 1, "time": round(self.time, 9)})

@@ -92,6 +92,15 @@ class NavRobotNode(PeerInbox):
         self.adjusted = 0
         self.finished: str | None = None
         self.goal_step = False  # the current segment ends at the goal
+        if r.law == "vff":  # Ch. 11: a scan every sojourn interval, the source/sink field between
+            from agents.laws.vff import VffParams
+
+            self.vff = VffParams(eps=r.eps, r=max(r.r_body, 1e-3), n_particles=r.n_particles, k_goal=r.k_goal,
+                                 psi_rule=r.psi_rule)
+            self.period = max(1, int(math.ceil(r.sojourn / sc.dt - 1e-9)))
+            self.vff_cmd = (0.0, 0.0)  # heading (rad), speed (m/s)
+            self.outside_11_12 = 0
+            self.min_dmin = math.inf
 
     # ---- the interface of agents/process.py and the engine
     def subscriptions(self) -> list[tuple[str, bool]]:
@@ -200,10 +209,44 @@ class NavRobotNode(PeerInbox):
         return st
 
     # ---- decide
+    def _vff_decide(self) -> tuple[float, float, int]:
+        """Ch. 11: plan at each scan (every ``period`` ticks), track the heading and speed between."""
+        from agents.laws.vff import vff_step
+
+        r, dt = self.sc.robots, self.sc.dt
+        if self.finished:
+            return 0.0, 0.0, 0
+        hits = self._scan_hits()
+        if hits is not None:
+            self.scans_got += 1
+            self.law_evals += 1
+            st = vff_step(np.asarray(self.xy), hits, self.vff, self.goal)
+            self.outside_11_12 += int(st.outside_11_12)
+            self.min_dmin = min(self.min_dmin, st.d_min)
+            T = self.period * dt
+            self.vff_cmd = (st.heading, min(r.v, st.length / T))
+            self.steps += 1
+            if self.tel is not None:
+                self.tel.set_tick(self.tick, dt)
+                self.tel.vff_step(self.xy, hits, st)
+        if r.k_goal > 0 and math.hypot(self.goal[0] - self.pose[0], self.goal[1] - self.pose[1]) <= r.goal_tol:
+            self.finished = "goal"
+            return 0.0, 0.0, 0
+        flags = mav.PICKET_CMD_REQUEST_SCAN if self.tick % self.period == 0 else 0
+        th, u = self.vff_cmd
+        err = (th - self.pose[2] + math.pi) % (2 * math.pi) - math.pi
+        w = max(-r.omega_max, min(r.omega_max, err / dt))
+        v = u * max(0.0, math.cos(err))
+        return v, w, flags
+
     def decide(self) -> list[tuple[str, list[Any]]]:
         v, w, flags = 0.0, 0.0, 0
         dt = self.sc.dt
         r = self.sc.robots
+        if self.law == "vff":
+            v, w, flags = self._vff_decide()
+            cmd = mav.MAVLink_unicycle_cmd_message(self.tick, float(v), float(w), flags)
+            return [(keys.cmd(self.run_id, self.name), [cmd])]
         if self.role == ROLE_FOLLOWER:
             v, w = self._follow()
         elif self.state == "scan":
@@ -293,4 +336,7 @@ class NavRobotNode(PeerInbox):
                 "law_evaluations": self.law_evals, "reached": self.reached, "path_points": len(self.path),
                 "adjusted_steps": self.adjusted, "finished": self.finished, "state": self.state,
                 "chain_lost_ticks": self.chain_lost_ticks, "chain_events": [list(e) for e in self.chain_events],
-                "promoted_at": self.promoted_at, "step_log": self.step_log}
+                "promoted_at": self.promoted_at, "step_log": self.step_log,
+                **({"outside_11_12": self.outside_11_12,
+                    "min_d_min": None if not math.isfinite(self.min_dmin) else round(self.min_dmin, 9)}
+                   if self.law == "vff" else {})}
