@@ -8,7 +8,8 @@ From one range scan (hit points ``hits`` (n_rays, 2) m, NaN = no hit):
   facing ends ℘n^{j*}, ℘1^{j**} are at least 2√3·r apart (r the robot's circumradius; closer
   obstacles are one obstacle, Assumption 11.1), n − 1 virtual particles p_k = ℘n^{j*} + k·ℓ/n·(cos γ,
   sin γ), k = 1 … n − 1, on the segment between them, each attracting the robot with ψ/d̄² along
-  robot → p_k;
+  robot → p_k (a gap whose free sweep seen from the robot is π or more gets none: its chord would
+  cross in front of the robot);
 - the resultant F = ψ(F_r + F_a) (11.10), plus, as our documented extension, a goal attraction
   k_goal·(goal − robot)/|goal − robot| (k_goal = 0 reproduces the thesis);
 - the move (11.11): heading θ̂ = the angle of F, and a displacement |F| (m) over the next sojourn
@@ -90,10 +91,11 @@ def attraction(robot: np.ndarray, particles: np.ndarray) -> np.ndarray:
     return np.sum(d / r[:, None] ** 3, axis=0)
 
 
-def sink_particles(hits: np.ndarray, p: VffParams) -> tuple[np.ndarray, list[list[int]]]:
+def sink_particles(hits: np.ndarray, p: VffParams, robot: np.ndarray | None = None) -> tuple[np.ndarray, list[list[int]]]:
     """(11.3), (11.5): n − 1 particles evenly along each passable gap between angularly consecutive
-    visible obstacles (from the end ℘n of one to the start ℘1 of the next). Returns (k, 2) and the
-    visible obstacles (ray index runs)."""
+    visible obstacles (from the end ℘n of one to the start ℘1 of the next). With ``robot`` given, a
+    gap whose free sweep seen from the robot is π or more gets none (its chord would run on the
+    robot's other side, through the other gaps). Returns (k, 2) and the visible obstacles."""
     join = max(p.gap_min, 1e-9)
     cl = clusters(hits, join)
     out = []
@@ -103,6 +105,10 @@ def sink_particles(hits: np.ndarray, p: VffParams) -> tuple[np.ndarray, list[lis
             ell = float(np.hypot(*(b - a)))
             if ell < p.gap_min:
                 continue
+            if robot is not None:  # a free sweep of π or more (round the robot's back): its chord
+                sweep = (math.atan2(*(b - robot)[::-1]) - math.atan2(*(a - robot)[::-1])) % (2 * math.pi)
+                if sweep >= math.pi:  # would cross in front of the robot — not a gap between them
+                    continue
             g = math.atan2(b[1] - a[1], b[0] - a[0])
             step = ell / p.n_particles
             for i in range(1, p.n_particles):
@@ -115,7 +121,7 @@ def vff_step(robot: np.ndarray, hits: np.ndarray, p: VffParams, goal: np.ndarray
     robot = np.asarray(robot, float)
     ok = np.isfinite(hits[:, 0])
     pts = hits[ok]
-    parts, cl = sink_particles(hits, p)
+    parts, cl = sink_particles(hits, p, robot)
     Fr = repulsion(robot, pts)
     Fa = attraction(robot, parts)
     Fg = np.zeros(2)
