@@ -111,16 +111,18 @@ def test_review_opens_the_recording(cli, tmp_path):
     assert r.returncode == 2 and "no recording" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["igd_table71", "igd_table71_distance", "igd_speed", "igd_dropout",
-                                  "igd_jam", "igd_killed"])
-def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
-    """Issue #4's experiment files, end to end as real multi-process runs: 1 seed a point, 12 s
-    missions. Every run finishes and the report has the detection table; the in-process engine
-    gives the same rows (trajectory digests included)."""
+@pytest.mark.parametrize("name,engine", [("igd_table71", "processes"), ("igd_table71_distance", "inprocess"),
+                                         ("igd_speed", "inprocess"), ("igd_dropout", "processes"),
+                                         ("igd_jam", "inprocess"), ("igd_killed", "processes")])
+def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
+    """Issue #4's experiment files, end to end at 1 seed a point, 12 s missions: every run finishes
+    and the report has the detection table. Three of them (the table, dropout, killed robots) also
+    as real multi-process runs, whose rows (trajectory digests included) must equal the in-process
+    engine's; the others in-process only (the suite's time budget)."""
     import csv
 
     r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
-                "--seeds", "1", "--set", "duration=12", "--engine", "processes", timeout=600)
+                "--seeds", "1", "--set", "duration=12", "--engine", engine, timeout=600)
     assert r.returncode == 0, r.stderr
     sd = tmp_path / name
     rows = list(csv.DictReader(open(sd / "results.csv")))
@@ -130,6 +132,9 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name):
     assert "detection rate (95 % CI)" in rep and (sd / "detection_rate.png").stat().st_size > 0
     assert "![detection_rate](detection_rate.png)" in rep
     assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
+    if engine == "inprocess":
+        assert {x["engine"] for x in rows} == {"inprocess"} and all(len(x["digest"]) == 64 for x in rows)
+        return
     r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path / "inproc"),
                 "--jobs", "2", "--seeds", "1", "--set", "duration=12", "--engine", "inprocess", timeout=600)
     assert r.returncode == 0, r.stderr

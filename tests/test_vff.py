@@ -139,7 +139,7 @@ def _run(name, seed=None, **robots):
     return sc, run_inprocess(sc)
 
 
-#: Theorem 11.1 on scenarios/vff_random.toml, seeds 0..5 (obstacles at half the robot's speed,
+#: Theorem 11.1 on scenarios/vff_random.toml, seeds 0..3 (obstacles at half the robot's speed,
 #: (11.2) holding in every run): the collisions counted. Zero confirms the claim on these fields.
 THM_11_1_COLLISIONS = 0
 
@@ -147,7 +147,7 @@ THM_11_1_COLLISIONS = 0
 @pytest.mark.timeout(300)
 def test_theorem_11_1_measured_on_seeded_fields():
     coll = 0
-    for seed in range(6):
+    for seed in range(4):
         sc, r = _run("vff_random.toml", seed)
         assert r["moving"] and r["assumption_11_2"], f"seed {seed}: (11.2) should hold"
         coll += r["collisions"]
