@@ -432,6 +432,16 @@ class Telemetry:
         vecs = [st.F_r * scale, st.F_a * scale, st.F_goal * scale, F * scale]
         self.rec.log(f"{base}/forces", rr.Arrows2D(origins=[o] * 4, vectors=vecs, labels=["F_r", "F_a", "F_goal", "F"],
                                                    colors=[_RED, _GREEN, _BLUE, (240, 240, 240)], radii=0.01))
+        # every force vector (11.7)/(11.8): one per visible point (red) and per sink particle (green),
+        # drawn at its source, on the same scale as the resultant
+        pts, parts = hits[ok], st.particles.reshape(-1, 2)
+        dr = o - pts
+        fr = dr / np.maximum(np.hypot(dr[:, 0], dr[:, 1]), 1e-9)[:, None] ** 3
+        da = parts - o
+        fa = da / np.maximum(np.hypot(da[:, 0], da[:, 1]), 1e-9)[:, None] ** 3
+        self.rec.log(f"{base}/point_forces", rr.Arrows2D(
+            origins=np.vstack([pts, parts]), vectors=np.vstack([fr, fa]) * scale,
+            colors=[_RED] * len(pts) + [_GREEN] * len(parts), radii=0.004))
         self.rec.log(f"{base}/plan", rr.Arrows2D(origins=[o], vectors=[st.length * np.array([np.cos(st.heading),
                                                                                           np.sin(st.heading)])],
                                                  colors=[_ORANGE if st.outside_11_12 else _GREEN]))

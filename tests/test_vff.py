@@ -201,7 +201,7 @@ def test_several_robots_as_processes_with_recording(cli, tmp_path):
     from comms.telemetry import read_entities
 
     ents = read_entities(rd / s["recording"])
-    for e in ("/agents/r1/forces", "/agents/r1/sinks", "/agents/r4/plan", "/agents/r2/d_min", "/world/obstacles",
+    for e in ("/agents/r1/forces", "/agents/r1/point_forces", "/agents/r1/sinks", "/agents/r4/plan", "/agents/r2/d_min", "/world/obstacles",
               "/metrics/clearance/r3", "/metrics/min_clearance"):
         assert e in ents, e
 
