@@ -262,3 +262,10 @@ def test_dm_unit_scales_lengths_and_speeds():
     assert sc.sensor.R == pytest.approx(0.8) and sc.robots.eps == pytest.approx(0.2)
     assert sc.robots.v == pytest.approx(0.5) and sc.robots.goal == pytest.approx((3.0, 0.0))
     assert sc.obstacles[0].centre == pytest.approx((1.0, 0.5)) and sc.obstacles[0].radius == pytest.approx(0.2)
+
+
+def test_navigation_laws_registry_matches_the_scenario_schema():
+    from agents.laws import NAV_LAWS
+    from picket.nav_scenario import LAWS
+
+    assert NAV_LAWS.names() == sorted(LAWS)

@@ -26,3 +26,15 @@ NEEDS_FAST_INTRUDER = {"eps_simplified", "k_simplified", "siege_simplified"}
 K1_ONLY = {"eps_general", "eps_simplified", "cell_guard"}
 #: Laws that keep the cell each robot had at t0 (the robot node fixes it at the first sighting).
 NEEDS_CELL = {"cell_guard"}
+
+# obstacle navigation (Ch. 8-11), agents/nav/robot.py
+from agents.laws import nav as _nav  # noqa: E402
+from agents.laws import vff as _vff  # noqa: E402
+
+#: Planners of a switching step by name. Ch. 8-10: fn(robot, goal, hits, NavParams, side) ->
+#: (Step, side); Ch. 11: fn(robot, hits, VffParams, goal) -> VffStep. The names are the
+#: scenario's ``robots.law`` (picket.nav_scenario.LAWS; a test keeps them equal).
+NAV_LAWS: Registry = Registry("navigation law")
+for _name in ("pesa", "mpesa", "trap"):
+    NAV_LAWS.add(_name, (lambda law: lambda robot, goal, hits, p, side: _nav.plan(law, robot, goal, hits, p, side))(_name))
+NAV_LAWS.add("vff", _vff.vff_step)

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.laws.nav import NavParams, Step, make_safe, plan, turn_then_drive
+from agents.laws import NAV_LAWS
+from agents.laws.nav import NavParams, Step, make_safe, turn_then_drive
 from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
@@ -200,7 +201,7 @@ class NavRobotNode(PeerInbox):
 
     def _plan(self, hits: np.ndarray) -> Step:
         self.law_evals += 1
-        st, self.side = plan(self.law, np.asarray(self.xy), self.goal, hits, self.params, self.side)
+        st, self.side = NAV_LAWS.get(self.law)(np.asarray(self.xy), self.goal, hits, self.params, self.side)
         if self.sc.robots.safety == "clearance":
             st2 = make_safe(st, np.asarray(self.xy), hits, self.params)
             if st2.adjusted:
@@ -211,8 +212,7 @@ class NavRobotNode(PeerInbox):
     # ---- decide
     def _vff_decide(self) -> tuple[float, float, int]:
         """Ch. 11: plan at each scan (every ``period`` ticks), track the heading and speed between."""
-        from agents.laws.vff import vff_step
-
+        vff_step = NAV_LAWS.get("vff")
         r, dt = self.sc.robots, self.sc.dt
         if self.finished:
             return 0.0, 0.0, 0
@@ -283,8 +283,7 @@ class NavRobotNode(PeerInbox):
                 self.target_idx = None
                 if self.goal_step:
                     self.state, self.finished = "done", "goal"
-                else:
-                    self.state = "scan"
+                else:  # a switching point: scan now (standing still)
                     flags = mav.PICKET_CMD_REQUEST_SCAN
                     self.state = "scan_wait"
             else:
