@@ -155,6 +155,20 @@ def test_theorem_11_1_measured_on_seeded_fields():
 
 
 @pytest.mark.timeout(300)
+def test_pinned_counterexample_to_theorem_11_1():
+    """scenarios/vff_counterexample.toml: (11.2) holds (obstacles at the robot's speed, no boundary
+    point faster), the robot turns within a tick, yet two obstacles close the gap it is in and merge
+    with it between them: a collision. Found by experiments/vff_speed.toml (3 of 100 fields at speed
+    1.0 collide; this one even with instant turning)."""
+    sc, r = _run("vff_counterexample.toml")
+    assert r["assumption_11_2"] and r["obstacle_speed_ratio_max"] == pytest.approx(1.0)
+    ev = [e for e in r["events"] if e["type"] == "collision"]
+    assert [e["obstacle"] for e in ev] == [2, 6]
+    merge = next(m for m in r["merges"] if 2 in m["obstacles"] and 6 in m["obstacles"])
+    assert ev[0]["tick"] <= merge["tick"] <= ev[-1]["tick"]  # squeezed as the gap closed
+
+
+@pytest.mark.timeout(300)
 def test_a_field_breaking_11_2_is_reported_outside_the_theorem():
     from picket.scenario import read
 

@@ -194,4 +194,7 @@ def _ob_dict(o: Any) -> dict[str, Any]:
         d.update(axes=list(o.axes), angle=o.angle)
     else:
         d["vertices"] = [list(v) for v in o.vertices]
+    if o.moving:
+        d.update(velocity=list(o.velocity), omega=o.omega, deform=o.deform, deform_period=o.deform_period,
+                 turn_every=o.turn_every)
     return d
