@@ -1,0 +1,95 @@
+"""Hostile input on the bus (issue #8, first part): 10,000 mutated batches through the frame decoder
+and the link layer. Nothing raises, and every batch is accounted for: its frames are delivered (or
+dropped / held by the fault model, counted per sender), or the batch is counted as bad (bad frame,
+truncated, garbage, unknown message id, oversize) or as from an unknown sender."""
+
+from __future__ import annotations
+
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from comms import mavlink as M
+from comms.link import Link, MemoryBus, MemoryTransport
+from comms.mavlink import mav
+from picket import nodes
+
+TABLE = nodes.sysid_table(5, 1)
+
+
+def _frames(sysid: int, kinds: list[int], tick: int) -> bytes:
+    e = M.Encoder(sysid)
+    msgs = []
+    for k in kinds:
+        if k == 0:
+            msgs.append(mav.MAVLink_neighbour_state_message(tick, 1, 0, 0.0, 1.5, -2.0, 0.3, 0.0))
+        elif k == 1:
+            msgs.append(mav.MAVLink_unicycle_cmd_message(tick, 0.5, 0.1, 2))
+        elif k == 2:
+            msgs.append(mav.MAVLink_chain_waypoint_message(tick, 1, 3, 1.0, 2.0, 0.5, 0.7, 2, 0))
+        elif k == 3:
+            msgs.append(mav.MAVLink_range_scan_message(tick, 0, 180, 0.0, 0.0349, [1.0] * 32))
+        else:
+            msgs.append(mav.MAVLink_curve_cmd_message(tick, float("nan") if k == 5 else 1.0, 0))
+    return e.batch(msgs)
+
+
+@st.composite
+def hostile(draw):
+    """A batch of real frames from a known or unknown system, then one mutation."""
+    sysid = draw(st.sampled_from([2, 3, 4, 7, 200, 251]))  # 7 is intruder x1; 200, 251: not in the run
+    kinds = draw(st.lists(st.integers(0, 5), min_size=1, max_size=4))
+    data = bytearray(_frames(sysid, kinds, draw(st.integers(0, 50))))
+    how = draw(st.sampled_from(["none", "flip", "truncate", "prepend", "append", "msgid", "len", "oversize",
+                                "random", "empty_tail", "double"]))
+    if how == "flip":
+        for _ in range(draw(st.integers(1, 6))):
+            i = draw(st.integers(0, len(data) - 1))
+            data[i] ^= 1 << draw(st.integers(0, 7))
+    elif how == "truncate":
+        data = data[:draw(st.integers(0, len(data) - 1))]
+    elif how == "prepend":
+        data = bytearray(draw(st.binary(min_size=1, max_size=40))) + data
+    elif how == "append":
+        data += draw(st.binary(min_size=1, max_size=40))
+    elif how == "msgid":  # an id nobody knows (MAVLink 2: bytes 7..9 of the first frame)
+        if len(data) > 10 and data[0] == 0xFD:
+            data[7:10] = draw(st.sampled_from([b"\x11\x22\x33", b"\xff\xff\xff", b"\x01\xcb\x00"]))
+    elif how == "len":  # a payload length that lies
+        if len(data) > 2:
+            data[1] = draw(st.integers(0, 255))
+    elif how == "oversize":
+        data = data * (M.MAX_BATCH // max(1, len(data)) + 2)
+    elif how == "random":
+        data = bytearray(draw(st.binary(max_size=400)))
+    elif how == "empty_tail":
+        data += b"\xfd"
+    elif how == "double":
+        data = data + bytes(data)
+    return bytes(data)
+
+
+@settings(max_examples=10_000, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(hostile())
+def test_ten_thousand_hostile_batches_never_crash_and_are_all_accounted_for(payload):
+    bus = MemoryBus()
+    rx = Link(MemoryTransport(bus), "r1", 2, TABLE)
+    rx.subscribe("picket/t/nbr/idx/*", faulty=True)
+    st0 = rx.decode_stats
+    before = (st0.frames_ok, st0.bad_frames + st0.unknown_ids + st0.oversize, rx.unknown_sender)
+    bus.publish("picket/t/nbr/idx/2", payload)
+    arrivals = []
+    while (a := rx.recv(0.0)) is not None:
+        arrivals.append(a)
+    arrivals += rx.advance(10_000, (0.0, 0.0))  # frames of future ticks, judged once the receiver is there
+    ok = rx.decode_stats.frames_ok - before[0]
+    bad = rx.decode_stats.bad_frames + rx.decode_stats.unknown_ids + rx.decode_stats.oversize - before[1]
+    unknown = rx.unknown_sender - before[2]
+    if payload:
+        assert ok + bad >= 1  # the decoder put it somewhere
+    accounted = sum(len(a.delivered) + a.dropped + a.held for a in arrivals)
+    if unknown:
+        assert not arrivals and accounted == 0  # a frame from outside the swarm reaches no one
+    else:
+        assert accounted == ok  # every good frame: delivered, dropped or held — counted per sender
+    for a in arrivals:
+        assert a.sender in TABLE.values()
