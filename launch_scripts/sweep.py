@@ -625,9 +625,6 @@ def write_igd_figures(sd: Path, ex: Experiment, stats: list[dict[str, Any]]) -> 
 
 def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
     """The report of an IGD sweep: detection rate (1 − escape rate), T-steps, game-mode shares."""
-    def pct(x: float) -> str:
-        return "–" if x != x else f"{100 * x:.1f} %"
-
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
              f"{ex.seeds} seeds per point, scenario `{ex.scenario}`.", "",
@@ -652,9 +649,6 @@ def _report_igd(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
 
 def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
     """The report of an obstacle-navigation sweep (Ch. 8–10): collisions, goal reached, the claim."""
-    def pct(x: float) -> str:
-        return "–" if x != x else f"{100 * x:.1f} %"
-
     moving = any(r.get("merges", "") not in ("", None) and r.get("assumption_11_2") not in ("", None)
                  and r.get("speed_ratio") not in ("", "0.0", None) for r in rows)
     if moving:
@@ -684,9 +678,6 @@ def _report_nav(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
 def _report_vff(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: list[dict[str, str]]) -> Path:
     """The report of a moving-obstacle sweep (Ch. 11): collisions (those where (11.2) held apart),
     goal reached, merges, minimum clearance."""
-    def pct(x: float) -> str:
-        return "–" if x != x else f"{100 * x:.1f} %"
-
     lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
              f"{len(rows)} runs ({sum(1 for r in rows if r['status'] != 'finished')} failed), "
              f"{ex.seeds} seeds per point, scenario `{ex.scenario}`. Theorem 11.1 covers the runs where "
@@ -706,6 +697,11 @@ def _report_vff(sd: Path, ex: Experiment, stats: list[dict[str, Any]], rows: lis
             f"{st['mean_merges']:.2f}"]) + " |")
     lines += ["", "![collisions](collisions.png)", ""]
     return _write_report(sd, lines, rows)
+
+
+def pct(x: float) -> str:
+    """A share as a percentage for the reports; "–" for NaN (no runs)."""
+    return "–" if x != x else f"{100 * x:.1f} %"
 
 
 def _write_report(sd: Path, lines: list[str], rows: list[dict[str, str]]) -> Path:

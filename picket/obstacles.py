@@ -259,8 +259,12 @@ def clearances(p: np.ndarray, obstacles: Sequence[Obstacle]) -> np.ndarray:
 def gap_between(a: Obstacle, b: Obstacle, n: int = 720) -> float:
     """The free distance between two convex obstacles (m), 0 if they overlap: the minimum over a's
     outline (``n`` points) of the signed distance to b, clipped at 0 (accurate to the outline step)."""
-    pts = a.outline(n) if not isinstance(a, PolygonObs) else _dense(a, n)
-    return max(0.0, float(np.min(b.distance(pts))))
+    return max(0.0, float(np.min(b.distance(dense_outline(a, n)))))
+
+
+def dense_outline(a: Obstacle, n: int) -> np.ndarray:
+    """About ``n`` boundary points of any obstacle (polygons: along every edge, not just vertices)."""
+    return a.outline(n) if not isinstance(a, PolygonObs) else _dense(a, n)
 
 
 def _dense(p: PolygonObs, n: int) -> np.ndarray:

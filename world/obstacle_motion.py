@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from picket import rng
-from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs
+from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
 
 
 @dataclass
@@ -51,7 +51,7 @@ class ObsState:
 def init_states(specs: list[Any]) -> list[ObsState]:
     out = []
     for j, s in enumerate(specs):
-        c = np.asarray(s.centre if s.kind != "polygon" else _poly_centre(s), float)
+        c = np.asarray(s.centre if s.kind != "polygon" else PolygonObs(tuple(map(tuple, s.vertices))).centre, float)
         v0 = None
         if s.kind == "polygon":
             v0 = np.asarray(PolygonObs(tuple(map(tuple, s.vertices))).vertices, float) - c
@@ -60,11 +60,6 @@ def init_states(specs: list[Any]) -> list[ObsState]:
         out.append(ObsState(s, c, np.asarray(s.velocity, float), 0.0, float(s.omega), float(s.deform),
                             float(s.deform_period), None, j, v0, rho0))
     return out
-
-
-def _poly_centre(s: Any) -> tuple[float, float]:
-    v = np.asarray(s.vertices, float)
-    return (float(v[:, 0].mean()), float(v[:, 1].mean()))
 
 
 def shape_at(st: ObsState, t: float, dt_ahead: float = 0.0) -> Obstacle:
@@ -185,18 +180,12 @@ class Field:
 
 
 def _touch(a: Obstacle, b: Obstacle, ra: float, rb: float) -> bool:
+    """Do a and b touch or overlap? (bounding radii ra, rb about their centres, for a quick no)."""
     ca, cb = np.asarray(a.centre), np.asarray(b.centre)
     if float(np.hypot(*(ca - cb))) > ra + rb:
         return False
-    pts = a.outline(180) if not isinstance(a, PolygonObs) else _dense_poly(a)
-    return bool(np.min(b.distance(pts)) <= 0.0) or bool(b.distance(np.atleast_2d(ca))[0] <= 0.0)
-
-
-def _dense_poly(p: PolygonObs) -> np.ndarray:
-    v = np.asarray(p.vertices, float)
-    w = np.roll(v, -1, axis=0)
-    s = np.linspace(0, 1, 30, endpoint=False)
-    return np.concatenate([v[i] + s[:, None] * (w[i] - v[i]) for i in range(len(v))])
+    n = 30 * len(a.vertices) if isinstance(a, PolygonObs) else 180  # 30 points an edge, 180 round a curve
+    return gap_between(a, b, n) <= 0.0
 
 
 def make_field(specs: list[Any], arena: Any, seed: int) -> Field:
