@@ -8,12 +8,23 @@ from __future__ import annotations
 
 from typing import Any
 
+from comms import keys
 from picket import nodes
 
 
 class PeerInbox:
-    """Mix-in. The node provides ``tick``, ``neighbours``, ``dead``, ``_known_peer(j)``,
-    ``_accept(j, m)`` (is this frame j's own?) and ``_take(j, m)`` (use it)."""
+    """Mix-in. The node provides ``run_id``, ``name``, ``i`` (its robot index), ``tick``,
+    ``neighbours``, ``dead``, ``_known_peer(j)``, ``_accept(j, m)`` (is this frame j's own?) and
+    ``_take(j, m)`` (use it)."""
+
+    def subscriptions(self) -> list[tuple[str, bool]]:
+        """(key expression, faulty): its observation, the run's control key, and each neighbour's
+        state key (faulty: the link's fault model applies)."""
+        subs = [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
+        return subs + [(keys.nbr_idx(self.run_id, j), True) for j in self.neighbours]
+
+    def state_key(self) -> str:
+        return keys.nbr_idx(self.run_id, self.i)
 
     def _init_inbox(self) -> None:
         self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived

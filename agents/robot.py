@@ -64,15 +64,6 @@ class RobotNode(PeerInbox):
             self.tel.agent_static([f"{self.name}:r{j}" for j in sorted(self.beliefs)])
 
     # ---- keys this node uses
-    def subscriptions(self) -> list[tuple[str, bool]]:
-        """(key expression, faulty): its observation, and each neighbour's state key (faulty)."""
-        subs = [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
-        subs += [(keys.nbr_idx(self.run_id, j), True) for j in self.neighbours]
-        return subs
-
-    def state_key(self) -> str:
-        return keys.nbr_idx(self.run_id, self.i)
-
     # ---- tick protocol
     def on_obs(self, msgs: list[Any]) -> list[tuple[str, list[Any]]]:
         """The world's observation for a new tick: update own state, tell the neighbours."""

@@ -27,7 +27,7 @@ class _Probe:
 
 class FaultApplier:
     """Mix-in. The node provides ``sc``, ``faults`` (FaultTimeline), ``robots``, ``table``,
-    ``sysid_of``, ``emit``, ``core.tick``, and ``_text(msg, level)``; it gets ``pending``,
+    ``sysid_of``, ``emit``, ``core.tick``, ``missing_commands`` and ``_text(msg, level)``; it gets ``pending``,
     ``killed``, ``kill_requests`` from :meth:`_init_faults`. For :meth:`_comms_view`: ``pairs``
     (ordered robot-name pairs), ``link_view`` and ``tel``."""
 
@@ -84,6 +84,13 @@ class FaultApplier:
         for node in self.killed:
             frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], mav.PICKET_NODE_KILLED))
         return frames
+
+    def fault_summary(self) -> dict[str, Any]:
+        """The world result's fault part, common to the world nodes: commands missed per node, the
+        killed robots (tick), the fault timeline, and the link view (ticks per state per link)."""
+        return {"missing_commands": self.missing_commands, "killed": self.killed,
+                "faults": [spec_to_dict(f) for f in self.faults.specs],
+                "link_view": dict(sorted(self.link_view.items()))}
 
     def _text(self, msg: str, level: str) -> None:
         if getattr(self, "tel", None) is not None:

@@ -9,7 +9,7 @@ from typing import Any, Callable
 import numpy as np
 
 from comms import keys
-from comms.faults import FaultTimeline, spec_to_dict
+from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
 from picket.igd_scenario import IgdScenario, comm_range
@@ -143,9 +143,7 @@ class IgdWorldNode(FaultApplier):
                 "mean_epochs_per_period": (float(np.mean([p["epochs"] for p in core.periods]))
                                            if core.periods else None),
                 "crossings": [], "intercepted": det, "condition_t0": None, "W": [], "W_rose": None,
-                "missing_commands": self.missing_commands, "killed": self.killed,
-                "faults": [spec_to_dict(f) for f in self.faults.specs],
-                "link_view": dict(sorted(self.link_view.items()))}
+                **self.fault_summary()}
 
     def trajectory_digest(self) -> str:
         return self._digest.hexdigest()

@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from comms import keys
-from comms.faults import FaultTimeline, spec_to_dict
+from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
 from picket.nav_scenario import NavScenario, field_gap_ok
@@ -175,9 +175,7 @@ class NavWorldNode(FaultApplier):
                 "obstacles": [_ob_dict(o) for o in sc.obstacles], "robots": robots,
                 "bad_commands": self.bad_commands,
                 "crossings": [], "intercepted": None, "escapes": None, "condition_t0": None, "W": [], "W_rose": None,
-                "missing_commands": self.missing_commands, "killed": self.killed,
-                "faults": [spec_to_dict(f) for f in self.faults.specs],
-                "link_view": dict(sorted(self.link_view.items()))}
+                **self.fault_summary()}
 
     def trajectory_digest(self) -> str:
         return self._digest.hexdigest()

@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from comms import keys
-from comms.faults import FaultTimeline, spec_to_dict
+from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
 from picket.scenario import Scenario
@@ -232,10 +232,7 @@ class WorldNode(FaultApplier):
             "condition_t0": core.condition_t0,
             "W": w_flags,
             "W_rose": any(f["rose"] for f in w_flags),
-            "missing_commands": self.missing_commands,
-            "killed": self.killed,
-            "link_view": dict(sorted(self.link_view.items())),
-            "faults": [spec_to_dict(f) for f in self.faults.specs],
+            **self.fault_summary(),
             "bad_commands": self.bad_commands,
             "stale_commands": self.stale_commands,
         }

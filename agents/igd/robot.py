@@ -148,13 +148,6 @@ class IgdRobotNode(PeerInbox):
         self.deployed_at: int | None = None if self.phase != "igd" else 0
 
     # ---- the interface of agents/process.py and the engine
-    def subscriptions(self) -> list[tuple[str, bool]]:
-        subs = [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
-        return subs + [(keys.nbr_idx(self.run_id, j), True) for j in self.neighbours]
-
-    def state_key(self) -> str:
-        return keys.nbr_idx(self.run_id, self.i)
-
     @property
     def t0(self) -> int:
         """The first tick of the current epoch."""

@@ -104,13 +104,6 @@ class NavRobotNode(PeerInbox):
             self.min_dmin = math.inf
 
     # ---- the interface of agents/process.py and the engine
-    def subscriptions(self) -> list[tuple[str, bool]]:
-        subs = [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
-        return subs + [(keys.nbr_idx(self.run_id, j), True) for j in self.neighbours]
-
-    def state_key(self) -> str:
-        return keys.nbr_idx(self.run_id, self.i)
-
     @property
     def xy(self) -> tuple[float, float]:
         return (self.pose[0], self.pose[1])
