@@ -239,3 +239,15 @@ def test_missing_command_is_recorded_and_treated_as_zero(cli, tmp_path):
         assert y[t + 1] == pytest.approx(y[t])
     assert y[ticks[-1] + 2] < y[ticks[-1] + 1]
     assert len(s["crossings"]) == 1
+
+
+def test_sigkill_of_the_launcher_leaves_no_orphan(cli, tmp_path):
+    """Issue #8: kill -9 of the launcher mid-run (it cannot clean up): every child of the run — world,
+    robots, intruder — is gone within 2 s (each gets SIGTERM from the kernel when its parent dies and,
+    orphaned, exits at most ORPHAN_GRACE s later)."""
+    p, run_dir = _start_long(cli, tmp_path)
+    kids = procs_mentioning(str(run_dir))
+    assert len(kids) == 1 + 5 + 1  # world, 5 robots, 1 intruder
+    os.kill(p.pid, signal.SIGKILL)  # the launcher only, not its process group
+    p.wait(10)
+    assert wait_gone(str(run_dir), 2.0) == []
