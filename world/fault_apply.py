@@ -31,6 +31,23 @@ class FaultApplier:
     ``killed``, ``kill_requests`` from :meth:`_init_faults`. For :meth:`_comms_view`: ``pairs``
     (ordered robot-name pairs), ``link_view`` and ``tel``."""
 
+    def _init_world(self, sc: Any, run_id: str, emit: Any, telemetry: Any, n: int, m: int) -> None:
+        """The set-up the kind-registered world nodes share: names and system ids of n robots and m
+        intruders, the fault timeline with the kind's base faults (picket/kinds.py), every ordered
+        pair of robots for the comms graph."""
+        from comms.faults import FaultTimeline
+        from picket import kinds, nodes
+
+        self.sc, self.run_id, self.emit, self.tel = sc, run_id, emit, telemetry
+        self.robots = [nodes.robot(i) for i in range(1, n + 1)]
+        self.intruders = [nodes.intruder(j) for j in range(1, m + 1)]
+        self.table = nodes.sysid_table(n, m)
+        self.sysid_of = {v: k for k, v in self.table.items()}
+        self.faults = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc))
+        self._init_faults()
+        self.pairs = [(a, b) for a in self.robots for b in self.robots if a != b]
+        self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks (recorded runs)
+
     def _init_faults(self) -> None:
         self.pending: list[Any] = []  # runtime injections, applied at the next tick
         self.kill_requests: list[str] = []  # for the process shell: end these processes

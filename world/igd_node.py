@@ -9,10 +9,9 @@ from typing import Any, Callable
 import numpy as np
 
 from comms import keys
-from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
-from picket.igd_scenario import IgdScenario, comm_range
+from picket.igd_scenario import IgdScenario
 from world.fault_apply import FaultApplier
 from world.igd_sim import IgdWorldCore
 
@@ -20,22 +19,10 @@ from world.igd_sim import IgdWorldCore
 class IgdWorldNode(FaultApplier):
     def __init__(self, sc: IgdScenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
-        self.sc = sc
-        self.run_id = run_id
         self.core = IgdWorldCore(sc)
-        self.emit = emit
-        self.tel = telemetry
         self.n, self.m = self.core.n, self.core.m
-        self.robots = [nodes.robot(i) for i in range(1, self.n + 1)]
-        self.intruders = [nodes.intruder(j) for j in range(1, self.m + 1)]
-        self.table = nodes.sysid_table(self.n, self.m)
-        self.sysid_of = {v: k for k, v in self.table.items()}
-        self.faults = FaultTimeline(sc.seed, sc.dt, (comm_range(sc),) + tuple(sc.faults))
-        self._init_faults()
-        # the comms graph (range 2R + faults), drawn when recording: every pair of robots
-        self.pairs = [(a, b) for a in self.robots for b in self.robots if a != b]
-        self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks (recorded runs)
-        self.draw_out_of_range = False
+        self._init_world(sc, run_id, emit, telemetry, self.n, self.m)  # faults: comm range + the timeline
+        self.draw_out_of_range = False  # pairs out of the comm range are no link at all
         self._rv = np.zeros((self.n, 2))
         self._iv = np.zeros((self.m, 2))
         self._got: set[str] = set()

@@ -15,7 +15,6 @@ from typing import Any, Callable
 import numpy as np
 
 from comms import keys
-from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
 from picket.nav_scenario import NavScenario, field_gap_ok
@@ -28,20 +27,9 @@ RAYS_PER_BLOCK = 32
 class NavWorldNode(FaultApplier):
     def __init__(self, sc: NavScenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
-        self.sc = sc
-        self.run_id = run_id
         self.core = NavWorldCore(sc)
-        self.emit = emit
-        self.tel = telemetry
         self.n = self.core.n
-        self.robots = [nodes.robot(i) for i in range(1, self.n + 1)]
-        self.intruders: list[str] = []
-        self.table = nodes.sysid_table(self.n, 0)
-        self.sysid_of = {v: k for k, v in self.table.items()}
-        self.faults = FaultTimeline(sc.seed, sc.dt, tuple(sc.faults))
-        self._init_faults()
-        self.pairs = [(a, b) for a in self.robots for b in self.robots if a != b]
-        self.link_view: dict[str, dict[str, int]] = {}
+        self._init_world(sc, run_id, emit, telemetry, self.n, 0)
         self.draw_out_of_range = True
         self._cmd = np.zeros((self.n, 2))
         self._scan_req: set[int] = set()
