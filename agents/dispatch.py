@@ -14,9 +14,30 @@ class Stop(Exception):
         self.reason = reason
 
 
+class WorldLost(Exception):
+    """The world's liveliness token disappeared: the world process is gone."""
+
+
+def zero_command(node: Any) -> list[Any]:
+    """The node's "stop" command of its current tick: zero speed in its own command message."""
+    from comms.mavlink import mav
+
+    t = max(0, int(getattr(node, "tick", 0) or 0))
+    if getattr(node, "name", "").startswith("x") or type(node).__module__.startswith("agents.igd"):
+        return [mav.MAVLink_velocity_cmd_message(t, 0.0, 0.0)]
+    if type(node).__module__.startswith("agents.nav"):
+        return [mav.MAVLink_unicycle_cmd_message(t, 0.0, 0.0, 0)]
+    return [mav.MAVLink_curve_cmd_message(t, 0.0, 0)]
+
+
 def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
     """Feed ``arr`` to ``node``; send what it answers. Returns True when it was the node's
-    observation (a new tick began). Raises :class:`Stop` on RUN_CONTROL STOP."""
+    observation (a new tick began). Raises :class:`Stop` on RUN_CONTROL STOP and
+    :class:`WorldLost` when the world's liveliness token goes."""
+    if arr.alive is not None:
+        if arr.sender == "world" and not arr.alive:
+            raise WorldLost()
+        return False
     key = arr.key
     if key.endswith(f"/obs/{node.name}"):
         add = getattr(link.fault_model, "add", None)

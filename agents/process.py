@@ -19,7 +19,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from agents.dispatch import Stop, dispatch
+from agents.dispatch import Stop, WorldLost, dispatch, zero_command
 from comms import keys
 from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
@@ -75,9 +75,12 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
-        link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm)
+        link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm,
+                    signing_key=info.key(run_dir))
         for key, faulty in node.subscriptions():
             link.subscribe(key, faulty)
+        transport.declare_alive(keys.alive(info.run_id, node_name))
+        link.watch_alive(keys.alive(info.run_id, nodes.WORLD))
         cmd_key = keys.cmd(info.run_id, node_name)
         peers = {nodes.robot(j) for j in getattr(node, "neighbours", [])}
         heard: set[str] = set()
@@ -134,6 +137,21 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         status = "stopped"
         code = EXIT_OK
         return code
+    except WorldLost:  # stop safely: a zero command, then the results and telemetry are flushed
+        t_lost = time.time()
+        if _stop_queued(link):  # the world ended normally and its STOP is already here
+            status, code = "stopped", EXIT_OK
+            return code
+        status = "world_lost"
+        code = EXIT_WORLD_LOST
+        print(f"{node_name}: the world is gone (liveliness), stopping", file=sys.stderr)
+        try:
+            if link is not None and node is not None:
+                link.send(keys.cmd(info.run_id, node_name), zero_command(node))
+        except Exception:
+            pass
+        stats["world_lost_at"] = t_lost
+        return code
     except SystemExit as e:
         status = "signalled"
         code = int(e.code) if isinstance(e.code, int) else EXIT_ERROR
@@ -153,6 +171,20 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             tel.close()
             transport.close()
             session.close()
+
+
+def _stop_queued(link: Link | None) -> bool:
+    """Whether a RUN_CONTROL STOP is among the frames already received (looked at for 0.1 s)."""
+    if link is None:
+        return False
+    deadline = time.monotonic() + 0.1
+    while (left := deadline - time.monotonic()) > 0:
+        a = link.recv(left)
+        if a is None:
+            break
+        if a.key.endswith("/ctl") and any(m.get_type() == "RUN_CONTROL" and m.command == 1 for m in a.delivered):
+            return True
+    return False
 
 
 def main(argv: list[str] | None = None) -> int:

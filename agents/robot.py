@@ -86,6 +86,8 @@ class RobotNode(PeerInbox):
                         self.intruder_vi = self.sc.intruders[m.intruder - 1].v_max
             elif typ == "NODE_STATUS" and m.status != mav.PICKET_NODE_ALIVE and 2 <= m.node <= self.n + 1:
                 self.dead.add(m.node - 1)  # robot i has system id 1 + i
+            elif typ == "NODE_STATUS" and 2 <= m.node <= self.n + 1:  # back (restarted)
+                self.dead.discard(m.node - 1)
         self.intruder = intr
         self.seen = tuple(seen)
         if vis and self.siege:

@@ -15,6 +15,9 @@ key                                               what
 A robot subscribes only to the keys of its neighbours: ``nbr/idx/<j>`` for each ``|j - i| <= k``,
 or the ``nbr/cell/...`` keys of the cells around its own. Nobody subscribes to ``nbr/**``, so the
 messages per tick grow with the neighbourhood, not with the square of the swarm.
+Who may publish where (:func:`owner`, checked by every receiver in comms/link.py): ``obs/*`` and
+``ctl`` only the world, ``cmd/<n>``, ``nbr/cell/.../<n>`` and ``alive/<n>`` only node n,
+``nbr/idx/<i>`` only robot i, ``fault`` only the operator (``picket fault``).
 Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-based).
 """
 
@@ -81,3 +84,23 @@ def robot_node(i: int) -> str:
 
 def intruder_node(j: int) -> str:
     return f"x{int(j)}"
+
+
+def owner(key: str) -> str | None:
+    """The node allowed to publish on ``key`` (a concrete key of the scheme above), or None when
+    the key is not one of ours. Pure; e.g. ``owner("picket/run1/nbr/idx/3") == "r3"``."""
+    p = key.split("/")
+    if len(p) < 3 or p[0] != "picket":
+        return None
+    kind, rest = p[2], p[3:]
+    if kind in ("obs", "ctl"):
+        return "world"
+    if kind == "fault":
+        return "operator"
+    if kind in ("cmd", "alive") and len(rest) == 1:
+        return rest[0]
+    if kind == "nbr" and len(rest) == 2 and rest[0] == "idx" and rest[1].isdigit():
+        return robot_node(int(rest[1]))
+    if kind == "nbr" and len(rest) == 4 and rest[0] == "cell":
+        return rest[3]
+    return ""  # a key under the run we do not know: nobody owns it

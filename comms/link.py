@@ -32,6 +32,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
 
+from comms import keys
 from comms import mavlink as M
 
 
@@ -97,6 +98,7 @@ class ZenohTransport:
         self.session = session
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
+        self._tokens: list[Any] = []
 
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._pubs.get(key)
@@ -118,7 +120,31 @@ class ZenohTransport:
         self._subs.append(sub)
         return sub
 
+    def declare_alive(self, key: str) -> None:
+        """Hold a Zenoh liveliness token on ``key`` until close (or until this process dies: the
+        router drops it when the TCP link closes, or after the session lease if the process hangs)."""
+        self._tokens.append(self.session.liveliness().declare_token(key))
+
+    def watch_alive(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None:
+        """``callback(key, alive)`` for every liveliness token on ``keyexpr``: the ones already
+        there (alive) and every later appearance or disappearance."""
+        z = self._z
+
+        def _cb(sample: Any) -> None:
+            try:
+                callback(str(sample.key_expr), sample.kind == z.SampleKind.PUT)
+            except Exception:
+                pass
+
+        self._subs.append(self.session.liveliness().declare_subscriber(keyexpr, _cb, history=True))
+
     def close(self) -> None:
+        for t in self._tokens:
+            try:
+                t.undeclare()
+            except Exception:
+                pass
+        self._tokens.clear()
         for s in self._subs:
             try:
                 s.undeclare()
@@ -195,13 +221,21 @@ class Arrival:
     delivered: list[Any]
     dropped: int
     held: int  # frames held back by latency
+    alive: bool | None = None  # a liveliness change of ``sender`` (no frames), else None
 
 
 class Link:
     """A node's link layer.
 
     ``sysids`` maps MAVLink system ids to node names; frames from an unknown system id are
-    counted (``stats.unknown_sender``) and dropped. The fault model acts only on the streams
+    counted (``unknown_sender``) and dropped. With ``signing_key`` (32 bytes, the run's key) every
+    frame sent is signed (MAVLink 2, one stream per node) and every frame received must be:
+    unsigned, forged and replayed frames are counted per claimed sender and dropped.
+
+    Publisher check (ours; Zenoh's ACL would need per-node credentials on the router): a batch is
+    accepted only on a key its sender owns (:func:`comms.keys.owner`): the world's observations
+    and control, ``cmd/<n>`` and ``nbr/.../<n>`` of node n, ``fault`` of the operator. A batch on
+    someone else's key is counted (``wrong_key``) and dropped. The fault model acts only on the streams
     marked ``faulty=True`` at subscription (robot-to-robot links); world/node traffic is the
     simulator's own plumbing and is never faulted.
     """
@@ -213,7 +247,7 @@ class Link:
         self.sysid = sysid
         self.sysids = dict(sysids)
         self.fault_model: FaultModel = fault_model or NoFaults()
-        self._signing_key = signing_key
+        self._signing = M.new_signing(signing_key) if signing_key is not None else None
         self._encoders: dict[str, M.Encoder] = {}
         self._decoder = M.Decoder(signing_key)
         self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
@@ -227,12 +261,13 @@ class Link:
         self.tick = -1  # the receiver's current tick (set by advance)
         self.position: tuple[float, float] | None = None  # the receiver's own position at self.tick
         self.unknown_sender = 0
+        self.wrong_key: dict[str, int] = {}  # claimed sender -> batches on a key it does not own
 
     # ---- sending
     def send(self, key: str, msgs: list[Any]) -> None:
         enc = self._encoders.get(key)
         if enc is None:
-            enc = self._encoders[key] = M.Encoder(self.sysid, 1, self._signing_key)
+            enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=self._signing)
         payload = enc.batch(msgs)
         self.published[key] = self.published.get(key, 0) + len(msgs)
         self.transport.publish(key, payload)
@@ -243,6 +278,14 @@ class Link:
             self._inbox.put((key, payload, faulty))
 
         self.transport.subscribe(keyexpr, cb)
+
+    def watch_alive(self, keyexpr: str) -> None:
+        """Report liveliness changes of the run's nodes on ``keyexpr`` (``alive/<node>`` keys) as
+        arrivals with ``alive`` set, in order with the frames. Needs a transport with liveliness."""
+        def cb(key: str, alive: bool) -> None:
+            self._inbox.put((key, None, alive))
+
+        self.transport.watch_alive(keyexpr, cb)  # type: ignore[attr-defined]
 
     @property
     def decode_stats(self) -> M.DecodeStats:
@@ -278,7 +321,12 @@ class Link:
             if arr is not None:
                 return arr
 
-    def _process(self, key: str, payload: bytes, faulty: bool) -> Arrival | None:
+    def _process(self, key: str, payload: bytes | None, faulty: bool) -> Arrival | None:
+        if payload is None:  # a liveliness change; ``faulty`` carries alive
+            node = key.rsplit("/", 1)[-1]
+            if node not in self.sysids.values():
+                return None
+            return Arrival(key, node, -1, [], 0, 0, alive=bool(faulty))
         msgs = self._decoder.decode(payload)
         if not msgs:
             return None
@@ -286,6 +334,10 @@ class Link:
         sender = self.sysids.get(sysid)
         if sender is None or any(m.get_srcSystem() != sysid for m in msgs):
             self.unknown_sender += 1
+            return None
+        owner = keys.owner(key)
+        if owner is not None and owner != sender:
+            self.wrong_key[sender] = self.wrong_key.get(sender, 0) + 1
             return None
         c = self.counters(sender)
         sk = (sysid, msgs[0].get_srcComponent(), key)
@@ -360,4 +412,19 @@ class Link:
                        "unknown_ids": st.unknown_ids, "oversize": st.oversize,
                        "bad_values": st.bad_values, "by_reason": dict(st.by_reason),
                        "unknown_sender": self.unknown_sender},
+            "security": self.security(),
         }
+
+    def security(self) -> dict[str, Any]:
+        """Frames refused for authenticity, by claimed sender (node name, or ``sysid:<n>`` for a
+        system outside the run) and reason: unsigned, bad_signature, replay, wrong_key."""
+        st = self._decoder.stats
+        out: dict[str, dict[str, int]] = {}
+        for sysid, d in st.auth_rejected.items():
+            name = self.sysids.get(sysid, f"sysid:{sysid}")
+            for r, n in d.items():
+                out.setdefault(name, {})[r] = out.setdefault(name, {}).get(r, 0) + n
+        for name, n in self.wrong_key.items():
+            out.setdefault(name, {})["wrong_key"] = n
+        return {"signed": self._decoder.signed, "rejected": dict(sorted(out.items())),
+                "rejected_total": sum(sum(d.values()) for d in out.values())}

@@ -12,10 +12,12 @@ One Zenoh sample carries a *batch*: one or more whole MAVLink v2 frames, concate
 from __future__ import annotations
 
 import hashlib
+import math
 import importlib.util
 import os
 import sys
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -112,16 +114,42 @@ class _NullFile:
         pass
 
 
-def new_mavlink(sysid: int, compid: int = 1, signing_key: bytes | None = None) -> Any:
-    """A MAVLink v2 endpoint object for one stream. ``sysid`` in 1..255."""
+#: Seconds between the Unix epoch and 2015-01-01, the MAVLink 2 signing epoch.
+_SIGNING_EPOCH = 1420070400
+
+
+def new_signing(key: bytes, link_id: int = 0) -> Any:
+    """The signing state of one sending node, shared by all of its encoders.
+
+    MAVLink 2 receivers reject a frame whose 48-bit timestamp (10 µs units since 2015-01-01) is
+    not above the last one seen on its stream (link id, system, component). One node publishes on
+    several key expressions; with one shared, strictly increasing timestamp they are one stream,
+    so no receiver mistakes one key's frames for replays of another's. ``key``: 32 bytes.
+    """
+    if len(key) != 32:
+        raise ValueError(f"MAVLink 2 signing key must be 32 bytes, not {len(key)}")
+    s = mav.MAVLinkSigning()
+    s.secret_key = bytes(key)
+    s.sign_outgoing = True
+    s.link_id = int(link_id) & 0xFF
+    s.timestamp = int((time.time() - _SIGNING_EPOCH) * 1e5)
+    return s
+
+
+def new_mavlink(sysid: int, compid: int = 1, signing_key: bytes | None = None,
+                signing: Any = None) -> Any:
+    """A MAVLink v2 endpoint object for one stream. ``sysid`` in 1..255.
+
+    ``signing``: a shared state from :func:`new_signing` (preferred); ``signing_key`` makes a
+    private one."""
     if not 1 <= sysid <= 255:
         raise ValueError(f"MAVLink system id out of range: {sysid}")
     m = mav.MAVLink(_NullFile(), srcSystem=sysid, srcComponent=compid)
     m.robust_parsing = True
-    if signing_key is not None:
-        m.signing.secret_key = signing_key
-        m.signing.sign_outgoing = True
-        m.signing.link_id = 0
+    if signing is None and signing_key is not None:
+        signing = new_signing(signing_key)
+    if signing is not None:
+        m.signing = signing
     return m
 
 
@@ -132,8 +160,9 @@ class Encoder:
     does not).
     """
 
-    def __init__(self, sysid: int, compid: int = 1, signing_key: bytes | None = None):
-        self._m = new_mavlink(sysid, compid, signing_key)
+    def __init__(self, sysid: int, compid: int = 1, signing_key: bytes | None = None,
+                 signing: Any = None):
+        self._m = new_mavlink(sysid, compid, signing_key, signing)
 
     @property
     def seq(self) -> int:
@@ -148,34 +177,96 @@ class Encoder:
         return b"".join(self.pack(m) for m in msgs)
 
 
+#: Why a frame failed authentication (MAVLink 2 signing).
+AUTH_UNSIGNED, AUTH_BAD_SIGNATURE, AUTH_REPLAY = "unsigned", "bad_signature", "replay"
+
+
 @dataclass
 class DecodeStats:
-    """Counters of what a decoder saw. Every input byte string ends in exactly one bucket per frame."""
+    """Counters of what a decoder saw. Every input byte string ends in exactly one bucket per frame.
+
+    ``auth_rejected[sysid][reason]``: frames refused by signing, by the system id their header
+    claims (not proven: that is the point) and reason (unsigned, bad_signature, replay)."""
 
     frames_ok: int = 0
     bad_frames: int = 0  # bad CRC, bad magic, truncated, garbage
     unknown_ids: int = 0
     oversize: int = 0  # batches over MAX_BATCH, refused whole
-    bad_values: int = 0  # decoded but rejected by a value check (NaN, inf, out of range)
+    bad_values: int = 0  # decoded but rejected by a value check (NaN, inf)
+    auth_rejected_total: int = 0
+    auth_rejected: dict[int, dict[str, int]] = field(default_factory=dict)
     by_reason: dict[str, int] = field(default_factory=dict)
 
     def count(self, reason: str) -> None:
         self.by_reason[reason] = self.by_reason.get(reason, 0) + 1
+
+    def reject(self, sysid: int, reason: str) -> None:
+        self.auth_rejected_total += 1
+        d = self.auth_rejected.setdefault(int(sysid), {})
+        d[reason] = d.get(reason, 0) + 1
+        self.count(reason)
+
+    @property
+    def rejected(self) -> int:
+        """Every frame or batch refused, whatever the reason."""
+        return self.bad_frames + self.unknown_ids + self.oversize + self.bad_values + self.auth_rejected_total
+
+
+def finite_fields(msg: Any) -> bool:
+    """True when every float field of ``msg`` (scalars and arrays) is finite."""
+    for name, typ in zip(msg.fieldnames, msg.fieldtypes):
+        if typ not in ("float", "double"):
+            continue
+        v = getattr(msg, name)
+        if isinstance(v, (list, tuple)):
+            if not all(math.isfinite(x) for x in v):
+                return False
+        elif not math.isfinite(v):
+            return False
+    return True
 
 
 class Decoder:
     """Stateless-per-batch robust decoder: garbage never raises, it is counted.
 
     Each call parses one batch from scratch (parser state is reset), so a truncated frame at the
-    end of one sample never corrupts the next.
+    end of one sample never corrupts the next. With ``signing_key`` every frame must carry a valid
+    MAVLink 2 signature with a timestamp above the last one of its stream; unsigned, forged and
+    replayed frames are counted per claimed system id (``stats.auth_rejected``) and dropped. A
+    message with a NaN or infinite float field is counted (``bad_values``) and dropped.
     """
 
     def __init__(self, signing_key: bytes | None = None):
         self._m = mav.MAVLink(_NullFile(), srcSystem=255, srcComponent=0)
         self._m.robust_parsing = True
+        self._sig_reason = ""
         if signing_key is not None:
-            self._m.signing.secret_key = signing_key
+            if len(signing_key) != 32:
+                raise ValueError(f"MAVLink 2 signing key must be 32 bytes, not {len(signing_key)}")
+            self._m.signing.secret_key = bytes(signing_key)
+            self._check = self._m.check_signature
+            self._m.check_signature = self._checked_signature
+        self.signed = signing_key is not None
         self.stats = DecodeStats()
+
+    def _checked_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's check, except that a frame failing it cannot move its stream's timestamp
+        (pymavlink stores the timestamp before it checks the signature, so one forged frame with a
+        huge timestamp would make every later genuine frame of that stream look like a replay)."""
+        sg = self._m.signing
+        key = (msgbuf[-13], src_system, src_component)
+        had, last, ts0 = key in sg.stream_timestamps, sg.stream_timestamps.get(key), sg.timestamp
+        ok = bool(self._check(msgbuf, src_system, src_component))
+        if not ok:
+            if had:
+                sg.stream_timestamps[key] = last
+            else:
+                sg.stream_timestamps.pop(key, None)
+            sg.timestamp = ts0
+            tlow, thigh = self._m.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+            ts = tlow + (thigh << 32)
+            self._sig_reason = AUTH_REPLAY if had and ts <= last else AUTH_BAD_SIGNATURE
+        return ok
 
     def _reset(self) -> None:
         m = self._m
@@ -192,7 +283,7 @@ class Decoder:
             st.count("oversize")
             return []
         self._reset()
-        before = st.bad_frames + st.unknown_ids
+        before = st.rejected
         out: list[Any] = []
         try:
             msgs = self._m.parse_buffer(bytes(payload)) or []
@@ -203,8 +294,14 @@ class Decoder:
         for msg in msgs:
             t = msg.get_type()
             if t == "BAD_DATA":
-                reason = getattr(msg, "reason", "bad data") or "bad data"
-                if "unknown" in reason.lower() and "message" in reason.lower():
+                reason = str(getattr(msg, "reason", "bad data") or "bad data")
+                if "signature" in reason.lower():
+                    data = bytes(getattr(msg, "data", b"") or b"")
+                    sysid = data[5] if len(data) > 5 else 0
+                    signed = len(data) > 2 and bool(data[2] & 0x01)
+                    st.reject(sysid, (self._sig_reason or AUTH_BAD_SIGNATURE) if signed else AUTH_UNSIGNED)
+                    self._sig_reason = ""
+                elif "unknown" in reason.lower() and "message" in reason.lower():
                     st.unknown_ids += 1
                     st.count("unknown_id")
                 else:
@@ -215,13 +312,17 @@ class Decoder:
                 st.unknown_ids += 1
                 st.count("unknown_id")
                 continue
+            if not finite_fields(msg):
+                st.bad_values += 1
+                st.count("non_finite")
+                continue
             st.frames_ok += 1
             out.append(msg)
         # Leftover bytes (a truncated final frame) are bad data too.
         if len(self._m.buf) - self._m.buf_index > 0:
             st.bad_frames += 1
             st.count("truncated")
-        if payload and not out and st.bad_frames + st.unknown_ids == before:
+        if payload and not out and st.rejected == before:
             st.bad_frames += 1  # bytes with no frame in them at all
             st.count("garbage")
         self._reset()

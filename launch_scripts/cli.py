@@ -184,11 +184,15 @@ def cmd_fault(a: argparse.Namespace) -> int:
     bad = [n for n in ([spec.node] if spec.node else []) + [n for g in spec.groups for n in g] if n not in robots]
     if bad:
         return _err(f"no robot {bad[0]!r} in run {a.run_id} (robots are r1..r{sc.robots.n})")
+    try:
+        run_key = info.key(run_dir)
+    except (OSError, ValueError) as e:
+        return _err(f"run {a.run_id} is signed but its key is not readable ({e}); has it ended?")
     ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
     sysid_of = {v: k for k, v in table.items()}
     with open_session(ep) as session:
         tr = ZenohTransport(session)
-        link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table)
+        link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table, signing_key=run_key)
         link.send(keys.fault(info.run_id), [event_from_spec(spec, 0, sc.dt, sysid_of)])
         tr.close()
     print(f"picket: injected {a.kind} into {a.run_id}", file=sys.stderr)

@@ -134,9 +134,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
         "decode": {name: rep["decode"] for name, rep in r["links"].items()},
         "agents": r["agents"], "recording": None,
     }
-    with open(rd / runinfo.EVENTS, "w") as f:
-        for ev in r["events"]:
-            f.write(json.dumps(ev, sort_keys=True) + "\n")
+    runinfo.write_text_atomic(rd / runinfo.EVENTS, "".join(json.dumps(ev, sort_keys=True) + "\n" for ev in r["events"]))
     runinfo.write_json_atomic(rd / runinfo.SUMMARY, summary)
     return summary
 

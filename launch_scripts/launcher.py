@@ -33,6 +33,8 @@ from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import Scenario, check, dumps, read, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Seconds the agents get to stop on their own after the world died (they must within 2 s).
+WORLD_LOST_GRACE = 4.0
 
 
 def validate_file(path: str | Path) -> Scenario:
@@ -96,6 +98,9 @@ class Child:
     exit_code: int | None = None
     t_exit: float | None = None
     killed: bool = False  # ended on purpose by a kill fault
+    crashes: list[int] = field(default_factory=list)  # exit codes of processes of this node that died
+    restarts: int = 0
+    handled: bool = False  # its death was dealt with by the crash policy
 
 
 @dataclass
@@ -151,7 +156,9 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         if router is None:
             raise RuntimeError("could not open the run's Zenoh router on loopback")
         endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client"}
-    RunInfo(rid, endpoints, telemetry, grpc_url).write(run_dir)
+    signed = bool(sc.runtime.signing)
+    run_key = runinfo.create_key(run_dir) if signed else None
+    RunInfo(rid, endpoints, telemetry, grpc_url, signed).write(run_dir)
 
     # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
     import queue as _queue
@@ -160,7 +167,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     from comms.mavlink import Decoder, mav
 
     kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
-    dec = Decoder()
+    dec = Decoder(run_key)
 
     def _on_ctl(sample: Any) -> None:
         try:
@@ -187,6 +194,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     for s in old:
         signal.signal(s, _sig)
     pgid = 0
+    policy = sc.runtime.on_robot_crash
     try:
         env = dict(os.environ)
         env[PARENT_ENV] = str(os.getpid())
@@ -198,11 +206,14 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         for j in range(1, len(sc.intruders) + 1):
             specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
                                               str(run_dir), "--node", nodes.intruder(j)]))
+        def spawn(argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
+            with open(log, mode) as lf:
+                return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
+                                        env=env, process_group=pgid, close_fds=True)
+
         for name, argv in specs:
             log = run_dir / runinfo.LOGS / f"{name}.log"
-            with open(log, "wb") as lf:
-                p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
-                                     env=env, process_group=pgid, close_fds=True)
+            p = spawn(argv, log)
             if pgid == 0:
                 pgid = p.pid
             children.append(Child(name, argv, p, log))
@@ -227,7 +238,27 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                     status, code = "failed", EXIT_FAILED
                     reason = f"world exited with code {world.exit_code} (see {world.log})"
                 break
-            bad = [c for c in children[1:] if c.exit_code not in (None, 0) and not c.killed]
+            bad = []
+            for c in children[1:]:
+                if c.exit_code in (None, 0) or c.killed or c.handled:
+                    continue
+                if not c.node.startswith("r") or policy == "fail":
+                    bad.append(c)
+                    continue
+                c.crashes.append(c.exit_code)
+                c.handled = True
+                if policy == "restart" and c.restarts < sc.runtime.max_restarts:
+                    c.restarts += 1
+                    if not quiet:
+                        print(f"picket: {c.node} died (exit {c.exit_code}); restarting it "
+                              f"({c.restarts}/{sc.runtime.max_restarts})", file=sys.stderr)
+                    with open(c.log, "ab") as lf:
+                        lf.write(f"\n--- picket: restart {c.restarts} after exit {c.exit_code} ---\n".encode())
+                    c.proc = spawn(c.argv, c.log, "ab")
+                    c.exit_code, c.t_exit, c.handled = None, None, False
+                elif not quiet:
+                    print(f"picket: {c.node} died (exit {c.exit_code}); the run goes on without it",
+                          file=sys.stderr)
             if bad:
                 c = bad[0]
                 status, code = "failed", EXIT_FAILED
@@ -237,7 +268,10 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                 status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
                 break
             time.sleep(0.02)
-        _stop_all(children, pgid, graceful=10.0 if code == EXIT_OK else 0.0)
+        # After a normal end the agents get STOP; after the world's death they stop on their own
+        # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
+        world_died = world.exit_code not in (None, 0)
+        _stop_all(children, pgid, graceful=10.0 if code == EXIT_OK else WORLD_LOST_GRACE if world_died else 0.0)
     except _Interrupted as e:
         status, code = "interrupted", EXIT_INTERRUPTED
         reason = f"interrupted by {signal.Signals(e.signum).name}"
@@ -251,6 +285,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             pass
         if router is not None:
             router.close()
+        runinfo.remove_key(run_dir)
     wall = time.monotonic() - t0
     summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall)
     if viewer_proc is not None and not quiet:
@@ -261,12 +296,14 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
 def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
     """Wait up to ``graceful`` s for every child to end, then SIGTERM the group, then SIGKILL."""
     deadline = time.monotonic() + graceful
-    for ch in children:
-        left = max(0.0, deadline - time.monotonic())
-        try:
-            ch.proc.wait(left)
-        except subprocess.TimeoutExpired:
+    while True:  # poll every 10 ms so each child's exit time is known to that
+        now = time.monotonic()
+        for ch in children:
+            if ch.t_exit is None and ch.proc.poll() is not None:
+                ch.exit_code, ch.t_exit = ch.proc.returncode, now
+        if all(ch.proc.poll() is not None for ch in children) or now >= deadline:
             break
+        time.sleep(0.01)
     if any(ch.proc.poll() is None for ch in children) and pgid:
         try:
             os.killpg(pgid, signal.SIGTERM)
@@ -316,6 +353,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         decode[name] = r["link"]["decode"]
     if world.get("link"):
         decode["world"] = world["link"]["decode"]
+    security = _security({"world": world, **agents}, sc)
     parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
     rec = run_dir / runinfo.RECORDING
     rec_err = None
@@ -339,9 +377,16 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "reason": reason,
         "wall_s": round(wall, 3),
         "processes": [{"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
-                       "killed_by_fault": ch.killed, "argv": ch.argv[1:],
+                       "killed_by_fault": ch.killed, "crashes": ch.crashes, "restarts": ch.restarts,
+                       "exit_after_world_s": (round(ch.t_exit - children[0].t_exit, 3)
+                                              if ch.t_exit is not None and children[0].t_exit is not None
+                                              else None),
+                       "argv": ch.argv[1:],
                        "log": str(ch.log.relative_to(run_dir))} for ch in children],
         "killed": world.get("killed"),
+        "lost": world.get("lost"),
+        "lost_wall_time": world.get("lost_wall_time"),
+        "rejoined": world.get("rejoined"),
         "faults": world.get("faults"),
         "link_view": world.get("link_view"),
         "ticks": world.get("ticks"),
@@ -359,12 +404,27 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "trajectory_digest": world.get("trajectory_digest"),
         "links": dict(sorted(links.items())),
         "decode": decode,
+        "security": security,
         "agents": {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()},
         "recording": runinfo.RECORDING if rec.exists() else None,
         "recording_error": rec_err,
     }
     write_json_atomic(run_dir / runinfo.SUMMARY, summary)
     return summary
+
+
+def _security(results: dict[str, Any], sc: Scenario) -> dict[str, Any]:
+    """Frames refused for authenticity over the run: by claimed sender and reason, and by receiver."""
+    by_sender: dict[str, dict[str, int]] = {}
+    by_receiver: dict[str, int] = {}
+    for node, r in results.items():
+        sec = ((r or {}).get("link") or {}).get("security") or {}
+        by_receiver[node] = int(sec.get("rejected_total", 0))
+        for sender, d in (sec.get("rejected") or {}).items():
+            for reason, n in d.items():
+                by_sender.setdefault(sender, {})[reason] = by_sender.setdefault(sender, {}).get(reason, 0) + n
+    return {"signed": bool(sc.runtime.signing), "rejected_total": sum(by_receiver.values()),
+            "by_sender": dict(sorted(by_sender.items())), "by_receiver": dict(sorted(by_receiver.items()))}
 
 
 def _start_viewer() -> tuple[subprocess.Popen | None, str | None]:

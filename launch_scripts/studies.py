@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from picket import rng
+from picket.runinfo import write_text_atomic
 from picket.stats import wilson
 from picket.geometry import cell_condition, threat
 from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
@@ -268,22 +269,22 @@ def main(argv: list[str] | None = None) -> int:
     if a.study == "igd":
         res = igd_table(a.seeds, a.k, a.intruder)
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(res, indent=1))
+        write_text_atomic(a.out, json.dumps(res, indent=1))
         return 0
     if a.study == "dropout":
         res = dropout_study(a.seeds)
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(res, indent=1))
+        write_text_atomic(a.out, json.dumps(res, indent=1))
         return 0
     if a.from_json:
         res = json.loads(a.out.read_text())
     else:
         res = intercept_study(a.seeds, a.jobs)
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(res, indent=1))
+        write_text_atomic(a.out, json.dumps(res, indent=1))
     if a.markdown is not None:
         t = render_tables(res)
-        a.markdown.write_text("\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "STUDY_META")) + "\n")
+        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "STUDY_META")) + "\n")
     return 0
 
 

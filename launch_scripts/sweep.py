@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from picket.config import ConfigError, load
+from picket.runinfo import write_text_atomic
 from picket.stats import mean_ci, wilson
 
 COLUMNS = ["run_id", "point", "seed", "status", "reason", "kind", "crossings", "escapes", "intercepted",
@@ -281,9 +282,8 @@ def _csv_atomic(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None
     w.writeheader()
     for r in rows:
         w.writerow({c: r.get(c, "") for c in cols})
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    write_text_atomic(path, buf.getvalue())
+
 
 
 class _Stop(Exception):
@@ -711,7 +711,7 @@ def _write_report(sd: Path, lines: list[str], rows: list[dict[str, str]]) -> Pat
         lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
         lines += [f"| {r['run_id']} | {r['reason']} |" for r in failed]
     out = sd / "report.md"
-    out.write_text("\n".join(lines) + "\n")
+    write_text_atomic(out, "\n".join(lines) + "\n")
     return out
 
 

@@ -2,7 +2,11 @@
 
 ``<run_dir>/runtime.json`` (written by the launcher before any child starts)::
 
-    {"run_id": ..., "endpoints": {...}, "telemetry": true, "grpc_url": null}
+    {"run_id": ..., "endpoints": {...}, "telemetry": true, "grpc_url": null, "signed": true}
+
+``<run_dir>/run.key`` (mode 0600, while the run lives): the run's 32-byte MAVLink 2 signing key,
+made by the launcher with ``secrets.token_bytes``; children read it from here, never from their
+command line or environment. The launcher deletes it when the run ends.
 
 ``<run_dir>/scenario.resolved.json``: the resolved scenario (concrete numbers, metres).
 """
@@ -24,6 +28,7 @@ RECORDING = "recording.rrd"
 PARTS = "parts"
 RESULTS = "results"
 LOGS = "logs"
+KEY = "run.key"
 
 
 @dataclass(frozen=True)
@@ -32,15 +37,47 @@ class RunInfo:
     endpoints: dict[str, Any]
     telemetry: bool = True
     grpc_url: str | None = None
+    signed: bool = True
 
     @staticmethod
     def read(run_dir: Path) -> "RunInfo":
         d = json.loads((run_dir / RUNTIME).read_text())
-        return RunInfo(d["run_id"], d["endpoints"], bool(d.get("telemetry", True)), d.get("grpc_url"))
+        return RunInfo(d["run_id"], d["endpoints"], bool(d.get("telemetry", True)), d.get("grpc_url"),
+                       bool(d.get("signed", False)))
 
     def write(self, run_dir: Path) -> None:
         write_json_atomic(run_dir / RUNTIME, {"run_id": self.run_id, "endpoints": self.endpoints,
-                                              "telemetry": self.telemetry, "grpc_url": self.grpc_url})
+                                              "telemetry": self.telemetry, "grpc_url": self.grpc_url,
+                                              "signed": self.signed})
+
+    def key(self, run_dir: Path) -> bytes | None:
+        """The run's signing key (None for an unsigned run). Raises if a signed run has none."""
+        return read_key(run_dir) if self.signed else None
+
+
+def create_key(run_dir: Path) -> bytes:
+    """Make the run's 32-byte signing key and store it in ``run.key``, readable by the owner only."""
+    import secrets
+
+    key = secrets.token_bytes(32)
+    fd = os.open(Path(run_dir) / KEY, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(key)
+    return key
+
+
+def read_key(run_dir: Path) -> bytes:
+    key = (Path(run_dir) / KEY).read_bytes()
+    if len(key) != 32:
+        raise ValueError(f"{Path(run_dir) / KEY}: a signing key is 32 bytes, not {len(key)}")
+    return key
+
+
+def remove_key(run_dir: Path) -> None:
+    try:
+        os.unlink(Path(run_dir) / KEY)
+    except FileNotFoundError:
+        pass
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -52,6 +89,23 @@ def write_json_atomic(path: Path, obj: Any) -> None:
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, indent=2, sort_keys=True, default=_default)
             f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, fsync it, rename it over ``path``: a
+    reader (or a resumed sweep after kill -9) sees the old file or the new one, never a part."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

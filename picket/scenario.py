@@ -173,6 +173,11 @@ class RuntimeSpec:
     startup_timeout: float = 60.0
     stop_when_done: bool = True
     real_time: float = 0.0  # > 0: pace the ticks, wall s per simulated s (1 = real time); 0: flat out
+    signing: bool = True  # MAVLink 2 signing of every frame with a per-run key (issue #8)
+    #: a robot process that dies mid-run: "continue" (the world marks it failed and the run goes
+    #: on), "fail" (the run ends, failed), "restart" (a new process re-joins the run)
+    on_robot_crash: str = "continue"
+    max_restarts: int = 3  # per robot, with on_robot_crash = "restart"
 
     def __post_init__(self) -> None:
         _pos("command_deadline", self.command_deadline)
@@ -180,6 +185,11 @@ class RuntimeSpec:
         _pos("startup_timeout", self.startup_timeout)
         if self.real_time < 0:
             raise ConfigError("real_time", f"must be >= 0 (0: as fast as possible), not {self.real_time}")
+        if self.on_robot_crash not in ("continue", "fail", "restart"):
+            raise ConfigError("on_robot_crash",
+                              f"must be continue, fail or restart, not {self.on_robot_crash!r}")
+        if self.max_restarts < 0:
+            raise ConfigError("max_restarts", f"must be >= 0, not {self.max_restarts}")
 
 
 @dataclass(frozen=True)

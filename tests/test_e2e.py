@@ -142,21 +142,6 @@ def test_ctrl_c_stops_everything_and_keeps_outputs(cli, tmp_path):
     assert wait_gone(str(tmp_path), 5) == []
 
 
-def test_crashed_child_ends_the_run_with_the_reason(cli, tmp_path):
-    p, run_dir = _start_long(cli, tmp_path)
-    victims = [pid for pid in procs_mentioning(str(run_dir)) if "--node r3" in Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()]
-    assert len(victims) == 1
-    os.kill(victims[0], signal.SIGKILL)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 1
-    assert "r3 exited with code -9" in err
-    s = load_summary(run_dir)
-    assert s["status"] == "failed" and "r3" in s["reason"]
-    ok, msg = telemetry.verify(run_dir / "recording.rrd")
-    assert ok, msg
-    assert wait_gone(str(tmp_path), 5) == []
-
-
 def test_live_streaming_to_a_viewer(cli, tmp_path):
     """--viewer-url streams every process into a running (headless) viewer as one recording."""
     import subprocess

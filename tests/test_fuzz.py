@@ -1,7 +1,8 @@
 """Hostile input on the bus (issue #8, first part): 10,000 mutated batches through the frame decoder
 and the link layer. Nothing raises, and every batch is accounted for: its frames are delivered (or
 dropped / held by the fault model, counted per sender), or the batch is counted as bad (bad frame,
-truncated, garbage, unknown message id, oversize) or as from an unknown sender."""
+truncated, garbage, unknown message id, oversize, non-finite value, unsigned, forged, replayed)
+or as from an unknown sender or on a key its sender does not own."""
 
 from __future__ import annotations
 
@@ -15,8 +16,11 @@ from picket import nodes
 TABLE = nodes.sysid_table(5, 1)
 
 
-def _frames(sysid: int, kinds: list[int], tick: int) -> bytes:
-    e = M.Encoder(sysid)
+KEY, OTHER = bytes(range(32)), bytes(range(100, 132))
+
+
+def _frames(sysid: int, kinds: list[int], tick: int, key: bytes | None = None) -> bytes:
+    e = M.Encoder(sysid, signing=M.new_signing(key) if key else None)
     msgs = []
     for k in kinds:
         if k == 0:
@@ -34,10 +38,17 @@ def _frames(sysid: int, kinds: list[int], tick: int) -> bytes:
 
 @st.composite
 def hostile(draw):
-    """A batch of real frames from a known or unknown system, then one mutation."""
+    """(signed receiver?, key published on, batch): real frames from a known or unknown system,
+    signed with the run's key, another key or none, on the sender's own key or another's, then one
+    mutation."""
     sysid = draw(st.sampled_from([2, 3, 4, 7, 200, 251]))  # 7 is intruder x1; 200, 251: not in the run
     kinds = draw(st.lists(st.integers(0, 5), min_size=1, max_size=4))
-    data = bytearray(_frames(sysid, kinds, draw(st.integers(0, 50))))
+    signed_rx = draw(st.booleans())
+    key = draw(st.sampled_from([None, KEY, KEY, OTHER]))
+    own = TABLE.get(sysid, "")
+    topic = draw(st.sampled_from([f"picket/t/nbr/idx/{own[1:]}" if own.startswith("r") else "picket/t/nbr/idx/2",
+                                  "picket/t/nbr/idx/2", "picket/t/nbr/idx/3"]))
+    data = bytearray(_frames(sysid, kinds, draw(st.integers(0, 50)), key))
     how = draw(st.sampled_from(["none", "flip", "truncate", "prepend", "append", "msgid", "len", "oversize",
                                 "random", "empty_tail", "double"]))
     if how == "flip":
@@ -64,32 +75,35 @@ def hostile(draw):
         data += b"\xfd"
     elif how == "double":
         data = data + bytes(data)
-    return bytes(data)
+    return signed_rx, key, topic, bytes(data)
 
 
 @settings(max_examples=10_000, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(hostile())
-def test_ten_thousand_hostile_batches_never_crash_and_are_all_accounted_for(payload):
+def test_ten_thousand_hostile_batches_never_crash_and_are_all_accounted_for(case):
+    signed_rx, key, topic, payload = case
     bus = MemoryBus()
-    rx = Link(MemoryTransport(bus), "r1", 2, TABLE)
+    rx = Link(MemoryTransport(bus), "r1", 2, TABLE, signing_key=KEY if signed_rx else None)
     rx.subscribe("picket/t/nbr/idx/*", faulty=True)
     st0 = rx.decode_stats
-    before = (st0.frames_ok, st0.bad_frames + st0.unknown_ids + st0.oversize, rx.unknown_sender)
-    bus.publish("picket/t/nbr/idx/2", payload)
+    before = (st0.frames_ok, st0.rejected, rx.unknown_sender + sum(rx.wrong_key.values()))
+    bus.publish(topic, payload)
     arrivals = []
     while (a := rx.recv(0.0)) is not None:
         arrivals.append(a)
     arrivals += rx.advance(10_000, (0.0, 0.0))  # frames of future ticks, judged once the receiver is there
     ok = rx.decode_stats.frames_ok - before[0]
-    bad = rx.decode_stats.bad_frames + rx.decode_stats.unknown_ids + rx.decode_stats.oversize - before[1]
-    unknown = rx.unknown_sender - before[2]
+    bad = rx.decode_stats.rejected - before[1]
+    unknown = rx.unknown_sender + sum(rx.wrong_key.values()) - before[2]
     if payload:
         assert ok + bad >= 1  # the decoder put it somewhere
     accounted = sum(len(a.delivered) + a.dropped + a.held for a in arrivals)
-    if unknown:
-        assert not arrivals and accounted == 0  # a frame from outside the swarm reaches no one
+    if unknown:  # from outside the swarm, or on a key its sender does not own: reaches no one
+        assert not arrivals and accounted == 0
     else:
         assert accounted == ok  # every good frame: delivered, dropped or held — counted per sender
     for a in arrivals:
         assert a.sender in TABLE.values()
+    if signed_rx and key != KEY:  # unsigned or signed with another key: nothing gets through
+        assert accounted == 0 and ok == 0

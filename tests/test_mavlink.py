@@ -1,5 +1,7 @@
 import math
 
+import pytest
+
 from hypothesis import given, settings, strategies as st
 
 from comms import mavlink as M
@@ -52,7 +54,62 @@ def test_decoder_never_raises(data):
         assert m.get_type() != "BAD_DATA"
 
 
-def test_nan_survives_the_codec_and_is_left_to_the_receiver():
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_a_non_finite_value_is_counted_and_dropped_by_the_decoder(bad):
     e = M.Encoder(2)
-    out = M.Decoder().decode(e.pack(mav.MAVLink_curve_cmd_message(1, float("nan"), 0)))
-    assert math.isnan(out[0].u)
+    d = M.Decoder()
+    good = mav.MAVLink_curve_cmd_message(1, 0.25, 0)
+    scan = mav.MAVLink_range_scan_message(1, 0, 180, 0.0, 0.0349, [1.0] * 31 + [bad])
+    out = d.decode(e.batch([mav.MAVLink_curve_cmd_message(1, bad, 0), good, scan]))
+    assert [m.get_type() for m in out] == ["CURVE_CMD"] and out[0].u == 0.25
+    assert d.stats.bad_values == 2 and d.stats.by_reason == {"non_finite": 2}
+
+
+KEY, OTHER = bytes(range(32)), bytes(range(1, 33))
+
+
+def _cmd(tick: int = 1) -> object:
+    return mav.MAVLink_unicycle_cmd_message(tick, 0.5, 0.1, 0)
+
+
+def test_signed_frames_pass_and_a_nodes_streams_share_one_timestamp():
+    sg = M.new_signing(KEY)
+    a, b = M.Encoder(3, signing=sg), M.Encoder(3, signing=sg)  # two keys of one node
+    d = M.Decoder(KEY)
+    frames = [a.pack(_cmd()), b.pack(_cmd()), a.pack(_cmd()), b.pack(_cmd())]
+    assert all(len(f) == len(frames[0]) for f in frames)
+    assert [len(d.decode(f)) for f in frames] == [1, 1, 1, 1]
+    assert d.stats.auth_rejected_total == 0
+    assert all(f[2] & 0x01 for f in frames)  # the MAVLink 2 "signed" incompatibility flag
+
+
+def test_unsigned_forged_and_replayed_frames_are_rejected_and_counted_per_claimed_sender():
+    sg = M.new_signing(KEY)
+    e = M.Encoder(3, signing=sg)
+    d = M.Decoder(KEY)
+    f = e.pack(_cmd())
+    assert len(d.decode(f)) == 1
+    assert d.decode(f) == []  # replay
+    assert d.decode(M.Encoder(3).pack(_cmd())) == []  # unsigned
+    assert d.decode(M.Encoder(4, signing=M.new_signing(OTHER)).pack(_cmd())) == []  # wrong key
+    assert d.stats.auth_rejected == {3: {"replay": 1, "unsigned": 1}, 4: {"bad_signature": 1}}
+    assert d.stats.auth_rejected_total == 3 and d.stats.frames_ok == 1
+
+
+def test_a_forged_frame_with_a_huge_timestamp_cannot_lock_out_the_genuine_stream():
+    sg = M.new_signing(KEY)
+    e = M.Encoder(3, signing=sg)
+    d = M.Decoder(KEY)
+    assert len(d.decode(e.pack(_cmd()))) == 1
+    forged = M.new_signing(OTHER)
+    forged.timestamp = 2**47  # far in the future
+    assert d.decode(M.Encoder(3, signing=forged).pack(_cmd())) == []
+    assert len(d.decode(e.pack(_cmd()))) == 1  # pymavlink alone would call this a replay now
+    assert d.stats.auth_rejected == {3: {"bad_signature": 1}}
+
+
+def test_a_signing_key_must_be_32_bytes():
+    with pytest.raises(ValueError, match="32 bytes"):
+        M.new_signing(b"short")
+    with pytest.raises(ValueError, match="32 bytes"):
+        M.Decoder(b"short")

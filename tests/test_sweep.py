@@ -27,6 +27,8 @@ class Broken:
 
 
 def test_interrupted_and_resumed_sweep_gives_the_same_table(cli, tmp_path):
+    """Ctrl-C, then kill -9, then a resume: the same table as an uninterrupted sweep, and no finished
+    run is run again."""
     ref = cli.run("sweep", str(SMOKE), "--out", str(tmp_path / "a"), "--jobs", "2", timeout=300)
     assert ref.returncode == 0, ref.stderr
     sd = tmp_path / "b" / "smoke"
@@ -44,6 +46,19 @@ def test_interrupted_and_resumed_sweep_gives_the_same_table(cli, tmp_path):
     partial = (sd / "results.csv").read_text().splitlines()
     assert 2 <= len(partial) < 7
     done_before = {ln.split(",")[0] for ln in partial[1:]}
+    # then kill -9 of the sweep itself once one more run is in the table: its running run dies with
+    # it (no orphan), and the table on disk is whole
+    p = cli.start("sweep", str(SMOKE), "--out", str(tmp_path / "b"), "--jobs", "1")
+    deadline = time.monotonic() + 120
+    while len((sd / "results.csv").read_text().splitlines()) <= len(partial):
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.05)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    assert wait_gone(str(tmp_path / "b"), 3) == []
+    killed = (sd / "results.csv").read_text().splitlines()
+    assert len(partial) < len(killed) < 7 and killed[:len(partial)] == partial
+    done_before |= {ln.split(",")[0] for ln in killed[1:]}
     r = cli.run("sweep", str(SMOKE), "--out", str(tmp_path / "b"), "--jobs", "2", timeout=300)
     assert r.returncode == 0, r.stderr
     a = (tmp_path / "a" / "smoke" / "results.csv").read_text()

@@ -52,6 +52,28 @@ class FaultApplier:
         self.pending: list[Any] = []  # runtime injections, applied at the next tick
         self.kill_requests: list[str] = []  # for the process shell: end these processes
         self.killed: dict[str, int] = {}
+        self.lost: dict[str, int] = {}  # robots whose process died (liveliness token gone): tick
+        self.lost_wall: dict[str, float] = {}  # ... and when the world learnt it (Unix time, s)
+        self._lost_new: list[str] = []
+        self._back_new: list[str] = []
+        self.rejoined: list[dict[str, Any]] = []  # restarted robots: node, tick lost, tick back
+
+    def on_node_lost(self, node: str, wall: float) -> bool:
+        """A robot's process is gone (its Zenoh liveliness token disappeared; issue #8). From now on
+        its command is not awaited; from the next tick on it is failed, like a killed robot: it
+        stays where it is, a static body, and every teammate gets NODE_STATUS KILLED for it (IGD
+        re-plans without it by Alg. 7.2; Ch. 10–11 robots see it as an obstacle). ``wall``: Unix
+        time of the detection (the only non-deterministic field of the event, which itself only
+        happens when a process really dies). Returns False for an unknown or already failed node."""
+        if node not in self.robots or node in self.killed or node in self.lost:
+            return False
+        t = self.core.tick
+        self.lost[node] = t
+        self.lost_wall[node] = wall
+        self._lost_new.append(node)
+        self.emit({"type": "node_lost", "tick": t, "node": node, "cause": "liveliness", "wall_time": wall})
+        self._text(f"tick {t}: {node} lost (its process died)", "ERROR")
+        return True
 
     def on_fault_event(self, msgs: list[Any]) -> None:
         """FAULT_EVENT frames from ``picket fault``: queued, applied at the start of the next tick."""
@@ -98,14 +120,35 @@ class FaultApplier:
             self.kill_requests.append(node)
             self.emit({"type": "node_killed", "tick": t, "node": node})
             self._text(f"tick {t}: {node} killed", "WARN")
-        for node in self.killed:
+        for node in self._lost_new:
+            failed[self.robots.index(node)] = True
+        self._lost_new = []
+        for node in self._back_new:
+            failed[self.robots.index(node)] = False
+            t_lost = self.lost.pop(node)
+            self.rejoined.append({"node": node, "lost_tick": t_lost, "tick": t})
+            self.emit({"type": "node_rejoined", "tick": t, "node": node, "lost_tick": t_lost})
+            frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], mav.PICKET_NODE_ALIVE))
+        self._back_new = []
+        for node in [*self.killed, *self.lost]:
             frames.append(mav.MAVLink_node_status_message(t, self.sysid_of[node], mav.PICKET_NODE_KILLED))
         return frames
+
+    def on_node_back(self, node: str, wall: float) -> bool:
+        """A lost robot's process is back (restarted by the launcher; its liveliness token is there
+        again). From the next tick on it is alive where it stood, gets observations again and its
+        command is awaited; teammates get NODE_STATUS ALIVE for it once."""
+        if node not in self.lost or node in self._back_new:
+            return False
+        self._back_new.append(node)
+        self._text(f"tick {self.core.tick}: {node} is back (restarted)", "WARN")
+        return True
 
     def fault_summary(self) -> dict[str, Any]:
         """The world result's fault part, common to the world nodes: commands missed per node, the
         killed robots (tick), the fault timeline, and the link view (ticks per state per link)."""
-        return {"missing_commands": self.missing_commands, "killed": self.killed,
+        return {"missing_commands": self.missing_commands, "killed": self.killed, "lost": self.lost,
+                "lost_wall_time": self.lost_wall, "rejoined": self.rejoined,
                 "faults": [spec_to_dict(f) for f in self.faults.specs],
                 "link_view": dict(sorted(self.link_view.items()))}
 

@@ -4,7 +4,7 @@
 
 It waits until every node reports standby (see agents/process.py), then ticks: observations
 out, commands in (deadline ``runtime.command_deadline``; a missing command is an event and is
-treated as zero), integrate. It writes ``events.jsonl`` line by line and ``results/world.json``
+treated as zero), integrate. It writes ``events.jsonl`` line by line (one append write per whole line) and ``results/world.json``
 atomically at the end, whatever the end (finished, signalled, error), and sends RUN_CONTROL STOP.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import traceback
@@ -42,28 +43,43 @@ def run(run_dir: Path) -> int:
     table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
     tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
                     info.telemetry and sc.telemetry.enabled)
-    ev_file = open(run_dir / runinfo.EVENTS, "a", buffering=1)
+    # One write(2) per whole line on an O_APPEND descriptor: a reader, or a kill -9 at any moment,
+    # never sees half an event. fsync at the end.
+    ev_fd = os.open(run_dir / runinfo.EVENTS, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     n_events = 0
 
     def emit(ev: dict[str, Any]) -> None:
         nonlocal n_events
-        ev_file.write(json.dumps(ev, sort_keys=True) + "\n")
+        line = (json.dumps(ev, sort_keys=True) + "\n").encode()
+        if os.write(ev_fd, line) != len(line):
+            raise OSError(f"short write to {runinfo.EVENTS}")
         n_events += 1
 
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
     session = open_session(ep)
     transport = ZenohTransport(session)
-    link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table)
+    link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table, signing_key=info.key(run_dir))
     link.subscribe(keys.cmd_all(info.run_id))
     link.subscribe(keys.fault(info.run_id))
+    transport.declare_alive(keys.alive(info.run_id, nodes.WORLD))
+    link.watch_alive(keys.alive_all(info.run_id))
     if kd is not None:
         world: Any = kinds.load_obj(kd.world)(sc, info.run_id, emit, tel)
     else:
         world = WorldNode(sc, info.run_id, emit, tel)
     fault_key = keys.fault(info.run_id)
 
+    started = False
+
     def take(a: Any) -> bool:
-        """One arrival during a tick: a command (True if it answered the tick) or an injection."""
+        """One arrival during a tick: a command (True if it answered the tick), an injection, or a
+        node's liveliness change (a robot whose token goes is lost: see FaultApplier.on_node_lost)."""
+        if a.alive is not None:
+            if started and not a.alive:
+                world.on_node_lost(a.sender, time.time())
+            elif started and a.alive:
+                world.on_node_back(a.sender, time.time())
+            return False
         if a.key == fault_key:
             world.on_fault_event(a.delivered)
             return False
@@ -96,6 +112,7 @@ def run(run_dir: Path) -> int:
                 if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
                     ready.add(a.sender)
         timing["startup_s"] = time.monotonic() - t_start
+        started = True
         emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed,
               "nodes": sorted(want)})
         # ---- lock-step
@@ -113,15 +130,16 @@ def run(run_dir: Path) -> int:
             for key, msgs in world.observations():
                 link.send(key, msgs)
             send_kills()
-            pending = world.expected()
+            pending = world.expected() - set(world.lost)
             cmd_deadline = time.monotonic() + sc.runtime.command_deadline
             while pending:
                 left = cmd_deadline - time.monotonic()
                 if left <= 0:
                     break
                 a = link.recv(left)
-                if a is not None and take(a):
-                    pending = world.expected()
+                if a is not None:
+                    take(a)
+                    pending = world.expected() - set(world.lost)
             world.integrate(pending)
             timing["ticks"] += 1
         timing["loop_s"] = time.monotonic() - t_loop
@@ -152,7 +170,10 @@ def run(run_dir: Path) -> int:
                               [{"tick": r.tick, "c": r.c, "xi": r.xi} for r in world.trajectory]
                               if kd is None else [])
         finally:
-            ev_file.close()
+            try:
+                os.fsync(ev_fd)
+            finally:
+                os.close(ev_fd)
             tel.close()
             transport.close()
             session.close()

@@ -162,6 +162,8 @@ class IgdRobotNode(PeerInbox):
                 self.xy = (float(m.x), float(m.y))
             elif t == "NODE_STATUS" and m.status != mav.PICKET_NODE_ALIVE and 2 <= m.node <= self.n + 1:
                 self.dead.add(m.node - 1)
+            elif t == "NODE_STATUS" and 2 <= m.node <= self.n + 1:  # back (restarted)
+                self.dead.discard(m.node - 1)
         self.cell = self.c.cell_of(np.asarray(self.xy))
         sc = scanned_cell(self.c, np.asarray(self.xy), self.tol)
         if sc is not None:

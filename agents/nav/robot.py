@@ -124,6 +124,8 @@ class NavRobotNode(PeerInbox):
                         self.rays[m.first_ray + k] = float(v)
             elif t == "NODE_STATUS" and m.status != mav.PICKET_NODE_ALIVE and 2 <= m.node <= self.n + 1:
                 self.dead.add(m.node - 1)
+            elif t == "NODE_STATUS" and 2 <= m.node <= self.n + 1:  # back (restarted)
+                self.dead.discard(m.node - 1)
         self._advance_inbox()
         if self.role == ROLE_FOLLOWER and self.pred in self.dead:
             self._promote()

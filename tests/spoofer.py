@@ -1,0 +1,87 @@
+"""A hostile process for tests/test_reliability.py: it joins a live run's Zenoh router and tries to
+move the robots.
+
+    python tests/spoofer.py RUN_DIR SECONDS OUT.json
+
+It reads the run's endpoints and id from ``runtime.json`` (not its key), listens to the world's
+observations to learn the current tick, and for SECONDS sends, every time it learns of a tick:
+
+- ``unsigned``: a full-speed command for that tick from every robot, on each robot's own command
+  key, with each robot's system id and no signature, plus a fake observation to every robot;
+- ``forged``: the same signed with a key of its own;
+- ``replay``: every genuine (signed) batch it overheard on the command and observation keys,
+  published again.
+
+It writes how many batches it sent of each kind to OUT.json. It goes through comms/ like every
+picket process (so Zenoh stays behind one module).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import sys
+import time
+from pathlib import Path
+
+from comms import keys
+from comms import mavlink as M
+from comms.link import ZenohTransport
+from comms.mavlink import mav
+from comms.session import ZenohEndpoints, open_session
+from picket import runinfo
+
+
+def main(run_dir: Path, seconds: float, out: Path) -> int:
+    info = runinfo.RunInfo.read(run_dir)
+    sc = json.loads((run_dir / runinfo.SCENARIO).read_text())
+    n = int(sc["robots"]["n"])
+    ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
+    heard: "queue.SimpleQueue[tuple[str, bytes]]" = queue.SimpleQueue()
+    reader = M.Decoder()  # no key: it can read signed frames, it cannot make them
+    sent = {"unsigned": 0, "forged": 0, "replay": 0}
+    with open_session(ep) as session:
+        s = ZenohTransport(session)
+        for k in ("obs", "cmd"):
+            s.subscribe(f"{keys.root(info.run_id)}/{k}/*", lambda key, payload: heard.put((key, payload)))
+        own_key = M.new_signing(os.urandom(32))
+        unsigned = {i: M.Encoder(1 + i) for i in range(1, n + 1)}
+        forged = {i: M.Encoder(1 + i, signing=own_key) for i in range(1, n + 1)}
+        fake_world, fake_world_forged = M.Encoder(1), M.Encoder(1, signing=M.new_signing(os.urandom(32)))
+        last_tick = -1
+        seen: set[bytes] = set()
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            try:
+                key, payload = heard.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if payload in seen:  # its own frames (a session hears itself), or replayed already
+                continue
+            seen.add(payload)
+            s.publish(key, payload)  # the replay of a genuine batch
+            sent["replay"] += 1
+            msgs = reader.decode(payload)
+            tick = next((int(m.tick) for m in msgs if m.get_type() == "PICKET_TICK"), None)
+            if tick is None or tick <= last_tick:
+                continue
+            last_tick = tick
+            for i in range(1, n + 1):
+                cmd = mav.MAVLink_curve_cmd_message(tick, 3.0, mav.PICKET_CMD_COMPLIANT)
+                obs = [mav.MAVLink_picket_tick_message(tick, 0, 1, 0),
+                       mav.MAVLink_robot_obs_message(tick, i, mav.PICKET_NODE_ALIVE, 0.0, 0.0, 0.0, 0.0, 0.0)]
+                for kind, cmd_enc, obs_enc in (("unsigned", unsigned[i], fake_world),
+                                               ("forged", forged[i], fake_world_forged)):
+                    for k, b in ((keys.cmd(info.run_id, f"r{i}"), cmd_enc.pack(cmd)),
+                                 (keys.obs(info.run_id, f"r{i}"), obs_enc.batch(obs))):
+                        seen.add(b)
+                        s.publish(k, b)
+                        sent[kind] += 1
+        s.close()
+    out.write_text(json.dumps(sent))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(Path(sys.argv[1]), float(sys.argv[2]), Path(sys.argv[3])))

@@ -1,0 +1,172 @@
+"""Issue #8 end to end: processes that die, a hostile process on the bus, signals at random moments.
+Real processes and Zenoh sessions; every test has a deadline and its processes are killed by the
+``cli`` fixture whatever happens."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from comms import telemetry
+from conftest import ROOT, load_summary, procs_mentioning, start_run, wait_gone
+from launch_scripts.engine import run_inprocess
+from picket.scenario import loads
+
+#: The long intercept scenario of test_e2e.py, shortened: 200 ticks paced at 0.25 (>= 2.5 s of wall).
+_SRC = (ROOT / "tests" / "test_e2e.py").read_text()
+LONG = re.search(r'LONG = """(.*?)"""', _SRC, re.S).group(1)
+SHORT = LONG.replace("duration = 60.0", "duration = 10.0")
+
+
+def _node_pid(run_dir: Path, arg: str) -> int:
+    pids = [p for p in procs_mentioning(str(run_dir))
+            if arg in Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode()]
+    assert len(pids) == 1, pids
+    return pids[0]
+
+
+def _events(run_dir: Path) -> list[dict]:
+    return [json.loads(ln) for ln in (run_dir / "events.jsonl").read_text().splitlines()]
+
+
+def test_kill_9_of_a_robot_is_detected_within_a_second_and_the_run_completes(cli, tmp_path):
+    p, run_dir = start_run(cli, tmp_path, SHORT)
+    pid = _node_pid(run_dir, "--node r3")
+    t_kill = time.time()
+    os.kill(pid, signal.SIGKILL)
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 0, err
+    assert "r3 died (exit -9); the run goes on without it" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "finished" and s["ticks"] == 200
+    lost = [e for e in _events(run_dir) if e["type"] == "node_lost"]
+    assert [e["node"] for e in lost] == ["r3"]
+    assert 0.0 <= lost[0]["wall_time"] - t_kill <= 1.0  # detected by the world within 1 s
+    assert s["lost"] == {"r3": lost[0]["tick"]}
+    procs = {q["node"]: q for q in s["processes"]}
+    assert procs["r3"]["crashes"] == [-9]
+    assert all(procs[n]["exit_code"] == 0 for n in procs if n != "r3")
+    # teammates adapted: r2 and r4 stopped hearing r3 and were told it is dead, and no command of r3
+    # was waited for after the detection (no command_missing for it)
+    assert not [e for e in _events(run_dir) if e["type"] == "command_missing" and e.get("node") == "r3"]
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_a_robot_crash_fails_the_run_under_the_fail_policy(cli, tmp_path):
+    p, run_dir = start_run(cli, tmp_path, LONG + 'on_robot_crash = "fail"\n')
+    os.kill(_node_pid(run_dir, "--node r3"), signal.SIGKILL)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1
+    assert "r3 exited with code -9" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "failed" and "r3" in s["reason"]
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_a_restarted_robot_rejoins_the_run(cli, tmp_path):
+    p, run_dir = start_run(cli, tmp_path, SHORT.replace("duration = 10.0", "duration = 15.0")
+                           + 'on_robot_crash = "restart"\n')
+    old = _node_pid(run_dir, "--node r3")
+    os.kill(old, signal.SIGKILL)
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 0, err
+    assert "r3 died (exit -9); restarting it (1/3)" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "finished"
+    ev = _events(run_dir)
+    lost = [e for e in ev if e["type"] == "node_lost"]
+    back = [e for e in ev if e["type"] == "node_rejoined"]
+    assert [e["node"] for e in lost] == ["r3"] and [e["node"] for e in back] == ["r3"]
+    assert back[0]["tick"] > lost[0]["tick"]
+    procs = {q["node"]: q for q in s["processes"]}
+    assert procs["r3"]["restarts"] == 1 and procs["r3"]["exit_code"] == 0 and procs["r3"]["pid"] != old
+    # the new r3 took part again: it answered ticks after it re-joined
+    r3 = s["agents"]["r3"]
+    assert r3["status"] == "stopped" and r3["ticks"] >= s["ticks"] - back[0]["tick"] - 1 > 0
+    assert s["rejoined"] == [{"node": "r3", "lost_tick": lost[0]["tick"], "tick": back[0]["tick"]}]
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_kill_9_of_the_world_stops_every_agent_within_two_seconds(cli, tmp_path):
+    p, run_dir = start_run(cli, tmp_path, LONG)
+    agents = [q for q in procs_mentioning(str(run_dir)) if q != _node_pid(run_dir, "-m world")]
+    assert len(agents) == 6
+    os.kill(_node_pid(run_dir, "-m world"), signal.SIGKILL)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1 and "world exited with code -9" in err
+    s = load_summary(run_dir)
+    procs = {q["node"]: q for q in s["processes"]}
+    for node in ("r1", "r2", "r3", "r4", "r5", "x1"):
+        assert procs[node]["exit_code"] == 4, (node, procs[node])  # EXIT_WORLD_LOST: on its own
+        assert 0.0 <= procs[node]["exit_after_world_s"] <= 2.0, (node, procs[node])
+        assert s["agents"][node]["status"] == "world_lost"
+    assert wait_gone(str(run_dir), 2.0) == []
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+
+
+def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
+    """A process on the run's router without the key sends unsigned and forged commands and
+    observations for every robot each tick, and replays every genuine batch it overhears. The run's
+    trajectories are the clean run's (same seed, the in-process engine), and the refusals are counted
+    per claimed sender."""
+    p, run_dir = start_run(cli, tmp_path, SHORT)
+    spy_out = tmp_path / "spoofer.json"
+    spy = subprocess.Popen([sys.executable, str(ROOT / "tests" / "spoofer.py"), str(run_dir), "2.0", str(spy_out)],
+                           cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    cli.procs.append(spy)
+    out, _ = spy.communicate(timeout=60)
+    assert spy.returncode == 0, out
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 0, err
+    sent = json.loads(spy_out.read_text())
+    assert sent["unsigned"] > 0 and sent["forged"] > 0 and sent["replay"] > 0, sent
+    s = load_summary(run_dir)
+    ref = run_inprocess(loads((run_dir / "scenario.resolved.json").read_text()))
+    assert s["trajectory_digest"] == ref["digest"]  # nobody moved: the clean run, bit for bit
+    sec = s["security"]
+    assert sec["signed"] is True
+    by = sec["by_sender"]
+    for r in ("r1", "r2", "r3", "r4", "r5"):  # the world refused the commands sent in their names
+        assert by[r]["unsigned"] > 0 and by[r]["bad_signature"] > 0 and by[r]["replay"] > 0, (r, by.get(r))
+    assert by["world"]["unsigned"] > 0 and by["world"]["bad_signature"] > 0 and by["world"]["replay"] > 0
+    # every forged or unsigned batch that reached a receiver was refused: none was accepted, since
+    # the digest is the clean one; and each robot refused the fake observations in its own name
+    for r in ("r1", "r2", "r3", "r4", "r5"):
+        assert sec["by_receiver"][r] > 0
+    assert not (run_dir / "run.key").exists()  # the key is gone with the run
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_a_random_moment_leaves_a_verified_recording_and_a_summary(cli, tmp_path, sig):
+    """Three runs per signal, each signalled at a moment drawn (seeded) in the first 2.5 s of ticking."""
+    rng = random.Random(8 + int(sig))
+    for k in range(3):
+        sub = tmp_path / f"{sig.name}{k}"
+        sub.mkdir()
+        p, run_dir = start_run(cli, sub, LONG)
+        time.sleep(rng.uniform(0.0, 2.5))  # the moment is the test's input, not a wait for correctness
+        os.kill(p.pid, sig)
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 130, err
+        s = load_summary(run_dir)  # parses
+        assert s["status"] == "interrupted" and f"interrupted by {sig.name}" in s["reason"]
+        ok, msg = telemetry.verify(run_dir / "recording.rrd")
+        assert ok, msg
+        ev = _events(run_dir)  # every line parses
+        assert ev[0]["type"] == "run_start" and ev[-1]["type"] == "run_end"
+        assert wait_gone(str(sub), 5) == []
