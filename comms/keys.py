@@ -104,3 +104,17 @@ def owner(key: str) -> str | None:
     if kind == "nbr" and len(rest) == 4 and rest[0] == "cell":
         return rest[3]
     return ""  # a key under the run we do not know: nobody owns it
+
+
+def stream_id(key: str) -> int | None:
+    """The MAVLink 2 signing link id of a spatial-neighbour key, or None (then the sender numbers
+    its keys in the order it first uses them). ``nbr/cell/<cx>/<cy>/<n>`` -> 16·(cx mod 16) +
+    (cy mod 16): distinct over any 16 × 16 block of cells, so the cells a receiver hears at once
+    never share a stream."""
+    p = key.split("/")
+    if len(p) == 7 and p[0] == "picket" and p[2] == "nbr" and p[3] == "cell":
+        try:
+            return 16 * (int(p[4]) % 16) + (int(p[5]) % 16)
+        except ValueError:
+            return None
+    return None

@@ -247,7 +247,8 @@ class Link:
         self.sysid = sysid
         self.sysids = dict(sysids)
         self.fault_model: FaultModel = fault_model or NoFaults()
-        self._signing = M.new_signing(signing_key) if signing_key is not None else None
+        self._signing_key = signing_key
+        self._clock = M.SigningClock()
         self._encoders: dict[str, M.Encoder] = {}
         self._decoder = M.Decoder(signing_key)
         self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
@@ -267,7 +268,11 @@ class Link:
     def send(self, key: str, msgs: list[Any]) -> None:
         enc = self._encoders.get(key)
         if enc is None:
-            enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=self._signing)
+            signing = None
+            if self._signing_key is not None:
+                sid = keys.stream_id(key)
+                signing = M.new_signing(self._signing_key, len(self._encoders) if sid is None else sid)
+            enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=signing, clock=self._clock)
         payload = enc.batch(msgs)
         self.published[key] = self.published.get(key, 0) + len(msgs)
         self.transport.publish(key, payload)

@@ -118,13 +118,23 @@ class _NullFile:
 _SIGNING_EPOCH = 1420070400
 
 
-def new_signing(key: bytes, link_id: int = 0) -> Any:
-    """The signing state of one sending node, shared by all of its encoders.
+class SigningClock:
+    """One sending node's signing timestamp (10 µs units since 2015-01-01), shared by all of its
+    streams so that it never goes back, whichever stream a frame is on."""
 
-    MAVLink 2 receivers reject a frame whose 48-bit timestamp (10 µs units since 2015-01-01) is
-    not above the last one seen on its stream (link id, system, component). One node publishes on
-    several key expressions; with one shared, strictly increasing timestamp they are one stream,
-    so no receiver mistakes one key's frames for replays of another's. ``key``: 32 bytes.
+    def __init__(self) -> None:
+        self.t = int((time.time() - _SIGNING_EPOCH) * 1e5)
+
+
+def new_signing(key: bytes, link_id: int = 0) -> Any:
+    """The signing state of one stream (``link_id`` 0..255) with a 32-byte ``key``.
+
+    MAVLink 2 receivers reject a frame whose 48-bit timestamp is not above the last one seen on
+    its stream (link id, system, component). A node publishes on several key expressions, which
+    Zenoh does not order among themselves (seen: a frame on a freshly declared key overtaking an
+    older one on another key), so each key is its own stream (link id from
+    :func:`comms.keys.stream_id` or the order of first use), and a :class:`SigningClock` shared by
+    the node's streams keeps every stream's timestamps above anything the node sent before.
     """
     if len(key) != 32:
         raise ValueError(f"MAVLink 2 signing key must be 32 bytes, not {len(key)}")
@@ -161,15 +171,21 @@ class Encoder:
     """
 
     def __init__(self, sysid: int, compid: int = 1, signing_key: bytes | None = None,
-                 signing: Any = None):
+                 signing: Any = None, clock: SigningClock | None = None):
         self._m = new_mavlink(sysid, compid, signing_key, signing)
+        self._clock = clock
 
     @property
     def seq(self) -> int:
         return self._m.seq
 
     def pack(self, msg: Any) -> bytes:
+        sg, clock = self._m.signing, self._clock
+        if clock is not None:
+            sg.timestamp = max(sg.timestamp, clock.t)
         frame = msg.pack(self._m)
+        if clock is not None:
+            clock.t = sg.timestamp
         self._m.seq = (self._m.seq + 1) % 256
         return bytes(frame)
 
@@ -239,7 +255,7 @@ class Decoder:
     def __init__(self, signing_key: bytes | None = None):
         self._m = mav.MAVLink(_NullFile(), srcSystem=255, srcComponent=0)
         self._m.robust_parsing = True
-        self._sig_reason = ""
+        self._sig_reasons: list[str] = []  # why each failed signature check failed, in order
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError(f"MAVLink 2 signing key must be 32 bytes, not {len(signing_key)}")
@@ -265,7 +281,7 @@ class Decoder:
             sg.timestamp = ts0
             tlow, thigh = self._m.mav_sign_unpacker.unpack(msgbuf[-12:-6])
             ts = tlow + (thigh << 32)
-            self._sig_reason = AUTH_REPLAY if had and ts <= last else AUTH_BAD_SIGNATURE
+            self._sig_reasons.append(AUTH_REPLAY if had and ts <= last else AUTH_BAD_SIGNATURE)
         return ok
 
     def _reset(self) -> None:
@@ -283,6 +299,7 @@ class Decoder:
             st.count("oversize")
             return []
         self._reset()
+        self._sig_reasons.clear()
         before = st.rejected
         out: list[Any] = []
         try:
@@ -299,8 +316,9 @@ class Decoder:
                     data = bytes(getattr(msg, "data", b"") or b"")
                     sysid = data[5] if len(data) > 5 else 0
                     signed = len(data) > 2 and bool(data[2] & 0x01)
-                    st.reject(sysid, (self._sig_reason or AUTH_BAD_SIGNATURE) if signed else AUTH_UNSIGNED)
-                    self._sig_reason = ""
+                    why = (self._sig_reasons.pop(0) if self._sig_reasons else AUTH_BAD_SIGNATURE) \
+                        if signed else AUTH_UNSIGNED
+                    st.reject(sysid, why)
                 elif "unknown" in reason.lower() and "message" in reason.lower():
                     st.unknown_ids += 1
                     st.count("unknown_id")

@@ -8,6 +8,7 @@
     picket router [--listen tcp/IP:PORT]  a Zenoh router for runs over several hosts
     picket bench-tick [SCENARIO] [--runs N]                   tick rate of a scenario
     picket nav-tables [--out FILE]        the thesis's Tables 8.1, 9.1, 10.1 and the sensing count, measured
+    picket soak [--ticks 100000] [--robots 10] [--out FILE]   memory of a long run (benchmark)
 
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
@@ -370,6 +371,11 @@ def main(argv: list[str] | None = None) -> int:
     nt.add_argument("--out", default=None)
     nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
         ["--out", a.out] if a.out else []))
+
+    so = sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots)",
+                        add_help=False)
+    so.add_argument("rest", nargs=argparse.REMAINDER)
+    so.set_defaults(fn=lambda a: __import__("launch_scripts.soak", fromlist=["main"]).main(a.rest))
 
     a = ap.parse_args(argv)
     if a.cmd == "router" and not a.listen:

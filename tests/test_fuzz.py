@@ -6,6 +6,7 @@ or as from an unknown sender or on a key its sender does not own."""
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from comms import mavlink as M
@@ -107,3 +108,30 @@ def test_ten_thousand_hostile_batches_never_crash_and_are_all_accounted_for(case
         assert a.sender in TABLE.values()
     if signed_rx and key != KEY:  # unsigned or signed with another key: nothing gets through
         assert accounted == 0 and ok == 0
+
+
+def test_atheris_coverage_guided_fuzzing_of_decoder_and_link(tmp_path):
+    """20,000 libFuzzer inputs (atheris, fixed seed) grown from a corpus of real batches; the
+    harness (tests/fuzz_atheris.py) fails on any exception or unaccounted batch."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("atheris")
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    n = 0
+    for sysid in (2, 3, 7, 200):
+        for key in (None, KEY, OTHER):
+            for kinds in ([0], [1], [2], [3], [4], [0, 2, 3], [5]):
+                for head in (0, 1, 2, 3, 6, 7):
+                    (corpus / f"seed{n}").write_bytes(bytes([head]) + _frames(sysid, kinds, 3, key))
+                    n += 1
+    harness = Path(__file__).with_name("fuzz_atheris.py")
+    p = subprocess.run([sys.executable, str(harness), str(corpus), "-runs=20000", "-seed=1",
+                        "-max_len=2048", "-rss_limit_mb=2048"],
+                       capture_output=True, text=True, timeout=300, start_new_session=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    m = re.search(r"Done (\d+) runs", p.stderr)
+    assert m and int(m.group(1)) >= 20000, p.stderr[-2000:]

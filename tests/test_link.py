@@ -108,3 +108,85 @@ def test_frames_of_a_future_tick_wait_for_the_receiver():
     assert drain(b) == []  # deferred: the receiver is still at tick 4
     arr = b.advance(5, (1.0, 2.0))
     assert len(arr) == 1 and arr[0].tick == 5
+
+
+# ---- issue #8: signing and the publisher check
+
+KEY = bytes(range(32))
+
+
+class _Capture:
+    """A transport that keeps what is published, to deliver it later in any order."""
+
+    def __init__(self):
+        self.sent = []
+
+    def publish(self, key, payload):
+        self.sent.append((key, payload))
+
+    def subscribe(self, keyexpr, callback):
+        pass
+
+    def close(self):
+        pass
+
+
+def _rx(signed=True):
+    bus = MemoryBus()
+    rx = Link(MemoryTransport(bus), "r1", 2, TABLE, signing_key=KEY if signed else None)
+    rx.subscribe("picket/t/obs/r1")
+    rx.subscribe("picket/t/ctl")
+    rx.subscribe("picket/t/nbr/idx/*", faulty=False)
+    return bus, rx
+
+
+def _drain(rx):
+    out = []
+    while (a := rx.recv(0.0)) is not None:
+        out.append(a)
+    return out
+
+
+def test_a_nodes_keys_are_separate_signing_streams_so_reordering_across_keys_is_not_a_replay():
+    """Zenoh orders a publisher's samples, not different keys': a frame on the world's ctl key may
+    overtake an earlier observation. Both must be accepted (the bug that made a runtime kill drop an
+    intruder's observation in the first version)."""
+    cap = _Capture()
+    world = Link(cap, "world", 1, TABLE, signing_key=KEY)
+    world.send("picket/t/obs/r1", [mav.MAVLink_picket_tick_message(1, 0, 0, 0)])
+    world.send("picket/t/obs/r1", [mav.MAVLink_picket_tick_message(2, 0, 0, 0)])
+    world.send("picket/t/ctl", [mav.MAVLink_run_control_message(2, 1, 0)])
+    bus, rx = _rx()
+    for key, payload in [cap.sent[2], cap.sent[0], cap.sent[1]]:  # ctl first
+        bus.publish(key, payload)
+    got = _drain(rx)
+    assert len(got) == 3 and rx.security()["rejected_total"] == 0
+    bus.publish(*cap.sent[1])  # a genuine replay on one key is still one
+    assert _drain(rx) == [] and rx.security()["rejected"] == {"world": {"replay": 1}}
+
+
+def test_a_frame_on_a_key_its_sender_does_not_own_is_dropped_and_counted():
+    cap = _Capture()
+    r2 = Link(cap, "r2", 3, TABLE, signing_key=KEY)  # a swarm member, with the run's key
+    r2.send("picket/t/nbr/idx/1", [st(0, 1)])  # pretending to be r1's state
+    r2.send("picket/t/obs/r1", [mav.MAVLink_picket_tick_message(1, 0, 0, 0)])  # pretending to be the world
+    r2.send("picket/t/nbr/idx/2", [st(0, 2)])  # its own key: fine
+    bus, rx = _rx()
+    for k, p in cap.sent:
+        bus.publish(k, p)
+    got = _drain(rx)
+    assert [a.key for a in got] == ["picket/t/nbr/idx/2"]
+    assert rx.security()["rejected"] == {"r2": {"wrong_key": 2}}
+
+
+def test_owner_of_every_key_of_the_scheme():
+    from comms import keys
+
+    assert keys.owner(keys.obs("t", "r3")) == "world" and keys.owner(keys.ctl("t")) == "world"
+    assert keys.owner(keys.cmd("t", "x2")) == "x2" and keys.owner(keys.nbr_idx("t", 4)) == "r4"
+    assert keys.owner(keys.nbr_cell("t", 3, -1, "r7")) == "r7" and keys.owner(keys.fault("t")) == "operator"
+    assert keys.owner(keys.alive("t", "r1")) == "r1"
+    assert keys.owner("picket/t/whatever/r1") == "" and keys.owner("other/t/obs/r1") is None
+    assert keys.stream_id(keys.nbr_cell("t", 17, 2, "r1")) == 16 * 1 + 2 and keys.stream_id(keys.cmd("t", "r1")) is None
+    ids = {keys.stream_id(keys.nbr_cell("t", cx, cy, "r1")) for cx in range(5, 21) for cy in range(-3, 13)}
+    assert len(ids) == 256  # any 16 x 16 block of cells: distinct streams
