@@ -170,3 +170,31 @@ def test_a_signal_at_a_random_moment_leaves_a_verified_recording_and_a_summary(c
         ev = _events(run_dir)  # every line parses
         assert ev[0]["type"] == "run_start" and ev[-1]["type"] == "run_end"
         assert wait_gone(str(sub), 5) == []
+
+
+@pytest.mark.parametrize("name,msg", [
+    ("eps_straight", lambda t: __import__("comms.mavlink", fromlist=["mav"]).mav.MAVLink_curve_cmd_message(t, 1e3, 0)),
+    ("igd_k1", lambda t: __import__("comms.mavlink", fromlist=["mav"]).mav.MAVLink_velocity_cmd_message(t, 300.0, 0.0)),
+    ("pesa_one", lambda t: __import__("comms.mavlink", fromlist=["mav"]).mav.MAVLink_unicycle_cmd_message(t, 0.1, 1e4, 0)),
+])
+def test_an_impossible_speed_is_counted_and_dropped_by_the_world(name, msg):
+    """A command past the robot's limits (a broken or hostile sender) answers the tick as a zero
+    command and is counted per sender; a command within the limits is taken."""
+    from launch_scripts.launcher import validate_file
+    from picket import kinds
+    from picket.scenario import resolve
+    from world.node import WorldNode
+
+    sc = resolve(validate_file(ROOT / "scenarios" / f"{name}.toml"), None, ROOT / "scenarios")
+    kd = kinds.of(sc)
+    w = kinds.load_obj(kd.world)(sc, "t", lambda e: None) if kd is not None else WorldNode(sc, "t", lambda e: None)
+    w.observations()
+    t = w.core.tick if hasattr(w.core, "tick") else w.core.state.tick
+    assert w.on_command("r1", [msg(t)])
+    assert w.impossible_commands == {"r1": 1}
+    assert "r1" not in w.expected()  # answered: the world does not wait for it
+    ok = msg(t)
+    for f in ("u", "vx", "omega"):  # the same command within the limits: taken, not counted
+        if hasattr(ok, f):
+            setattr(ok, f, 0.0)
+    assert w.on_command("r2", [ok]) and w.impossible_commands == {"r1": 1}

@@ -13,6 +13,7 @@ from comms.mavlink import mav
 from picket import nodes
 from picket.igd_scenario import IgdScenario
 from world.fault_apply import FaultApplier
+from world.kinematics import impossible
 from world.igd_sim import IgdWorldCore
 
 
@@ -27,6 +28,7 @@ class IgdWorldNode(FaultApplier):
         self._iv = np.zeros((self.m, 2))
         self._got: set[str] = set()
         self.missing_commands: dict[str, int] = {}
+        self.impossible_commands: dict[str, int] = {}
         self._digest = hashlib.sha256()
         self.trajectory: list[Any] = []
         if self.tel is not None:
@@ -77,7 +79,10 @@ class IgdWorldNode(FaultApplier):
                 continue
             typ = m.get_type()
             if typ == "VELOCITY_CMD" and math.isfinite(m.vx) and math.isfinite(m.vy):
-                if sender.startswith("r"):
+                if sender.startswith("r") and impossible(math.hypot(m.vx, m.vy), self.sc.robots.v):
+                    self.impossible_commands[sender] = self.impossible_commands.get(sender, 0) + 1
+                    self._rv[nodes.index_of(sender) - 1] = (0.0, 0.0)  # counted, dropped: 0 this tick
+                elif sender.startswith("r"):
                     self._rv[nodes.index_of(sender) - 1] = (m.vx, m.vy)
                 else:
                     self._iv[nodes.index_of(sender) - 1] = (m.vx, m.vy)
@@ -130,6 +135,7 @@ class IgdWorldNode(FaultApplier):
                 "mean_epochs_per_period": (float(np.mean([p["epochs"] for p in core.periods]))
                                            if core.periods else None),
                 "crossings": [], "intercepted": det, "condition_t0": None, "W": [], "W_rose": None,
+                "impossible_commands": self.impossible_commands,
                 **self.fault_summary()}
 
     def trajectory_digest(self) -> str:

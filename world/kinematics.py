@@ -95,3 +95,14 @@ def clip_speed(v: np.ndarray, v_max: float) -> np.ndarray:
 def point_step(x: np.ndarray, v: np.ndarray, dt: float, v_max: float) -> np.ndarray:
     """A point intruder: ẋ = v, |v| <= V_I (eq. 3.1). x (2,) m, v (2,) m/s. Returns x (2,)."""
     return np.asarray(x, float) + clip_speed(v, v_max) * dt
+
+
+#: Relative tolerance on a commanded speed: float32 rounding of the wire format is ~6e-8.
+SPEED_TOL = 1e-5
+
+
+def impossible(value: float, limit: float) -> bool:
+    """True when a commanded speed (m/s or rad/s) is beyond what the robot can do: |value| above
+    ``limit`` by more than SPEED_TOL (relative). Our laws saturate at the limit; a command past it
+    comes from a broken or hostile sender, and the world counts and drops it (issue #8)."""
+    return abs(value) > limit * (1.0 + SPEED_TOL) + 1e-12

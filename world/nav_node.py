@@ -19,6 +19,7 @@ from comms.mavlink import mav
 from picket import nodes
 from picket.nav_scenario import NavScenario, field_gap_ok
 from world.fault_apply import FaultApplier
+from world.kinematics import impossible
 from world.nav_sim import NavWorldCore
 
 RAYS_PER_BLOCK = 32
@@ -36,6 +37,7 @@ class NavWorldNode(FaultApplier):
         self._got: set[str] = set()
         self.missing_commands: dict[str, int] = {}
         self.bad_commands = 0
+        self.impossible_commands: dict[str, int] = {}
         self._digest = hashlib.sha256()
         self.trajectory: list[Any] = []
         self._step_of = {i: 0 for i in range(self.n)}
@@ -90,6 +92,12 @@ class NavWorldNode(FaultApplier):
                 continue
             if not (math.isfinite(m.v) and math.isfinite(m.omega)):
                 self.bad_commands += 1
+                continue
+            r = self.sc.robots
+            if impossible(m.v, r.v) or impossible(m.omega, r.omega_max):  # counted, dropped: 0 this tick
+                self.impossible_commands[sender] = self.impossible_commands.get(sender, 0) + 1
+                self._cmd[i] = (0.0, 0.0)
+                took = True
                 continue
             self._cmd[i] = (m.v, m.omega)
             if m.flags & mav.PICKET_CMD_REQUEST_SCAN:
@@ -162,6 +170,7 @@ class NavWorldNode(FaultApplier):
                 "assumption_11_2": core.speed_ratio <= 1.0 + 1e-9,
                 "obstacles": [_ob_dict(o) for o in sc.obstacles], "robots": robots,
                 "bad_commands": self.bad_commands,
+                "impossible_commands": self.impossible_commands,
                 "crossings": [], "intercepted": None, "escapes": None, "condition_t0": None, "W": [], "W_rose": None,
                 **self.fault_summary()}
 

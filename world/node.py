@@ -24,6 +24,7 @@ from comms.mavlink import mav
 from picket import nodes
 from picket.scenario import Scenario
 from world.fault_apply import FaultApplier
+from world.kinematics import impossible
 from world.sim import WorldCore
 
 STATUS_KILLED = mav.PICKET_NODE_KILLED
@@ -60,6 +61,7 @@ class WorldNode(FaultApplier):
         self._got: set[str] = set()
         self.missing_commands: dict[str, int] = {}
         self.bad_commands = 0
+        self.impossible_commands: dict[str, int] = {}
         self.stale_commands = 0
         self.trajectory: list[TickRecord] = []
         self.w_series: list[list[float]] = []
@@ -144,6 +146,11 @@ class WorldNode(FaultApplier):
                 i = nodes.index_of(sender) - 1
                 if not _finite(m.u) or not 0 <= i < self.n:
                     self.bad_commands += 1
+                    continue
+                if impossible(m.u, self.sc.robots.v_max):  # counted, dropped: this tick's u is 0
+                    self.impossible_commands[sender] = self.impossible_commands.get(sender, 0) + 1
+                    self._u[i] = 0.0
+                    took = True
                     continue
                 self._u[i] = m.u
                 self._compliant[i] = bool(m.flags & mav.PICKET_CMD_COMPLIANT)
@@ -234,6 +241,7 @@ class WorldNode(FaultApplier):
             "W_rose": any(f["rose"] for f in w_flags),
             **self.fault_summary(),
             "bad_commands": self.bad_commands,
+            "impossible_commands": self.impossible_commands,
             "stale_commands": self.stale_commands,
         }
 
