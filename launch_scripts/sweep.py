@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from picket.config import ConfigError, load
+from picket.config import ConfigError, load, read_toml
 from picket.runinfo import write_text_atomic
 from picket.stats import mean_ci, wilson
 
@@ -113,6 +113,8 @@ def set_path(d: dict[str, Any], path: str, value: Any) -> None:
             raise ConfigError(f"grid.{path}", f"bad parameter path {path!r}")
         key, idx = m.group(1), m.group(2)
         last = n == len(parts) - 1
+        if not isinstance(cur, dict):
+            raise ConfigError(f"grid.{path}", f"{'.'.join(parts[:n]) or 'the scenario'} is not a table")
         if idx is None:
             if last:
                 cur[key] = value
@@ -145,21 +147,20 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
     """The experiment, the base scenario table, and the scenario's directory. ConfigError on bad
     input. ``seeds`` and ``sets`` (path -> value) override the file (reduced-size runs)."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError("experiment", f"file not found: {path}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("experiment", f"TOML syntax error: {e}") from None
+    data = read_toml(p, "experiment")
     if seeds is not None:
         data["seeds"] = seeds
     if engine is not None:
         data["engine"] = engine
     ex = load(Experiment, data)
-    sp = (p.parent / ex.scenario).resolve()
-    if not sp.is_file():
+    try:
+        sp = (p.parent / ex.scenario).resolve()
+        found = sp.is_file()
+    except OSError as e:
+        raise ConfigError("scenario", f"bad path {ex.scenario!r}: {e.strerror or e}") from None
+    if not found:
         raise ConfigError("scenario", f"file not found: {ex.scenario}")
-    base = _merge(tomllib.loads(sp.read_text()), ex.base)
+    base = _merge(read_toml(sp, "scenario"), ex.base)
     for k, v in (sets or {}).items():
         set_path(base, k, v)
     # every point must give a valid scenario: check them all before anything runs
@@ -191,8 +192,10 @@ def scenario_for(base: dict[str, Any], point: dict[str, Any], base_dir: Path) ->
     d = copy.deepcopy(base)
     for k, v in point.items():
         set_path(d, k, v)
-    for it in d.get("intruders", []):  # plug-in paths stay valid from the sweep's directory
-        if it.get("plugin") and not Path(it["plugin"]).is_absolute():
+    its = d.get("intruders", [])
+    for it in its if isinstance(its, list) else []:  # plug-in paths stay valid from the sweep's directory
+        if isinstance(it, dict) and isinstance(it.get("plugin"), str) and it["plugin"] \
+                and not Path(it["plugin"]).is_absolute():
             it["plugin"] = str((base_dir / it["plugin"]).resolve())
     return d
 

@@ -117,3 +117,38 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: to_dict(v) for k, v in obj.items()}
     return obj
+
+
+#: A scenario or experiment file larger than this is refused unread (hostile input).
+MAX_INPUT_BYTES = 16 * 1024 * 1024
+
+
+def read_text(path: Any, what: str) -> str:
+    """The text of an input file, or ConfigError naming ``what``: missing, unreadable, too large,
+    not UTF-8."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            raise ConfigError(what, f"file not found: {path}")
+        if p.stat().st_size > MAX_INPUT_BYTES:
+            raise ConfigError(what, f"file larger than {MAX_INPUT_BYTES} bytes: {path}")
+        return p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(what, f"not UTF-8 text (byte {e.start}): {path}") from None
+    except OSError as e:
+        raise ConfigError(what, f"cannot read {path}: {e.strerror or e}") from None
+
+
+def read_toml(path: Any, what: str) -> dict[str, Any]:
+    """A TOML input file as a table, or ConfigError naming ``what`` (see read_text)."""
+    import tomllib
+
+    text = read_text(path, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(what, f"TOML syntax error: {e}") from None
+    except RecursionError:
+        raise ConfigError(what, "TOML nested too deeply") from None

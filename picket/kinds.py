@@ -43,6 +43,10 @@ def load_obj(path: str) -> Any:
 def of(sc_or_data: Any) -> Kind | None:
     """The registered kind of a scenario (or its TOML/JSON dict); None for intercept."""
     k = sc_or_data.get("kind") if isinstance(sc_or_data, dict) else getattr(sc_or_data, "kind", "intercept")
+    if not isinstance(k, (str, type(None))):
+        from picket.config import ConfigError
+
+        raise ConfigError("kind", f"must be a string, not {type(k).__name__}")
     if k in (None, "intercept") or k not in KINDS:
         return None
     return KINDS.get(k)

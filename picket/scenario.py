@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -270,20 +269,16 @@ def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
 
 
 def read(path: str | Path) -> Scenario:
+    from picket.config import read_text, read_toml
+
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError("scenario", f"file not found: {path}")
     if p.suffix == ".json":  # a scenario table as JSON (what `picket sweep` writes)
         try:
-            data = json.loads(p.read_text())
-        except ValueError as e:
+            data = json.loads(read_text(p, "scenario"))
+        except (ValueError, RecursionError) as e:
             raise ConfigError("scenario", f"JSON syntax error: {e}") from None
         return parse(data, p.parent)
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("scenario", f"TOML syntax error: {e}") from None
-    return parse(data, p.parent)
+    return parse(read_toml(p, "scenario"), p.parent)
 
 
 def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | None = None,

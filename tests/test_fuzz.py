@@ -6,6 +6,8 @@ or as from an unknown sender or on a key its sender does not own."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -135,3 +137,90 @@ def test_atheris_coverage_guided_fuzzing_of_decoder_and_link(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     m = re.search(r"Done (\d+) runs", p.stderr)
     assert m and int(m.group(1)) >= 20000, p.stderr[-2000:]
+
+
+# ---- hostile scenario and experiment files: one clear error (ConfigError), never a crash
+
+_SC_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+_SCENARIO_TEXTS = sorted(p.read_text() for p in _SC_DIR.glob("*.toml"))
+_VALUES = ["nan", "inf", "-inf", "1e400", "-1", "0", "1e308", '"x"', "[]", "{}", "true", "[[1, 2], 3]",
+           '"' + "a" * 300 + '"', "99999999999999999999"]
+
+
+@st.composite
+def hostile_scenario(draw):
+    text = draw(st.sampled_from(_SCENARIO_TEXTS))
+    lines = text.splitlines()
+    how = draw(st.sampled_from(["value", "value", "value", "drop", "dup", "truncate", "bytes", "key"]))
+    if how == "value":  # an assignment gets a hostile value
+        idx = [i for i, ln in enumerate(lines) if "=" in ln and not ln.lstrip().startswith("#")]
+        if idx:
+            i = draw(st.sampled_from(idx))
+            lines[i] = lines[i].split("=", 1)[0] + "= " + draw(st.sampled_from(_VALUES))
+    elif how == "drop" and lines:
+        del lines[draw(st.integers(0, len(lines) - 1))]
+    elif how == "dup" and lines:
+        i = draw(st.integers(0, len(lines) - 1))
+        lines.insert(i, lines[i])
+    elif how == "key" and lines:
+        lines.insert(draw(st.integers(0, len(lines))), draw(st.sampled_from(["unknown_key = 1", "[nowhere]",
+                                                                              "[[intruders]]", "[robots]"])))
+    data = "\n".join(lines).encode()
+    if how == "truncate":
+        data = data[:draw(st.integers(0, len(data)))]
+    elif how == "bytes":
+        b = bytearray(data)
+        for _ in range(draw(st.integers(1, 8))):
+            if b:
+                b[draw(st.integers(0, len(b) - 1))] = draw(st.integers(0, 255))
+        data = bytes(b)
+    return data
+
+
+@settings(max_examples=3000, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(hostile_scenario())
+def test_a_hostile_scenario_file_gives_a_config_error_and_nothing_else(tmp_path_factory, data):
+    from launch_scripts.launcher import validate_file
+    from picket.config import ConfigError
+    from picket.scenario import resolve
+
+    p = tmp_path_factory.getbasetemp() / "hostile.toml"
+    p.write_bytes(data)
+    try:
+        sc = validate_file(p)
+        resolve(sc, None, _SC_DIR)
+    except ConfigError as e:
+        assert str(e) and "\n" not in str(e)  # one line, naming the field
+
+
+_EXP_DIR = _SC_DIR.parent / "experiments"
+_EXPERIMENT_TEXTS = sorted(p.read_text().replace('"../scenarios/', f'"{_SC_DIR}/')
+                           for p in _EXP_DIR.glob("*.toml"))
+
+
+@st.composite
+def hostile_experiment(draw):
+    lines = draw(st.sampled_from(_EXPERIMENT_TEXTS)).splitlines()
+    idx = [i for i, ln in enumerate(lines) if "=" in ln and not ln.lstrip().startswith("#")]
+    i = draw(st.sampled_from(idx))
+    lines[i] = lines[i].split("=", 1)[0] + "= " + draw(st.sampled_from(_VALUES + ['"../nowhere.toml"', "[nan]"]))
+    data = "\n".join(lines).encode()
+    if draw(st.booleans()):
+        data = data[:draw(st.integers(0, len(data)))]
+    return data
+
+
+@settings(max_examples=400, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(hostile_experiment())
+def test_a_hostile_experiment_file_gives_a_config_error_and_nothing_else(tmp_path_factory, data):
+    from launch_scripts.sweep import read_experiment
+    from picket.config import ConfigError
+
+    p = tmp_path_factory.getbasetemp() / "hostile_experiment.toml"
+    p.write_bytes(data)
+    try:
+        read_experiment(p)
+    except ConfigError as e:
+        assert str(e) and "\n" not in str(e)
