@@ -84,10 +84,23 @@ def test_same_seed_same_events_and_trajectories(cli, tmp_path):
 SCEN = sorted(p.name for p in SCENARIOS.glob("*.toml"))
 
 
+MAX_TICKS = 400
+
+
 @pytest.mark.parametrize("name", SCEN)
 def test_every_scenario_runs_multiprocess(cli, tmp_path, name):
-    """Every shipped scenario loads and runs as real processes, and gives the engine's events."""
-    path = SCENARIOS / name
+    """Every shipped scenario loads and runs as real processes, and gives the engine's events —
+    for its first MAX_TICKS ticks (the whole of most; the long ones are run whole by their own
+    tests), to keep the suite's time."""
+    import tomllib
+
+    from launch_scripts.sweep import scenario_for
+
+    d = scenario_for(tomllib.loads((SCENARIOS / name).read_text()), {}, SCENARIOS)
+    dt = float(d.get("dt", 0.05))
+    d["duration"] = min(float(d.get("duration", 1e9)), MAX_TICKS * dt)
+    path = tmp_path / (Path(name).stem + ".json")
+    path.write_text(json.dumps(d))
     out = tmp_path / "runs"
     r = cli.run("run", str(path), "--out", str(out), "--no-telemetry", timeout=180)
     assert r.returncode == 0, r.stderr

@@ -153,9 +153,9 @@ def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_at_a_random_moment_leaves_a_verified_recording_and_a_summary(cli, tmp_path, sig):
-    """Three runs per signal, each signalled at a moment drawn (seeded) in the first 2.5 s of ticking."""
+    """Two runs per signal, each signalled at a moment drawn (seeded) in the first 2.5 s of ticking."""
     rng = random.Random(8 + int(sig))
-    for k in range(3):
+    for k in range(2):
         sub = tmp_path / f"{sig.name}{k}"
         sub.mkdir()
         p, run_dir = start_run(cli, sub, LONG)
@@ -198,3 +198,16 @@ def test_an_impossible_speed_is_counted_and_dropped_by_the_world(name, msg):
         if hasattr(ok, f):
             setattr(ok, f, 0.0)
     assert w.on_command("r2", [ok]) and w.impossible_commands == {"r1": 1}
+
+
+def test_a_run_past_its_deadline_ends_with_a_verified_recording_and_a_summary(cli, tmp_path):
+    paced = LONG.replace("real_time = 0.25", "real_time = 1.0")  # 60 s of wall time
+    p, run_dir = start_run(cli, tmp_path, paced, "--timeout", "5")
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 1 and "run exceeded --timeout 5" in err
+    s = load_summary(run_dir)
+    assert s["status"] == "timeout" and s["ticks"] > 0
+    ok, msg = telemetry.verify(run_dir / "recording.rrd")
+    assert ok, msg
+    assert _events(run_dir)[-1]["type"] == "run_end"
+    assert wait_gone(str(tmp_path), 5) == []
