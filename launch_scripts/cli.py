@@ -280,6 +280,11 @@ def main(argv: list[str] | None = None) -> int:
     from picket.proc import die_with_parent
 
     die_with_parent()  # when started by `picket sweep`
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["soak"]:  # its own parser (argparse.REMAINDER does not pass options through)
+        from launch_scripts import soak
+
+        return soak.main(args[1:])
     ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
                                  "intruder interception, one OS process per robot, over Zenoh.")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -372,12 +377,10 @@ def main(argv: list[str] | None = None) -> int:
     nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
         ["--out", a.out] if a.out else []))
 
-    so = sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots)",
-                        add_help=False)
-    so.add_argument("rest", nargs=argparse.REMAINDER)
-    so.set_defaults(fn=lambda a: __import__("launch_scripts.soak", fromlist=["main"]).main(a.rest))
+    sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "
+                   "picket soak --help")
 
-    a = ap.parse_args(argv)
+    a = ap.parse_args(args)
     if a.cmd == "router" and not a.listen:
         a.listen = ["tcp/127.0.0.1:7447"]
     try:

@@ -42,7 +42,7 @@ v_max = 3.0
 eps = 0.5
 [[intruders]]
 policy = "waypoints"
-v_max = 1.0
+v_max = 3.5
 start = [20.0, 15.0]
 params = {{ points = {points} }}
 [runtime]
@@ -106,7 +106,7 @@ def growth(samples: list[int]) -> float | None:
 
 def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: float = 1.0) -> dict[str, Any]:
     dt = 0.05
-    pts = [[4.0, 4.0], [36.0, 4.0], [36.0, 16.0], [4.0, 16.0]] * 100
+    pts = [[4.0, 4.0], [36.0, 4.0], [36.0, 16.0], [4.0, 16.0]] * 300
     text = SCENARIO.format(duration=ticks * dt, robots=robots, points=json.dumps(pts))
     with tempfile.TemporaryDirectory(prefix="picket-soak-") as td:
         sc = Path(td) / "soak.toml"

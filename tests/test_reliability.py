@@ -211,3 +211,44 @@ def test_a_run_past_its_deadline_ends_with_a_verified_recording_and_a_summary(cl
     assert ok, msg
     assert _events(run_dir)[-1]["type"] == "run_end"
     assert wait_gone(str(tmp_path), 5) == []
+
+
+@pytest.mark.parametrize("name", ["eps_straight", "igd_k1", "trap_table101"])
+def test_a_lost_robot_is_failed_for_its_teammates_and_a_restarted_one_comes_back(name):
+    """The world's side of liveliness, in-process: after on_node_lost("r2") its command is not
+    awaited, from the next tick it gets no observation, every teammate gets NODE_STATUS KILLED for
+    it (what IGD's Alg. 7.2 and the Ch. 10 laws act on), and the world treats it as failed (a nav
+    robot's sensor sees it as a static body); on_node_back re-admits it a tick later."""
+    from comms.mavlink import mav
+    from launch_scripts.launcher import validate_file
+    from picket import kinds, nodes
+    from picket.scenario import resolve
+    from world.node import WorldNode
+
+    sc = resolve(validate_file(ROOT / "scenarios" / f"{name}.toml"), None, ROOT / "scenarios")
+    kd = kinds.of(sc)
+    events: list[dict] = []
+    w = kinds.load_obj(kd.world)(sc, "t", events.append) if kd is not None else WorldNode(sc, "t", events.append)
+    failed = (lambda: w.core.failed) if hasattr(w.core, "failed") else (lambda: w.core.state.failed)
+    sysid = {v: k for k, v in w.table.items()}["r2"]
+
+    def status_frames(out):
+        return {key.rsplit("/", 1)[-1]: [(m.node, m.status) for m in msgs if m.get_type() == "NODE_STATUS"]
+                for key, msgs in out}
+
+    w.observations()
+    assert w.on_node_lost("r2", 123.0) and not w.on_node_lost("r2", 124.0)  # once
+    assert "r2" in w.lost and [e["type"] for e in events if e["type"] == "node_lost"] == ["node_lost"]
+    w.integrate(w.expected() - set(w.lost))
+    out = w.observations()
+    st = status_frames(out)
+    assert "r2" not in st  # no observation for the lost robot
+    robots = [r for r in st if r.startswith("r")]
+    assert robots and all((sysid, mav.PICKET_NODE_KILLED) in st[r] for r in robots)
+    assert bool(failed()[1]) and "r2" not in w.expected()
+    assert w.on_node_back("r2", 125.0)
+    w.integrate(w.expected())
+    st = status_frames(w.observations())
+    assert "r2" in st and not bool(failed()[1]) and "r2" in w.expected()
+    assert all((sysid, mav.PICKET_NODE_ALIVE) in st[r] for r in st if r.startswith("r") and r != "r2")
+    assert [e["type"] for e in events if e["type"] == "node_rejoined"] == ["node_rejoined"]
