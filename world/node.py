@@ -12,6 +12,7 @@ Tick protocol (one tick t):
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -31,6 +32,10 @@ STATUS_KILLED = mav.PICKET_NODE_KILLED
 STATUS_ALIVE = mav.PICKET_NODE_ALIVE
 STATUS_FAILED = mav.PICKET_NODE_FAILED
 STATUS_EXITED = mav.PICKET_NODE_EXITED
+
+
+#: Points of an intruder's trail kept for drawing; beyond, the trail is thinned by half.
+TRAIL_MAX = 4000
 
 
 def _finite(*vals: float) -> bool:
@@ -63,8 +68,10 @@ class WorldNode(FaultApplier):
         self.bad_commands = 0
         self.impossible_commands: dict[str, int] = {}
         self.stale_commands = 0
-        self.trajectory: list[TickRecord] = []
-        self.w_series: list[list[float]] = []
+        #: called with each tick's record (the process shell streams them to trajectory.json);
+        #: nothing per tick is kept in memory, so a run of any length has a flat footprint
+        self.on_record: Callable[[TickRecord], None] | None = None
+        self._digest = hashlib.sha256()
         self._trails: list[list[list[float]]] = [[list(map(float, p))] for p in self.core.state.xi]
         # ---- comms faults: the same pure timeline the robots' links use
         self.table = nodes.sysid_table(self.n, self.m)
@@ -181,11 +188,15 @@ class WorldNode(FaultApplier):
         st = core.state
         for j in range(self.m):
             if st.active[j] or crossings and any(c.intruder == j + 1 for c in crossings):
-                self._trails[j].append([float(st.xi[j, 0]), float(st.xi[j, 1])])
-        self.trajectory.append(TickRecord(st.tick, [float(v) for v in st.c],
-                                          [[float(a), float(b)] for a, b in st.xi]))
+                tr = self._trails[j]
+                tr.append([float(st.xi[j, 0]), float(st.xi[j, 1])])
+                if len(tr) > TRAIL_MAX:  # drawn every 10 ticks: keep it bounded (every other point)
+                    del tr[1:-1:2]
+        rec = TickRecord(st.tick, [float(v) for v in st.c], [[float(a), float(b)] for a, b in st.xi])
+        self._digest.update(repr((rec.tick, rec.c, rec.xi)).encode())
+        if self.on_record is not None:
+            self.on_record(rec)
         w = core.track_w()
-        self.w_series.append(w)
         for ev in events:
             self.emit(ev)
         if self.tel is not None:
@@ -225,10 +236,9 @@ class WorldNode(FaultApplier):
         crossings = [c.as_event() for c in core.crossings]
         w_flags = []
         for j, st in enumerate(core.w):
-            vals = [v for v in st.values if v == v]
             w_flags.append({"intruder": j + 1, "rises": st.rises, "max_rise": st.max_rise,
                             "first_rise_tick": st.first_rise_tick, "rose": st.rises > 0,
-                            "W_max": max(vals) if vals else None, "W_min": min(vals) if vals else None})
+                            "W_max": st.w_max, "W_min": st.w_min})
         return {
             "ticks": core.tick,
             "sim_time": core.time,
@@ -246,9 +256,5 @@ class WorldNode(FaultApplier):
         }
 
     def trajectory_digest(self) -> str:
-        import hashlib
-
-        h = hashlib.sha256()
-        for r in self.trajectory:
-            h.update(repr((r.tick, r.c, r.xi)).encode())
-        return h.hexdigest()
+        """SHA-256 over every tick's (tick, c, xi), updated as the run goes."""
+        return self._digest.hexdigest()

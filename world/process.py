@@ -68,6 +68,20 @@ def run(run_dir: Path) -> int:
     else:
         world = WorldNode(sc, info.run_id, emit, tel)
     fault_key = keys.fault(info.run_id)
+    # results/trajectory.json is streamed (a JSON list, one tick a line) to a part file and renamed
+    # at the end: the world keeps nothing per tick in memory
+    traj_part = run_dir / runinfo.RESULTS / ".trajectory.json.part"
+    traj = open(traj_part, "w")
+    traj.write("[")
+    n_rows = 0
+
+    def on_record(r: Any) -> None:
+        nonlocal n_rows
+        traj.write(("\n" if n_rows == 0 else ",\n") + json.dumps({"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True))
+        n_rows += 1
+
+    if hasattr(world, "on_record"):
+        world.on_record = on_record
 
     started = False
 
@@ -166,9 +180,11 @@ def run(run_dir: Path) -> int:
                         "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
                         "link": link.report()})
             write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
-            write_json_atomic(run_dir / runinfo.RESULTS / "trajectory.json",
-                              [{"tick": r.tick, "c": r.c, "xi": r.xi} for r in world.trajectory]
-                              if kd is None else [])
+            traj.write("\n]\n")
+            traj.flush()
+            os.fsync(traj.fileno())
+            traj.close()
+            os.replace(traj_part, run_dir / runinfo.RESULTS / "trajectory.json")
         finally:
             try:
                 os.fsync(ev_fd)

@@ -56,7 +56,9 @@ class WorldState:
 class WStat:
     """W of (3.9)/(4.11) over the run, from t0 on, while some intruder is active."""
 
-    values: list[float] = field(default_factory=list)
+    last: float = math.nan  # the last W evaluated (NaN: none yet, or not evaluated last tick)
+    w_max: float | None = None  # over the run (running, so memory stays flat over any run length)
+    w_min: float | None = None
     rises: int = 0
     max_rise: float = 0.0
     first_rise_tick: int | None = None
@@ -156,14 +158,17 @@ class WorldCore:
             w, s_arg = self.w_of(j)
             st = self.w[j]
             st.last_s = s_arg
-            if st.values and not math.isnan(st.values[-1]):
-                rise = w - st.values[-1]
+            if not math.isnan(st.last):
+                rise = w - st.last
                 if rise > 1e-9:
                     st.rises += 1
                     st.max_rise = max(st.max_rise, rise)
                     if st.first_rise_tick is None:
                         st.first_rise_tick = self.state.tick
-            st.values.append(w)
+            st.last = w
+            if w == w:
+                st.w_max = w if st.w_max is None else max(st.w_max, w)
+                st.w_min = w if st.w_min is None else min(st.w_min, w)
             vals.append(w)
         return vals
 
