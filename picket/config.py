@@ -21,6 +21,11 @@ class ConfigError(ValueError):
         super().__init__(f"{path}: {msg}" if path else msg)
 
 
+#: Magnitude bounds of a number in an input file (hostile input: derived values must not overflow).
+MAX_FLOAT = 1e12
+MAX_INT = 2**63
+
+
 def _join(path: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{path}[{key}]"
@@ -66,13 +71,20 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(path, f"must be a number, not {value!r}")
-        f = float(value)
+        try:
+            f = float(value)
+        except OverflowError:
+            raise ConfigError(path, f"must be within ±{MAX_FLOAT:g}, not {value!r}") from None
         if f != f or f in (float("inf"), float("-inf")):
             raise ConfigError(path, f"must be finite, not {value!r}")
+        if abs(f) > MAX_FLOAT:  # no length, time or speed of a scenario is near this; beyond, derived
+            raise ConfigError(path, f"must be within ±{MAX_FLOAT:g}, not {value!r}")  # values overflow
         return f
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(path, f"must be an integer, not {value!r}")
+        if abs(value) > MAX_INT:
+            raise ConfigError(path, f"must be within ±2^63, not {value!r}")
         return value
     if tp is bool:
         if not isinstance(value, bool):

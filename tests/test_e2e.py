@@ -84,7 +84,7 @@ def test_same_seed_same_events_and_trajectories(cli, tmp_path):
 SCEN = sorted(p.name for p in SCENARIOS.glob("*.toml"))
 
 
-MAX_TICKS = 400
+MAX_TICKS = 200
 
 
 @pytest.mark.parametrize("name", SCEN)

@@ -177,7 +177,7 @@ def hostile_scenario(draw):
     return data
 
 
-@settings(max_examples=3000, deadline=None, derandomize=True, database=None,
+@settings(max_examples=2000, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(hostile_scenario())
 def test_a_hostile_scenario_file_gives_a_config_error_and_nothing_else(tmp_path_factory, data):

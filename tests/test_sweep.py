@@ -126,14 +126,15 @@ def test_review_opens_the_recording(cli, tmp_path):
     assert r.returncode == 2 and "no recording" in r.stderr
 
 
-@pytest.mark.parametrize("name,engine", [("igd_table71", "processes"), ("igd_table71_distance", "inprocess"),
+@pytest.mark.parametrize("name,engine", [("igd_table71", "inprocess"), ("igd_table71_distance", "inprocess"),
                                          ("igd_speed", "inprocess"), ("igd_dropout", "inprocess"),
                                          ("igd_jam", "inprocess"), ("igd_killed", "processes")])
 def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
     """Issue #4's experiment files, end to end at 1 seed a point, 12 s missions: every run finishes
-    and the report has the detection table. Two of them (the table, killed robots) also
-    as real multi-process runs, whose rows (trajectory digests included) must equal the in-process
-    engine's; the others in-process only (the suite's time budget)."""
+    and the report has the detection table. One of them (killed robots) also as real
+    multi-process runs, whose rows (trajectory digests included) must equal the in-process
+    engine's; the others in-process only (the suite's time budget; test_igd.py runs IGD as
+    processes against the engine too)."""
     import csv
 
     r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
