@@ -90,8 +90,7 @@ MAX_TICKS = 200
 @pytest.mark.parametrize("name", SCEN)
 def test_every_scenario_runs_multiprocess(cli, tmp_path, name):
     """Every shipped scenario loads and runs as real processes, and gives the engine's events —
-    for its first MAX_TICKS ticks (the whole of most; the long ones are run whole by their own
-    tests), to keep the suite's time."""
+    for its first MAX_TICKS ticks (the whole of the short ones), to keep the suite's time."""
     import tomllib
 
     from launch_scripts.sweep import scenario_for
