@@ -248,3 +248,16 @@ def test_sigkill_of_the_launcher_leaves_no_orphan(cli, tmp_path):
     os.kill(p.pid, signal.SIGKILL)  # the launcher only, not its process group
     p.wait(10)
     assert wait_gone(str(run_dir), 2.0) == []
+
+
+def test_bench_comms_measures_a_round_trip_between_two_processes(cli, tmp_path):
+    """The comms-floor benchmark runs (its figures are for docs, not asserted): a real second
+    process answers every ping, and the frame costs are measured signed and unsigned."""
+    out = tmp_path / "comms.json"
+    r = cli.run("bench-comms", "--pings", "50", "--frames", "500", "--out", str(out), timeout=120)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["pings"] == 50 and 0 < res["rtt_p50_us"] <= res["rtt_p99_us"] <= res["rtt_max_us"]
+    assert res["frame_signed_bytes"] == res["frame_unsigned_bytes"] + 13  # the MAVLink 2 signature
+    assert "Zenoh round trip" in r.stdout
+    assert procs_mentioning("bench_comms --pong") == []
