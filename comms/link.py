@@ -139,23 +139,15 @@ class ZenohTransport:
         self._subs.append(self.session.liveliness().declare_subscriber(keyexpr, _cb, history=True))
 
     def close(self) -> None:
-        for t in self._tokens:
+        """Undeclare tokens, subscribers (callback ones must go before the session closes) and
+        publishers."""
+        for h in [*self._tokens, *self._subs, *self._pubs.values()]:
             try:
-                t.undeclare()
+                h.undeclare()
             except Exception:
                 pass
         self._tokens.clear()
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except Exception:
-                pass
         self._subs.clear()
-        for p in self._pubs.values():
-            try:
-                p.undeclare()
-            except Exception:
-                pass
         self._pubs.clear()
 
 
