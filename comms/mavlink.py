@@ -150,8 +150,8 @@ def new_mavlink(sysid: int, compid: int = 1, signing_key: bytes | None = None,
                 signing: Any = None) -> Any:
     """A MAVLink v2 endpoint object for one stream. ``sysid`` in 1..255.
 
-    ``signing``: a shared state from :func:`new_signing` (preferred); ``signing_key`` makes a
-    private one."""
+    ``signing``: the stream's state from :func:`new_signing`; ``signing_key`` makes one with
+    link id 0."""
     if not 1 <= sysid <= 255:
         raise ValueError(f"MAVLink system id out of range: {sysid}")
     m = mav.MAVLink(_NullFile(), srcSystem=sysid, srcComponent=compid)

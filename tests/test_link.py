@@ -140,13 +140,6 @@ def _rx(signed=True):
     return bus, rx
 
 
-def _drain(rx):
-    out = []
-    while (a := rx.recv(0.0)) is not None:
-        out.append(a)
-    return out
-
-
 def test_a_nodes_keys_are_separate_signing_streams_so_reordering_across_keys_is_not_a_replay():
     """Zenoh orders a publisher's samples, not different keys': a frame on the world's ctl key may
     overtake an earlier observation. Both must be accepted (the bug that made a runtime kill drop an
@@ -159,10 +152,10 @@ def test_a_nodes_keys_are_separate_signing_streams_so_reordering_across_keys_is_
     bus, rx = _rx()
     for key, payload in [cap.sent[2], cap.sent[0], cap.sent[1]]:  # ctl first
         bus.publish(key, payload)
-    got = _drain(rx)
+    got = drain(rx)
     assert len(got) == 3 and rx.security()["rejected_total"] == 0
     bus.publish(*cap.sent[1])  # a genuine replay on one key is still one
-    assert _drain(rx) == [] and rx.security()["rejected"] == {"world": {"replay": 1}}
+    assert drain(rx) == [] and rx.security()["rejected"] == {"world": {"replay": 1}}
 
 
 def test_a_frame_on_a_key_its_sender_does_not_own_is_dropped_and_counted():
@@ -174,7 +167,7 @@ def test_a_frame_on_a_key_its_sender_does_not_own_is_dropped_and_counted():
     bus, rx = _rx()
     for k, p in cap.sent:
         bus.publish(k, p)
-    got = _drain(rx)
+    got = drain(rx)
     assert [a.key for a in got] == ["picket/t/nbr/idx/2"]
     assert rx.security()["rejected"] == {"r2": {"wrong_key": 2}}
 
