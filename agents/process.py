@@ -26,6 +26,7 @@ from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry, install_exit_handlers
 from picket import nodes, runinfo
+from picket.proc import usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import loads
 
@@ -54,6 +55,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     session = open_session(ep)
     transport = ZenohTransport(session)
     node: Any = None
+    node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     link: Link | None = None
     status = "error"
     stats = {"neighbour_timeouts": 0, "ticks": 0}
@@ -63,15 +65,15 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             cls_path = kd.robot if kind == "robot" else kd.intruder
             if cls_path is None:
                 raise ValueError(f"a {kd.name} scenario has no {kind} nodes")
-            node = kinds.load_obj(cls_path)(sc, info.run_id, idx, tel)
+            node = kinds.load_obj(cls_path)(sc, info.run_id, idx, node_tel)
         elif kind == "robot":
             from agents.robot import RobotNode
 
-            node = RobotNode(sc, info.run_id, idx, tel)
+            node = RobotNode(sc, info.run_id, idx, node_tel)
         else:
             from agents.intruder import IntruderNode
 
-            node = IntruderNode(sc, info.run_id, idx, tel)
+            node = IntruderNode(sc, info.run_id, idx, node_tel)
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
@@ -108,6 +110,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 heard.add(arr.sender)
             started = dispatch(node, link, arr)
         # ---- lock-step
+        stats["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
         idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0
         while True:
             if kind == "robot":
@@ -163,7 +166,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     finally:
         try:
             res = node.result() if node is not None else {"node": node_name}
-            res.update({"status": status, "exit_code": code, **stats})
+            res.update({"status": status, "exit_code": code, **stats, "usage": usage()})
             if link is not None:
                 res["link"] = link.report()
             write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)

@@ -247,6 +247,8 @@ class Link:
         self._lock = threading.Lock()
         self.links: dict[str, LinkCounters] = {}  # sender -> counters (this node receiving)
         self.published: dict[str, int] = {}  # key -> frames published by this node
+        self.batches_sent = 0  # Zenoh puts (one batch of frames each)
+        self.bytes_sent = 0
         self._last_seq: dict[tuple[int, int, str], int] = {}
         self._held: list[tuple[int, int, str, str, Any]] = []  # (release_tick, order, key, sender, msg)
         self._held_n = 0
@@ -267,6 +269,8 @@ class Link:
             enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=signing, clock=self._clock)
         payload = enc.batch(msgs)
         self.published[key] = self.published.get(key, 0) + len(msgs)
+        self.batches_sent += 1
+        self.bytes_sent += len(payload)
         self.transport.publish(key, payload)
 
     # ---- receiving
@@ -404,6 +408,7 @@ class Link:
         return {
             "links_in": {s: c.as_dict() for s, c in sorted(self.links.items())},
             "published": dict(sorted(self.published.items())),
+            "batches_sent": self.batches_sent, "bytes_sent": self.bytes_sent,
             "in_flight": self.in_flight(),
             "decode": {"frames_ok": st.frames_ok, "bad_frames": st.bad_frames,
                        "unknown_ids": st.unknown_ids, "oversize": st.oversize,

@@ -291,6 +291,51 @@ class Decoder:
         m.expected_length = mav.HEADER_LEN_V1 + 2 if hasattr(mav, "HEADER_LEN_V1") else 8
         m.have_prefix_error = False
 
+    def _fast(self, payload: bytes) -> list[Any] | None:
+        """The common case, a batch of whole well-formed MAVLink 2 frames of known ids (and, on a
+        signed decoder, valid signatures): split it at the frames' own length bytes and hand each
+        frame to pymavlink's ``decode`` (its CRC, signature and unpacking), skipping the
+        byte-at-a-time parser (~3x faster: docs/performance.md). Anything else — a short or
+        garbled batch, an unknown id, a refused signature — returns None with the signing state as
+        it was, and the batch goes through the robust parser, which counts it."""
+        n = len(payload)
+        if n == 0:
+            return None
+        m = self._m
+        sg = m.signing
+        saved = (dict(sg.stream_timestamps), sg.timestamp) if self.signed else None
+        frames: list[Any] = []
+        i = 0
+        try:
+            while i < n:
+                if payload[i] != 0xFD or i + 10 > n:
+                    raise ValueError
+                flen = 12 + payload[i + 1] + (13 if payload[i + 2] & 0x01 else 0)
+                if i + flen > n or payload[i + 2] & 0xFE or (self.signed and not payload[i + 2] & 0x01):
+                    raise ValueError
+                msg = m.decode(bytearray(payload[i:i + flen]))
+                if msg.get_msgId() < 0 or msg.get_type() in ("UNKNOWN", "BAD_DATA"):
+                    raise ValueError
+                frames.append(msg)
+                i += flen
+        except Exception:
+            if saved is not None:
+                sg.stream_timestamps.clear()
+                sg.stream_timestamps.update(saved[0])
+                sg.timestamp = saved[1]
+            self._sig_reasons.clear()
+            return None
+        st = self.stats
+        out: list[Any] = []
+        for msg in frames:
+            if not finite_fields(msg):
+                st.bad_values += 1
+                st.count("non_finite")
+                continue
+            st.frames_ok += 1
+            out.append(msg)
+        return out
+
     def decode(self, payload: bytes) -> list[Any]:
         """Parse one batch; return the good messages. Bad input is counted in ``stats``."""
         st = self.stats
@@ -298,6 +343,9 @@ class Decoder:
             st.oversize += 1
             st.count("oversize")
             return []
+        fast = self._fast(payload)
+        if fast is not None:
+            return fast
         self._reset()
         self._sig_reasons.clear()
         before = st.rejected

@@ -116,7 +116,7 @@ class Telemetry:
     """
 
     def __init__(self, run_id: str, node: str, path: str | Path | None, grpc_url: str | None = None,
-                 enabled: bool = True, flush_every: int = 20):
+                 enabled: bool = True, flush_every: int = 100):
         self.node = node
         self.enabled = enabled and (path is not None or grpc_url is not None) \
             and os.environ.get("RERUN", "").lower() != "off"

@@ -10,6 +10,7 @@
     picket nav-tables [--out FILE]        the thesis's Tables 8.1, 9.1, 10.1 and the sensing count, measured
     picket soak [--ticks 100000] [--robots 10] [--out FILE]   memory of a long run (benchmark)
     picket bench-comms [--pings N] [--out FILE]                the comms floor (benchmark)
+    picket bench [--sizes 5,10,30,100] [--out FILE]            the benchmark suite (docs/performance.md)
 
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
@@ -286,6 +287,10 @@ def main(argv: list[str] | None = None) -> int:
         from launch_scripts import soak
 
         return soak.main(args[1:])
+    if args[:1] == ["bench"]:
+        from launch_scripts import bench
+
+        return bench.main(args[1:])
     if args[:1] == ["bench-comms"]:
         from launch_scripts import bench_comms
 
@@ -382,6 +387,8 @@ def main(argv: list[str] | None = None) -> int:
     nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
         ["--out", a.out] if a.out else []))
 
+    sub.add_parser("bench", help="the benchmark suite: comms floor, tick rate vs N, fan-out, Rerun, RSS, "
+                   "IGD table; picket bench --help")
     sub.add_parser("bench-comms", help="benchmark: Zenoh round trip between two processes, MAVLink "
                    "encode/decode; picket bench-comms --help")
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "

@@ -28,7 +28,7 @@ from typing import Any
 from picket import nodes, runinfo
 from picket.config import ConfigError
 from picket import kinds
-from picket.proc import PARENT_ENV
+from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import Scenario, check, dumps, read, resolve
 
@@ -194,6 +194,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     for s in old:
         signal.signal(s, _sig)
     pgid = 0
+    cpu_spawned: float | None = None
     policy = sc.runtime.on_robot_crash
     try:
         env = dict(os.environ)
@@ -217,6 +218,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             if pgid == 0:
                 pgid = p.pid
             children.append(Child(name, argv, p, log))
+        cpu_spawned = usage()["cpu_s"]  # the launcher's CPU from here on is mostly the router's
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
                   f"(world + {kinds.n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
@@ -287,7 +289,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             router.close()
         runinfo.remove_key(run_dir)
     wall = time.monotonic() - t0
-    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall)
+    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned)
     if viewer_proc is not None and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(code, run_dir, reason, summary)
@@ -337,7 +339,7 @@ def _load_json(p: Path) -> Any:
 
 
 def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], status: str, code: int,
-               reason: str, wall: float) -> dict[str, Any]:
+               reason: str, wall: float, cpu_spawned: float | None = None) -> dict[str, Any]:
     from comms import telemetry
 
     res_dir = run_dir / runinfo.RESULTS
@@ -408,6 +410,9 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "agents": {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()},
         "recording": runinfo.RECORDING if rec.exists() else None,
         "recording_error": rec_err,
+        # cpu_s, maxrss_kib of each process (picket.proc.usage); the launcher's includes the router
+        "usage": {"launcher": {**usage(), "cpu_start_s": cpu_spawned}, "world": world.get("usage"),
+                  **{k: (v or {}).get("usage") for k, v in agents.items()}},
     }
     write_json_atomic(run_dir / runinfo.SUMMARY, summary)
     return summary

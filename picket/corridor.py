@@ -81,8 +81,8 @@ class Corridor:
 
     def cell_of(self, xy: np.ndarray) -> int:
         """The cell containing a point (clamped into the corridor)."""
-        col = int(np.clip(math.floor(xy[0] / self.a), 0, self.cols - 1))
-        row = int(np.clip(math.floor(xy[1] / self.a), 0, self.rows - 1))
+        col = min(max(math.floor(xy[0] / self.a), 0), self.cols - 1)  # scalar clamp: np.clip costs ~5 µs
+        row = min(max(math.floor(xy[1] / self.a), 0), self.rows - 1)
         return self.cell(row, col)
 
     def move_target(self, cell: int, move: int) -> int | None:

@@ -65,6 +65,9 @@ class Polyline:
     def point(self, s: float | np.ndarray) -> np.ndarray:
         """F(s): the point at arc length s (clipped to [0, L]). Shape (2,) or (m, 2)."""
         sa = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        v = self._v
+        if len(v) == 2:  # a straight segment: the same arithmetic without the search (hot path)
+            return v[0] + (sa / self._cum[1])[..., None] * (v[1] - v[0])
         idx = np.clip(np.searchsorted(self._cum, sa, side="right") - 1, 0, len(self._v) - 2)
         a = self._v[idx]
         b = self._v[idx + 1]

@@ -23,3 +23,12 @@ def die_with_parent() -> None:
         pass
     if os.getppid() != int(want):
         os._exit(1)
+
+
+def usage() -> dict[str, float]:
+    """This process's resources so far (getrusage): ``cpu_s`` (user + system, s, every thread —
+    Zenoh's too) and ``maxrss_kib`` (peak resident set, KiB)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return {"cpu_s": round(ru.ru_utime + ru.ru_stime, 4), "maxrss_kib": int(ru.ru_maxrss)}

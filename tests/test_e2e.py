@@ -250,14 +250,32 @@ def test_sigkill_of_the_launcher_leaves_no_orphan(cli, tmp_path):
     assert wait_gone(str(run_dir), 2.0) == []
 
 
-def test_bench_comms_measures_a_round_trip_between_two_processes(cli, tmp_path):
-    """The comms-floor benchmark runs (its figures are for docs, not asserted): a real second
-    process answers every ping, and the frame costs are measured signed and unsigned."""
-    out = tmp_path / "comms.json"
-    r = cli.run("bench-comms", "--pings", "50", "--frames", "500", "--out", str(out), timeout=120)
+def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
+    """``picket bench`` (small: N = 3 and 6, 40 ticks, no IGD table) — its figures are for
+    docs/performance.md, not asserted; what is asserted is that they are measured, in one run, by
+    real processes: a second process answers every ping, each N runs N robots + an intruder + the
+    world, the frames per tick grow with N, Rerun on leaves the trajectory alone and writes a
+    recording, and nothing is left behind."""
+    out = tmp_path / "bench.json"
+    r = cli.run("bench", "--sizes", "3,6", "--ticks", "40", "--no-igd", "--pings", "50", "--frames", "300",
+                "--out", str(out), timeout=240)
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
-    assert res["pings"] == 50 and 0 < res["rtt_p50_us"] <= res["rtt_p99_us"] <= res["rtt_max_us"]
-    assert res["frame_signed_bytes"] == res["frame_unsigned_bytes"] + 13  # the MAVLink 2 signature
-    assert "Zenoh round trip" in r.stdout
-    assert procs_mentioning("bench_comms --pong") == []
+    c = res["comms"]
+    assert c["pings"] == 50 and 0 < c["rtt_p50_us"] <= c["rtt_p99_us"] <= c["rtt_max_us"]
+    assert c["frame_signed_bytes"] == c["frame_unsigned_bytes"] + 13  # the MAVLink 2 signature
+    by_n = {x["n"]: x for x in res["scale"]}
+    assert sorted(by_n) == [3, 6]
+    for n, x in by_n.items():
+        assert x["ticks"] == 40 and x["processes"] == n + 2 and x["ticks_per_s"] > 0
+        assert set(x["cpu_ms_per_tick"]) == {"launcher", "world", "robot", "intruder"}
+        assert x["peak_rss_kib"]["world"] > 10_000 and x["peak_rss_run_kib"] >= x["peak_rss_kib"]["world"]
+        assert x["tick_over_floor"] > 1  # a lock-step tick is more than one round trip
+    assert by_n[6]["frames_sent_per_tick"] > by_n[3]["frames_sent_per_tick"] > 0
+    assert 0.5 < res["growth_exponent"]["frames_sent"] < 1.5
+    rr = res["rerun"]
+    assert rr["n"] == 3 and rr["same_digest"] and rr["recording_bytes"] > 0
+    assert set(res["verdict"]) == {"ticks_per_s_at_10", "rtf_at_30", "tick_over_floor_at_5", "rerun_overhead",
+                                   "igd_table_s"}
+    assert "growth exponents" in r.stdout and "targets:" in r.stdout
+    assert procs_mentioning("bench_comms --pong") == [] and procs_mentioning("picket-bench-") == []

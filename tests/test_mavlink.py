@@ -113,3 +113,43 @@ def test_a_signing_key_must_be_32_bytes():
         M.new_signing(b"short")
     with pytest.raises(ValueError, match="32 bytes"):
         M.Decoder(b"short")
+
+
+def _slow(d: M.Decoder):
+    """The decoder with its fast path (whole well-formed batches, docs/performance.md) turned off."""
+    d._fast = lambda _payload: None
+    return d
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_the_fast_path_decodes_exactly_what_the_byte_parser_does(signed):
+    """Same messages (every field, seq, sender), same counters, for good batches and for batches
+    with a bad frame inside (which fall back to the byte parser, counted the same way)."""
+    def enc():
+        return M.Encoder(5, signing=M.new_signing(KEY) if signed else None)
+
+    msgs = [mav.MAVLink_picket_tick_message(7, 350000, 3, 1), mav.MAVLink_robot_obs_message(7, 2, 0, 1.5, 2.0, 3.25, 0.0, -0.5),
+            mav.MAVLink_neighbour_state_message(7, 2, 0, 1.5, 1.5, 0.0, 0.0, 0.25), _cmd()]
+    good = enc().batch(msgs)
+    bad_mid = bytearray(good)
+    bad_mid[len(good) // 2] ^= 0x5A  # a flipped byte inside the second or third frame
+    nan = enc().batch([msgs[0], mav.MAVLink_curve_cmd_message(1, float("nan"), 0), msgs[1]])
+    for batch in (good, bytes(bad_mid), nan, good[:-4], b"\xfd" + good):
+        fast, slow = M.Decoder(KEY if signed else None), _slow(M.Decoder(KEY if signed else None))
+        a, b = fast.decode(batch), slow.decode(batch)
+        assert [(m.get_type(), m.get_seq(), m.get_srcSystem(), m.to_dict()) for m in a] == \
+               [(m.get_type(), m.get_seq(), m.get_srcSystem(), m.to_dict()) for m in b]
+        assert fast.stats == slow.stats
+    assert len(M.Decoder(KEY if signed else None).decode(good)) == 4
+
+
+def test_a_batch_that_falls_back_leaves_the_signing_streams_as_they_were():
+    """Frames of a batch checked by the fast path before a bad one are parsed again by the byte
+    parser: they must not be refused as replays of themselves."""
+    e = M.Encoder(3, signing=M.new_signing(KEY))
+    batch = e.batch([_cmd(), _cmd()]) + M.Encoder(3).pack(_cmd())  # two signed, one unsigned
+    d = M.Decoder(KEY)
+    assert len(d.decode(batch)) == 2
+    assert d.stats.auth_rejected == {3: {"unsigned": 1}} and d.stats.frames_ok == 2
+    assert len(d.decode(e.batch([_cmd()]))) == 1  # the stream goes on
+    assert d.decode(batch) == [] and d.stats.auth_rejected[3] == {"unsigned": 2, "replay": 2}

@@ -25,6 +25,7 @@ from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry, install_exit_handlers
 from picket import nodes, runinfo
+from picket.proc import usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import loads
 from world.node import WorldNode
@@ -63,10 +64,11 @@ def run(run_dir: Path) -> int:
     link.subscribe(keys.fault(info.run_id))
     transport.declare_alive(keys.alive(info.run_id, nodes.WORLD))
     link.watch_alive(keys.alive_all(info.run_id))
+    node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     if kd is not None:
-        world: Any = kinds.load_obj(kd.world)(sc, info.run_id, emit, tel)
+        world: Any = kinds.load_obj(kd.world)(sc, info.run_id, emit, node_tel)
     else:
-        world = WorldNode(sc, info.run_id, emit, tel)
+        world = WorldNode(sc, info.run_id, emit, node_tel)
     fault_key = keys.fault(info.run_id)
     # results/trajectory.json is streamed (a JSON list, one tick a line) to a part file and renamed
     # at the end: the world keeps nothing per tick in memory
@@ -131,6 +133,7 @@ def run(run_dir: Path) -> int:
               "nodes": sorted(want)})
         # ---- lock-step
         t_loop = time.monotonic()
+        timing["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
         pace = sc.runtime.real_time
         while not world.done():
             if pace > 0:  # paced: tick t starts no earlier than t·dt·real_time after the first
@@ -178,7 +181,7 @@ def run(run_dir: Path) -> int:
             res = world.result()
             res.update({"status": status, "exit_code": code, "timing": timing,
                         "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
-                        "link": link.report()})
+                        "link": link.report(), "usage": usage()})
             write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
             traj.write("\n]\n")
             traj.flush()
