@@ -1,6 +1,7 @@
 """The ``picket`` command line.
 
     picket run SCENARIO.toml [--seed N] [--out DIR] [--viewer | --headless]
+               [--listen tcp/IP:PORT] [--place 'r1,r2=ip netns exec A' ...]
     picket validate SCENARIO.toml ...
     picket scenarios                      list the shipped scenarios
     picket agent robot|intruder --run-dir DIR --node NAME     (started by the launcher)
@@ -46,9 +47,16 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     path = _scenario_path(a.scenario)
     try:
-        launcher.validate_file(path)
+        sc = launcher.validate_file(path)
     except ConfigError as e:
         return _err(f"{path}: {e}")
+    try:
+        place = launcher.parse_place(a.place or [])
+        launcher.check_place(place, sc)
+    except ConfigError as e:
+        return _err(str(e))
+    if a.listen and a.connect:
+        return _err("--listen cannot be used with --connect (the run either hosts its router or uses an external one)")
     if a.replay_faults:
         try:
             launcher.replayed_faults(a.replay_faults)
@@ -56,7 +64,8 @@ def cmd_run(a: argparse.Namespace) -> int:
             return _err(str(e))
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
                        run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout,
-                       viewer_url=a.viewer_url, replay_faults=a.replay_faults)
+                       viewer_url=a.viewer_url, replay_faults=a.replay_faults,
+                       listen=tuple(a.listen or ()), place=place or None)
     s = out.summary
     cr = s.get("crossings") or []
     nv = s.get("nav")
@@ -306,6 +315,12 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--no-telemetry", action="store_true", help="no Rerun recording")
     r.add_argument("--run-id", default=None)
     r.add_argument("--connect", action="append", help="Zenoh endpoint of an external router")
+    r.add_argument("--listen", action="append", metavar="tcp/IP:PORT",
+                   help="the run's router listens here (a routable address) instead of a free "
+                   "loopback port; every node connects to it (several hosts: docs/multihost.md)")
+    r.add_argument("--place", action="append", metavar="NODES=PREFIX",
+                   help="start these nodes under a command prefix, e.g. 'r1,r2=ip netns exec A' or "
+                   "'r3=ssh hostB' (repeatable; nodes: world, r1.., x1..)")
     r.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run (s)")
     r.add_argument("--replay-faults", default=None, metavar="EVENTS.jsonl",
                    help="replay the runtime fault injections recorded in a run's events.jsonl")

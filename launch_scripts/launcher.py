@@ -16,6 +16,7 @@ import datetime as _dt
 import json
 import os
 import secrets
+import shlex
 import signal
 import socket
 import subprocess
@@ -78,6 +79,48 @@ def replayed_faults(events: str | Path) -> tuple:
     return tuple(out)
 
 
+def parse_place(items: "list[str] | tuple[str, ...]") -> dict[str, list[str]]:
+    """``--place`` values, each ``NODE[,NODE...]=PREFIX``, as node -> the prefix's argv (shlex).
+
+    A placed node's process is started as ``PREFIX python -m agents|world ...``, e.g.
+    ``r1,r2=ip netns exec nsA`` or ``r3=ssh hostB``. Raises ConfigError on a malformed value or a
+    node placed twice (the node names are checked against the scenario by ``check_place``)."""
+    place: dict[str, list[str]] = {}
+    for item in items:
+        names, sep, prefix = item.partition("=")
+        if not sep:
+            raise ConfigError("--place", f"wants NODES=PREFIX (e.g. 'r1,r2=ip netns exec A'), not {item!r}")
+        try:
+            argv = shlex.split(prefix)
+        except ValueError as e:
+            raise ConfigError("--place", f"{item!r}: {e}") from None
+        if not argv:
+            raise ConfigError("--place", f"{item!r}: empty command prefix")
+        nl = [n.strip() for n in names.split(",")]
+        if not all(nl):
+            raise ConfigError("--place", f"{item!r}: empty node name")
+        for n in nl:
+            if n in place:
+                raise ConfigError("--place", f"node {n!r} placed twice")
+            place[n] = argv
+    return place
+
+
+def check_place(place: dict[str, list[str]] | None, sc: Scenario) -> None:
+    """Every placed node must be a node of the scenario (world, r1..rn, x1..xm). Raises ConfigError."""
+    if not place:
+        return
+    names = [nodes.WORLD] + [nodes.robot(i) for i in range(1, kinds.n_robots(sc) + 1)] \
+        + [nodes.intruder(j) for j in range(1, len(sc.intruders) + 1)]
+    for n in place:
+        if n not in names:
+            raise ConfigError("--place", f"no node {n!r} in this scenario (nodes are world, "
+                              f"r1..r{kinds.n_robots(sc)}"
+                              + (f", x1..x{len(sc.intruders)}" if sc.intruders else "") + ")")
+        if not isinstance(place[n], list) or not place[n] or not all(isinstance(a, str) for a in place[n]):
+            raise ConfigError("--place", f"{n}: the prefix must be a non-empty list of strings")
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -101,6 +144,7 @@ class Child:
     crashes: list[int] = field(default_factory=list)  # exit codes of processes of this node that died
     restarts: int = 0
     handled: bool = False  # its death was dealt with by the crash policy
+    prefix: list[str] = field(default_factory=list)  # --place: the command put before python
 
 
 @dataclass
@@ -119,12 +163,25 @@ class _Interrupted(Exception):
 def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "runs",
         viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
-        viewer_url: str | None = None, replay_faults: str | Path | None = None) -> RunOutcome:
+        viewer_url: str | None = None, replay_faults: str | Path | None = None,
+        listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed.
 
     ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
-    to the timeline at the ticks they took effect, so a run with runtime faults can be replayed."""
+    to the timeline at the ticks they took effect, so a run with runtime faults can be replayed.
+
+    Several hosts (docs/multihost.md): ``listen``: the endpoints the run's router listens on
+    instead of a free loopback port; the children connect to them, so they must be addresses the
+    children can reach (not 0.0.0.0). ``place``: node -> a command prefix put before that node's
+    ``python -m ...`` (``parse_place``), e.g. ``["ip", "netns", "exec", "A"]`` or ``["ssh", "hostB"]``;
+    a restart or a kill fault of a placed node uses the same process (and so the same prefix).
+    Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
     sc0 = validate_file(scenario_path)
+    if listen and connect:
+        raise ConfigError("--listen", "cannot be used with --connect (the run either hosts its "
+                          "router or uses an external one)")
+    check_place(place, sc0)
+    place = place or {}
     if replay_faults is not None:
         sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
     sc = resolve(sc0, seed, Path(scenario_path).parent)
@@ -145,6 +202,12 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     if connect:
         endpoints = {"connect": list(connect), "listen": [], "mode": "client"}
         router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client"))
+    elif listen:
+        try:
+            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router"))
+        except Exception as e:
+            raise RuntimeError(f"could not open the run's Zenoh router on {', '.join(listen)}: {e}") from None
+        endpoints = {"connect": list(listen), "listen": [], "mode": "client"}
     else:
         for _attempt in range(5):
             port = free_port()
@@ -206,6 +269,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         for j in range(1, len(sc.intruders) + 1):
             specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
                                               str(run_dir), "--node", nodes.intruder(j)]))
+        specs = [(name, place.get(name, []) + argv) for name, argv in specs]
         def spawn(argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
             with open(log, mode) as lf:
                 return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
@@ -216,7 +280,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             p = spawn(argv, log)
             if pgid == 0:
                 pgid = p.pid
-            children.append(Child(name, argv, p, log))
+            children.append(Child(name, argv, p, log, prefix=place.get(name, [])))
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
                   f"(world + {kinds.n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
@@ -381,7 +445,8 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
                        "exit_after_world_s": (round(ch.t_exit - children[0].t_exit, 3)
                                               if ch.t_exit is not None and children[0].t_exit is not None
                                               else None),
-                       "argv": ch.argv[1:],
+                       "argv": ch.argv[len(ch.prefix) + 1:],
+                       **({"place": ch.prefix} if ch.prefix else {}),
                        "log": str(ch.log.relative_to(run_dir))} for ch in children],
         "killed": world.get("killed"),
         "lost": world.get("lost"),
