@@ -252,3 +252,25 @@ def test_a_lost_robot_is_failed_for_its_teammates_and_a_restarted_one_comes_back
     assert "r2" in st and not bool(failed()[1]) and "r2" in w.expected()
     assert all((sysid, mav.PICKET_NODE_ALIVE) in st[r] for r in st if r.startswith("r") and r != "r2")
     assert [e["type"] for e in events if e["type"] == "node_rejoined"] == ["node_rejoined"]
+
+
+def test_a_robot_back_and_gone_again_within_a_tick_stays_lost():
+    """A network cut longer than the lease (tests/test_multihost.py): the robot's token goes, comes
+    back when its session reconnects, and goes again when the robot, having seen the world's token
+    go, exits — all before the world's next tick. It must stay lost; re-admitting it would make the
+    world wait a command deadline every tick for a process that is gone."""
+    from launch_scripts.launcher import validate_file
+    from picket.scenario import resolve
+    from world.node import WorldNode
+
+    sc = resolve(validate_file(ROOT / "scenarios" / "eps_straight.toml"), None, ROOT / "scenarios")
+    events: list[dict] = []
+    w = WorldNode(sc, "t", events.append)
+    w.observations()
+    assert w.on_node_lost("r2", 1.0)
+    assert w.on_node_back("r2", 1.1)
+    w.on_node_lost("r2", 1.2)
+    w.integrate(w.expected() - set(w.lost))
+    w.observations()
+    assert "r2" in w.lost and "r2" not in w.expected() and bool(w.core.state.failed[1])
+    assert [e["type"] for e in events if e["type"].startswith("node_")] == ["node_lost"]

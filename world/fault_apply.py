@@ -65,6 +65,9 @@ class FaultApplier:
         re-plans without it by Alg. 7.2; Ch. 10–11 robots see it as an obstacle). ``wall``: Unix
         time of the detection (the only non-deterministic field of the event, which itself only
         happens when a process really dies). Returns False for an unknown or already failed node."""
+        if node in self._back_new:  # back and gone again before the next tick: it stays lost
+            self._back_new.remove(node)
+            return False
         if node not in self.robots or node in self.killed or node in self.lost:
             return False
         t = self.core.tick
