@@ -8,6 +8,7 @@ Several hosts: give ``connect`` endpoints of a router (``picket router``, or ``z
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 
 import zenoh
@@ -36,6 +37,29 @@ class ZenohEndpoints:
         d = json.loads(s)
         return ZenohEndpoints(tuple(d.get("listen", ())), tuple(d.get("connect", ())),
                               d.get("mode", "peer"), int(d.get("lease_ms", DEFAULT_LEASE_MS)))
+
+
+#: The environment variable zenoh reads its runtime thread counts from (RON), once per process.
+RUNTIME_ENV = "ZENOH_RUNTIME"
+
+
+def widen_runtime(links: int) -> bool:
+    """Give this process's Zenoh runtimes enough worker threads that ``links`` TCP links closing
+    at once cannot stall it. Call before the process's first ``open_session``; a ``ZENOH_RUNTIME``
+    already in the environment wins. Returns True if it set the variable.
+
+    Why (measured with zenoh 1.10.2, tests/test_multihost.py, docs/multihost.md): zenoh sets
+    SO_LINGER = 10 s on its TCP links, so closing a link whose peer became unreachable with data
+    unacknowledged — a cut cable, once the lease expired — blocks the closing runtime thread in
+    close(2) for up to 10 s. With the default thread counts (2 cores), a router that lost two
+    clients this way stopped forwarding for ~10 s: every healthy node's command missed its
+    deadline (3 of 5 runs without this, 0 of 5 with it)."""
+    if RUNTIME_ENV in os.environ:
+        return False
+    n = max(4, min(64, int(links) + 2))
+    os.environ[RUNTIME_ENV] = "(" + ", ".join(f"{rt}: (worker_threads: {n})"
+                                              for rt in ("app", "acc", "tx", "rx", "net")) + ")"
+    return True
 
 
 def make_config(ep: ZenohEndpoints) -> zenoh.Config:

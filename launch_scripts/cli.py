@@ -109,8 +109,9 @@ def cmd_router(a: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from comms.session import ZenohEndpoints, open_session
+    from comms.session import ZenohEndpoints, open_session, widen_runtime
 
+    widen_runtime(a.links)  # closing the links of cut clients must not stall it (comms/session.py)
     s = open_session(ZenohEndpoints(listen=tuple(a.listen), mode="router"))
     print(f"picket router listening on {', '.join(a.listen)}", file=sys.stderr)
     done = threading.Event()
@@ -343,6 +344,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ro = sub.add_parser("router", help="a Zenoh router for runs over several hosts")
     ro.add_argument("--listen", action="append", default=None)
+    ro.add_argument("--links", type=int, default=14,
+                    help="clients that may be cut off at once without stalling the router (default 14)")
     ro.set_defaults(fn=cmd_router)
 
     f = sub.add_parser("fault", help="inject a fault into a running run")

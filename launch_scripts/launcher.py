@@ -199,10 +199,15 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     from comms.session import ZenohEndpoints, open_session
 
     router = None
+    widened = False
     if connect:
         endpoints = {"connect": list(connect), "listen": [], "mode": "client"}
         router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client"))
     elif listen:
+        from comms.session import RUNTIME_ENV, widen_runtime
+
+        # placed nodes reach the router over a network that can be cut: see widen_runtime
+        widened = widen_runtime(len(place)) if place else False
         try:
             router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router"))
         except Exception as e:
@@ -260,6 +265,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     policy = sc.runtime.on_robot_crash
     try:
         env = dict(os.environ)
+        if widened:
+            env.pop(RUNTIME_ENV, None)  # the router's setting, not the children's
         env[PARENT_ENV] = str(os.getpid())
         env.setdefault("PYTHONUNBUFFERED", "1")
         specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
