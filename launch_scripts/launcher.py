@@ -116,7 +116,8 @@ def check_place(place: dict[str, list[str]] | None, sc: Scenario) -> None:
         if n not in names:
             raise ConfigError("--place", f"no node {n!r} in this scenario (nodes are world, "
                               f"r1..r{kinds.n_robots(sc)}"
-                              + (f", x1..x{len(sc.intruders)}" if sc.intruders else "") + ")")
+                              + ("" if not sc.intruders else ", x1" if len(sc.intruders) == 1
+                                 else f", x1..x{len(sc.intruders)}") + ")")
         if not isinstance(place[n], list) or not place[n] or not all(isinstance(a, str) for a in place[n]):
             raise ConfigError("--place", f"{n}: the prefix must be a non-empty list of strings")
 
