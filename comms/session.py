@@ -2,7 +2,7 @@
 
 Peer mode, multicast and gossip scouting off, explicit endpoints only, loopback by default.
 Several hosts: give ``connect`` endpoints of a router (``picket router``, or ``zenohd``) and/or
-``listen`` endpoints on a routable address; see docs/deployment in docs/architecture.md.
+``listen`` endpoints on a routable address; see docs/multihost.md.
 """
 
 from __future__ import annotations
