@@ -166,11 +166,15 @@ class Net:
 _NETS = itertools.count()
 
 
-@pytest.fixture
-def net():
+@pytest.fixture(scope="module")
+def netns_ok():
     reason = _netns_reason()
     if reason:
         pytest.skip(reason)
+
+
+@pytest.fixture
+def net(netns_ok):
     n = Net(str(next(_NETS)))
     try:
         n.up()
@@ -233,10 +237,28 @@ def in_netns(pid: int, ns: str) -> bool:
 
 
 @pytest.fixture(scope="module")
-def single_host(tmp_path_factory):
+def single_host(netns_ok, tmp_path_factory):
     """The reference: the same scenario and seed on one host (loopback router, no placement)."""
     tmp = tmp_path_factory.mktemp("single")
     return run(tmp, "single", SCENARIO)
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--place", "r9=env"], "--place: no node 'r9' in this scenario (nodes are world, r1..r4, x1)"),
+    (["--place", "r1,r2=env", "--place", "r2=nice"], "--place: node 'r2' placed twice"),
+    (["--place", "r1"], "--place: wants NODES=PREFIX"),
+    (["--place", "r1= "], "--place: 'r1= ': empty command prefix"),
+    (["--listen", "tcp/127.0.0.1:7447", "--connect", "tcp/127.0.0.1:7448"], "--listen cannot be used with --connect"),
+])
+def test_bad_placement_is_one_line_and_exit_2_before_anything_starts(tmp_path, args, msg):
+    """No namespace needed: the launcher refuses before it makes a run directory or a process."""
+    sc = tmp_path / "s.toml"
+    sc.write_text(SCENARIO)
+    r = subprocess.run([sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out",
+                        str(tmp_path / "runs"), *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith(f"picket: error: {msg}"), r.stderr
+    assert not (tmp_path / "runs").exists()
 
 
 def test_spread_run_gives_the_single_host_events(net, tmp_path, single_host):
