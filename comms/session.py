@@ -52,8 +52,9 @@ def widen_runtime(links: int) -> bool:
     SO_LINGER = 10 s on its TCP links, so closing a link whose peer became unreachable with data
     unacknowledged — a cut cable, once the lease expired — blocks the closing runtime thread in
     close(2) for up to 10 s. With the default thread counts (2 cores), a router that lost two
-    clients this way stopped forwarding for ~10 s: every healthy node's command missed its
-    deadline (3 of 5 runs without this, 0 of 5 with it)."""
+    clients this way stopped forwarding for ~10 s and healthy nodes' commands missed their
+    deadline (10 of 12 runs without this, 0 of 13 with it). Zenoh reads the variable when the
+    process's runtime starts, so a later call in the same process changes nothing."""
     if RUNTIME_ENV in os.environ:
         return False
     n = max(4, min(64, int(links) + 2))

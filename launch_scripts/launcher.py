@@ -211,8 +211,12 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         widened = widen_runtime(len(place)) if place else False
         try:
             router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router"))
-        except Exception as e:
-            raise RuntimeError(f"could not open the run's Zenoh router on {', '.join(listen)}: {e}") from None
+        except Exception as e:  # e.g. an address not on this host: bad input, nothing started
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)
+            raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
+                              f"{str(e).split(' at /')[0]}") from None
         endpoints = {"connect": list(listen), "listen": [], "mode": "client"}
     else:
         for _attempt in range(5):

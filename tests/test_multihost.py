@@ -249,6 +249,7 @@ def single_host(netns_ok, tmp_path_factory):
     (["--place", "r1"], "--place: wants NODES=PREFIX"),
     (["--place", "r1= "], "--place: 'r1= ': empty command prefix"),
     (["--listen", "tcp/127.0.0.1:7447", "--connect", "tcp/127.0.0.1:7448"], "--listen cannot be used with --connect"),
+    (["--listen", "tcp/10.213.99.99:7447"], "--listen: cannot listen on tcp/10.213.99.99:7447"),  # not ours
 ])
 def test_bad_placement_is_one_line_and_exit_2_before_anything_starts(tmp_path, args, msg):
     """No namespace needed: the launcher refuses before it makes a run directory or a process."""
@@ -258,7 +259,7 @@ def test_bad_placement_is_one_line_and_exit_2_before_anything_starts(tmp_path, a
                         str(tmp_path / "runs"), *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and r.stderr.startswith(f"picket: error: {msg}"), r.stderr
-    assert not (tmp_path / "runs").exists()
+    assert not list((tmp_path / "runs").glob("*"))  # no run directory left
 
 
 def test_spread_run_gives_the_single_host_events(net, tmp_path, single_host):
