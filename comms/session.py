@@ -2,12 +2,13 @@
 
 Peer mode, multicast and gossip scouting off, explicit endpoints only, loopback by default.
 Several hosts: give ``connect`` endpoints of a router (``picket router``, or ``zenohd``) and/or
-``listen`` endpoints on a routable address; see docs/deployment in docs/architecture.md.
+``listen`` endpoints on a routable address; see docs/multihost.md.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 
 import zenoh
@@ -36,6 +37,30 @@ class ZenohEndpoints:
         d = json.loads(s)
         return ZenohEndpoints(tuple(d.get("listen", ())), tuple(d.get("connect", ())),
                               d.get("mode", "peer"), int(d.get("lease_ms", DEFAULT_LEASE_MS)))
+
+
+#: The environment variable zenoh reads its runtime thread counts from (RON), once per process.
+RUNTIME_ENV = "ZENOH_RUNTIME"
+
+
+def widen_runtime(links: int) -> bool:
+    """Give this process's Zenoh runtimes enough worker threads that ``links`` TCP links closing
+    at once cannot stall it. Call before the process's first ``open_session``; a ``ZENOH_RUNTIME``
+    already in the environment wins. Returns True if it set the variable.
+
+    Why (measured with zenoh 1.10.2, tests/test_multihost.py, docs/multihost.md): zenoh sets
+    SO_LINGER = 10 s on its TCP links, so closing a link whose peer became unreachable with data
+    unacknowledged — a cut cable, once the lease expired — blocks the closing runtime thread in
+    close(2) for up to 10 s. With the default thread counts (2 cores), a router that lost two
+    clients this way stopped forwarding for ~10 s and healthy nodes' commands missed their
+    deadline (10 of 12 runs without this, 0 of 13 with it). Zenoh reads the variable when the
+    process's runtime starts, so a later call in the same process changes nothing."""
+    if RUNTIME_ENV in os.environ:
+        return False
+    n = max(4, min(64, int(links) + 2))
+    os.environ[RUNTIME_ENV] = "(" + ", ".join(f"{rt}: (worker_threads: {n})"
+                                              for rt in ("app", "acc", "tx", "rx", "net")) + ")"
+    return True
 
 
 def make_config(ep: ZenohEndpoints) -> zenoh.Config:
