@@ -1,10 +1,12 @@
 """The benchmark suite (issue #9): every figure from one invocation on this machine.
 
-    picket bench [--sizes 5,10,30,100] [--ticks 400] [--igd-seeds 100] [--no-igd] [--out bench.json]
+    picket bench [--sizes 5,10,30,100] [--ticks 400] [--repeat 3] [--igd-seeds 100] [--no-igd]
+                 [--out bench.json]
 
 1. **Comms floor** — the Zenoh round trip between two processes through a loopback router and
    MAVLink encode/decode µs per frame (``launch_scripts/bench_comms.py``).
-2. **Lock-step scale** — the intercept scenario (Ch. 3–4: one robot per 4 m of a straight boundary,
+2. **Lock-step scale** — ``--repeat`` runs per N (each N's figures are its median run's) of the
+   intercept scenario (Ch. 3–4: one robot per 4 m of a straight boundary,
    a 16-m deep region, one intruder walking waypoints so the run never ends early) at fixed
    density for each N: ``picket run`` as real processes (world + N robots + 1 intruder),
    telemetry off, dt = 0.05 s, ``--ticks`` ticks. Per N: ticks/s of the lock-step loop (the
@@ -217,14 +219,14 @@ def igd_table(seeds: int, jobs: int, workdir: Path) -> dict[str, Any]:
 
 
 def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, frames: int,
-          do_igd: bool, do_rerun: bool, log: Any = sys.stderr) -> dict[str, Any]:
+          do_igd: bool, do_rerun: bool, repeat: int = 3, log: Any = sys.stderr) -> dict[str, Any]:
     from launch_scripts import bench_comms
 
     res: dict[str, Any] = {
         "benchmark": "picket bench", "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                     "platform": platform.platform(), "processor": platform.processor() or platform.machine()},
-        "dt": DT, "ticks": ticks, "targets": TARGETS,
+        "dt": DT, "ticks": ticks, "repeat": repeat, "targets": TARGETS,
     }
     print("comms floor …", file=log, flush=True)
     res["comms"] = {**bench_comms._rtt(pings), **bench_comms._frame_costs(frames)}
@@ -233,8 +235,14 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
         w = Path(td)
         scale = []
         for n in sizes:
-            print(f"lock-step, N = {n} …", file=log, flush=True)
-            r = run_scale(n, ticks, False, w)
+            runs = []
+            for k in range(repeat):
+                print(f"lock-step, N = {n}, run {k + 1}/{repeat} …", file=log, flush=True)
+                runs.append(run_scale(n, ticks, False, w / f"rep{k}"))
+            runs.sort(key=lambda x: x["ticks_per_s"])
+            r = runs[len(runs) // 2]  # the median run (by tick rate): every figure of this N from it
+            r["ticks_per_s_runs"] = [x["ticks_per_s"] for x in runs]
+            r["same_digest_all_runs"] = len({x["digest"] for x in runs}) == 1
             r["tick_over_floor"] = round(r["tick_ms"] / floor_ms, 2)
             scale.append(r)
         res["scale"] = scale
@@ -247,14 +255,21 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
         }
         if do_rerun:
             n_r = 10 if 10 in sizes else sizes[0]
-            print(f"Rerun on, N = {n_r} …", file=log, flush=True)
-            on = run_scale(n_r, ticks, True, w)
+            ons = []
+            for k in range(repeat):
+                print(f"Rerun on, N = {n_r}, run {k + 1}/{repeat} …", file=log, flush=True)
+                ons.append(run_scale(n_r, ticks, True, w / f"rerun{k}"))
+            ons.sort(key=lambda x: x["ticks_per_s"])
+            on = ons[len(ons) // 2]  # medians against medians
             off = next(r for r in scale if r["n"] == n_r)
             res["rerun"] = {"n": n_r, "ticks_per_s_off": off["ticks_per_s"], "ticks_per_s_on": on["ticks_per_s"],
                             "overhead": round(off["ticks_per_s"] / on["ticks_per_s"] - 1.0, 4),
                             "recording_bytes": on["recording_bytes"],
                             "recording_bytes_per_robot_tick": on.get("recording_bytes_per_robot_tick"),
-                            "peak_rss_run_kib": on["peak_rss_run_kib"], "same_digest": on["digest"] == off["digest"],
+                            "ticks_per_s_on_runs": [x["ticks_per_s"] for x in ons],
+                            "ticks_per_s_off_runs": off.get("ticks_per_s_runs"),
+                            "peak_rss_run_kib": on["peak_rss_run_kib"],
+                            "same_digest": all(x["digest"] == off["digest"] for x in ons),
                             "cpu_ms_per_tick": on["cpu_ms_per_tick"]}
         if do_igd:
             print(f"IGD table, {igd_seeds} seeds, --jobs {jobs} …", file=log, flush=True)
@@ -288,7 +303,7 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
           f"decode {c['decode_signed_us']:.1f} µs", file=f)
     hdr = (f"{'N':>4} {'procs':>5} {'ticks/s':>8} {'RTF':>6} {'tick ms':>8} {'/floor':>7} {'frames/tick':>11} "
            f"{'recv/tick':>9} {'puts/tick':>9} {'CPU ms/tick':>11} {'robot CPU':>9} {'world CPU':>9} "
-           f"{'launcher CPU':>12} {'RSS/robot':>9} {'RSS run':>8} {'start s':>7}")
+           f"{'launcher CPU':>12} {'RSS/robot':>9} {'RSS run':>8} {'start s':>7}  ticks/s of each run")
     print(hdr, file=f)
     for r in res["scale"]:
         cp = r["cpu_ms_per_tick"]
@@ -297,7 +312,7 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
               f"{r['batches_per_tick']:>9.1f} {sum(cp.values()):>11.2f} {r['cpu_ms_per_tick_per_robot']:>9.3f} "
               f"{cp.get('world', 0):>9.3f} {cp.get('launcher', 0):>12.3f} "
               f"{(r['peak_rss_kib']['robot_max'] or 0) / 1024:>7.1f}Mi {r['peak_rss_run_kib'] / 1024:>6.0f}Mi "
-              f"{r['startup_s']:>7.1f}", file=f)
+              f"{r['startup_s']:>7.1f}  {'/'.join(f'{x:.0f}' for x in r.get('ticks_per_s_runs', []))}", file=f)
     g = res["growth_exponent"]
     fmt = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
     print(f"growth exponents vs N: frames sent {fmt(g['frames_sent'])}, received {fmt(g['frames_received'])}, "
@@ -323,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="picket bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="5,10,30,100", help="robot counts N (comma list)")
     ap.add_argument("--ticks", type=int, default=400, help="ticks per lock-step run")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per N; the figures of each N are those of its median run (by tick rate)")
     ap.add_argument("--igd-seeds", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2, help="workers of the IGD table's sweep")
     ap.add_argument("--no-igd", action="store_true", help="skip the IGD table")
@@ -336,10 +353,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         print(f"picket bench: error: --sizes must be a comma list of integers, not {a.sizes!r}", file=sys.stderr)
         return 2
-    if not sizes or min(sizes) < 1 or a.ticks < 1:
-        print("picket bench: error: --sizes and --ticks must be positive", file=sys.stderr)
+    if not sizes or min(sizes) < 3 or a.ticks < 1 or a.repeat < 1:
+        print("picket bench: error: --sizes must be >= 3 (k = 1 < N/2), --ticks and --repeat >= 1", file=sys.stderr)
         return 2
-    res = bench(sizes, a.ticks, a.igd_seeds, a.jobs, a.pings, a.frames, not a.no_igd, not a.no_rerun)
+    res = bench(sizes, a.ticks, a.igd_seeds, a.jobs, a.pings, a.frames, not a.no_igd, not a.no_rerun, a.repeat)
     print_table(res)
     if a.out:
         a.out.write_text(json.dumps(res, indent=1))

@@ -257,7 +257,7 @@ def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
     world, the frames per tick grow with N, Rerun on leaves the trajectory alone and writes a
     recording, and nothing is left behind."""
     out = tmp_path / "bench.json"
-    r = cli.run("bench", "--sizes", "3,6", "--ticks", "40", "--no-igd", "--pings", "50", "--frames", "300",
+    r = cli.run("bench", "--sizes", "3,6", "--ticks", "40", "--repeat", "1", "--no-igd", "--pings", "50", "--frames", "300",
                 "--out", str(out), timeout=240)
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
