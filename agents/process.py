@@ -89,6 +89,9 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         # ---- start-up handshake
         deadline = time.monotonic() + sc.runtime.startup_timeout
         next_hb = 0.0
+        # every node heartbeats until the world starts; with many nodes on few cores a 50-ms beat
+        # from each swamps the world and the router (N = 100: 4,000 frames/s), so it slows with N
+        hb_period = 0.05 * max(1.0, len(table) / 12)
         started = False
         while not started:
             now = time.monotonic()
@@ -99,11 +102,11 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 return code
             if now >= next_hb:
                 ready = peers <= heard
-                link.send(cmd_key, [heartbeat(ready)])
+                link.send(cmd_key, [heartbeat(ready)], droppable=True)
                 if kind == "robot":
-                    link.send(node.state_key(), [heartbeat(ready)])
-                next_hb = now + 0.05
-            arr = link.recv(0.01)
+                    link.send(node.state_key(), [heartbeat(ready)], droppable=True)
+                next_hb = now + hb_period
+            arr = link.recv(max(0.0, next_hb - time.monotonic()))
             if arr is None:
                 continue
             if "/nbr/" in arr.key:

@@ -97,6 +97,7 @@ class ZenohTransport:
         self._z = zenoh
         self.session = session
         self._pubs: dict[str, Any] = {}
+        self._drop_pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self._tokens: list[Any] = []
 
@@ -107,6 +108,19 @@ class ZenohTransport:
                 key, congestion_control=self._z.CongestionControl.BLOCK,
                 priority=self._z.Priority.REAL_TIME, express=True)
             self._pubs[key] = pub
+        pub.put(payload)
+
+    def publish_droppable(self, key: str, payload: bytes) -> None:
+        """Publish with DROP congestion control: a congested link drops the sample instead of
+        blocking the publisher. For the start-up heartbeats only, which are repeated until the
+        world starts (with 100 nodes starting on 2 cores, BLOCK heartbeats every 50 ms left 18
+        robots never ready after 300 s; docs/performance.md)."""
+        pub = self._drop_pubs.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key, congestion_control=self._z.CongestionControl.DROP,
+                priority=self._z.Priority.REAL_TIME, express=True)
+            self._drop_pubs[key] = pub
         pub.put(payload)
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
@@ -141,7 +155,7 @@ class ZenohTransport:
     def close(self) -> None:
         """Undeclare tokens, subscribers (callback ones must go before the session closes) and
         publishers."""
-        for h in [*self._tokens, *self._subs, *self._pubs.values()]:
+        for h in [*self._tokens, *self._subs, *self._pubs.values(), *self._drop_pubs.values()]:
             try:
                 h.undeclare()
             except Exception:
@@ -149,6 +163,7 @@ class ZenohTransport:
         self._tokens.clear()
         self._subs.clear()
         self._pubs.clear()
+        self._drop_pubs.clear()
 
 
 def keyexpr_matches(expr: str, key: str) -> bool:
@@ -259,7 +274,9 @@ class Link:
         self.wrong_key: dict[str, int] = {}  # claimed sender -> batches on a key it does not own
 
     # ---- sending
-    def send(self, key: str, msgs: list[Any]) -> None:
+    def send(self, key: str, msgs: list[Any], droppable: bool = False) -> None:
+        """Encode ``msgs`` as one batch and publish it on ``key``. ``droppable``: the transport may
+        drop it under congestion rather than block (start-up heartbeats)."""
         enc = self._encoders.get(key)
         if enc is None:
             signing = None
@@ -271,7 +288,8 @@ class Link:
         self.published[key] = self.published.get(key, 0) + len(msgs)
         self.batches_sent += 1
         self.bytes_sent += len(payload)
-        self.transport.publish(key, payload)
+        pub_drop = getattr(self.transport, "publish_droppable", None) if droppable else None
+        (pub_drop or self.transport.publish)(key, payload)
 
     # ---- receiving
     def subscribe(self, keyexpr: str, faulty: bool = False) -> None:

@@ -68,6 +68,7 @@ stop_when_done = false
 startup_timeout = {startup}
 command_deadline = 30.0
 neighbour_deadline = 30.0
+lease = {lease}
 """
 
 TARGETS = {"ticks_per_s_at_10": 500.0, "rtf_at_30": 10.0, "tick_over_floor_at_5": 4.0,
@@ -79,7 +80,10 @@ def scenario_text(n: int, ticks: int) -> str:
     L = SPACING * n
     pts = [[2.0, 4.0], [L - 2.0, 12.0], [L - 2.0, 4.0], [2.0, 12.0]] * 50
     return SCENARIO.format(n=n, dt=DT, duration=round(ticks * DT, 6), L=L, xs=L / 2,
-                           points=json.dumps(pts), startup=max(60.0, 3.0 * n))
+                           points=json.dumps(pts), startup=max(60.0, 3.0 * n),
+                           # 100 processes starting on 2 cores starve some for over a second: with
+                           # the default 1-s lease the world's token lapsed and the robots left
+                           lease=max(1.0, n / 25))
 
 
 class _RssSampler(threading.Thread):

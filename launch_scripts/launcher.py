@@ -201,34 +201,36 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
 
     router = None
     widened = False
+    lease_ms = int(round(sc.runtime.lease * 1000))
     if connect:
-        endpoints = {"connect": list(connect), "listen": [], "mode": "client"}
-        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client"))
+        endpoints = {"connect": list(connect), "listen": [], "mode": "client", "lease_ms": lease_ms}
+        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
     elif listen:
         from comms.session import RUNTIME_ENV, widen_runtime
 
         # placed nodes reach the router over a network that can be cut: see widen_runtime
         widened = widen_runtime(len(place)) if place else False
         try:
-            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router"))
+            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
         except Exception as e:  # e.g. an address not on this host: bad input, nothing started
             import shutil
 
             shutil.rmtree(run_dir, ignore_errors=True)
             raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
                               f"{str(e).split(' at /')[0]}") from None
-        endpoints = {"connect": list(listen), "listen": [], "mode": "client"}
+        endpoints = {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms}
     else:
         for _attempt in range(5):
             port = free_port()
             try:
-                router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router"))
+                router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
+                                                     lease_ms=lease_ms))
                 break
             except Exception:
                 router = None
         if router is None:
             raise RuntimeError("could not open the run's Zenoh router on loopback")
-        endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client"}
+        endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client", "lease_ms": lease_ms}
     signed = bool(sc.runtime.signing)
     run_key = runinfo.create_key(run_dir) if signed else None
     RunInfo(rid, endpoints, telemetry, grpc_url, signed).write(run_dir)

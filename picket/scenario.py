@@ -177,6 +177,9 @@ class RuntimeSpec:
     #: on), "fail" (the run ends, failed), "restart" (a new process re-joins the run)
     on_robot_crash: str = "continue"
     max_restarts: int = 3  # per robot, with on_robot_crash = "restart"
+    #: Zenoh session lease (s) of every process of the run: a node silent this long is gone (its
+    #: liveliness token with it). Raise it when many processes share few cores (docs/performance.md).
+    lease: float = 1.0
 
     def __post_init__(self) -> None:
         _pos("command_deadline", self.command_deadline)
@@ -187,6 +190,8 @@ class RuntimeSpec:
         if self.on_robot_crash not in ("continue", "fail", "restart"):
             raise ConfigError("on_robot_crash",
                               f"must be continue, fail or restart, not {self.on_robot_crash!r}")
+        if not 0.1 <= self.lease <= 600:
+            raise ConfigError("lease", f"must be in [0.1, 600] s, not {self.lease}")
         if self.max_restarts < 0:
             raise ConfigError("max_restarts", f"must be >= 0, not {self.max_restarts}")
 
