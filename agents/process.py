@@ -13,6 +13,7 @@ neighbours' states in, with a deadline -> command out.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import traceback
@@ -175,6 +176,11 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
         finally:
             tel.close()
+            if status == "world_lost":
+                # results and recording are on disk; the world (or the network to it) is gone, and
+                # closing a session whose link died with data unacknowledged blocks for zenoh's
+                # 10-s socket linger (docs/multihost.md): leave, the kernel closes the sockets
+                os._exit(code)
             transport.close()
             session.close()
 

@@ -355,8 +355,8 @@ def test_a_permanent_cut_is_the_loss_of_the_cut_robots(net, tmp_path, single_hos
     print(f"\nnode_lost at ticks {ticks}, {', '.join(f'{x:.3f}' for x in latency)} s after the cut")
     assert s["status"] == "finished" and not s["missing_commands"]  # no healthy node was stalled
     assert s["lost"] == ticks
-    # they saw the world's token go and stopped on their own (their result, written before their
-    # session's close, which then blocks on the unacknowledged link for zenoh's 10 s linger)
+    # they saw the world's token go and stopped on their own (result written; they leave without
+    # closing the session, which would block on the dead link for zenoh's 10-s linger)
     assert s["agents"]["r1"]["status"] == s["agents"]["r2"]["status"] == "world_lost"
     assert s["agents"]["r3"]["neighbour_timeouts"] >= 1  # r3 waited for r2, then used its last value
     assert s["trajectory_digest"] != ref["trajectory_digest"]  # the cut changed the run
