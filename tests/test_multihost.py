@@ -325,8 +325,9 @@ def test_a_permanent_cut_is_the_loss_of_the_cut_robots(net, tmp_path, single_hos
     The world's router sees no frame from r1, r2 for the lease (1 s) and drops their liveliness
     tokens: ``node_lost`` for exactly r1, r2, each in the tick the world was waiting in (its
     command deadline is longer than the lease, so it waits for the loss instead of zeroing a
-    command). r3 waits out its neighbour deadline for r2 and keeps r2's last value; r1, r2 see the
-    world's token go and exit on their own (code 4).
+    command). r3 keeps r2's last value (after waiting out its neighbour deadline if the cut fell
+    before r2's state of that tick got through); r1, r2 see the world's token go and exit on their
+    own (code 4).
 
     The equivalent injected fault is ``kill`` of r1, r2 at that tick, not ``partition``: here the
     world — observations and commands — is behind the cut veth too. The trajectories are equal bit
@@ -358,7 +359,8 @@ def test_a_permanent_cut_is_the_loss_of_the_cut_robots(net, tmp_path, single_hos
     # they saw the world's token go and stopped on their own (result written; they leave without
     # closing the session, which would block on the dead link for zenoh's 10-s linger)
     assert s["agents"]["r1"]["status"] == s["agents"]["r2"]["status"] == "world_lost"
-    assert s["agents"]["r3"]["neighbour_timeouts"] >= 1  # r3 waited for r2, then used its last value
+    # (whether r3 waited out its neighbour deadline for r2 depends on where in the tick the cut
+    # fell — before or after r2's state of that tick got through: not asserted; the digest is)
     assert s["trajectory_digest"] != ref["trajectory_digest"]  # the cut changed the run
 
     # the same run with r1, r2 killed by the injected fault at those ticks (placed as well: the
