@@ -102,26 +102,22 @@ class ZenohTransport:
         self._tokens: list[Any] = []
 
     def publish(self, key: str, payload: bytes) -> None:
-        pub = self._pubs.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(
-                key, congestion_control=self._z.CongestionControl.BLOCK,
-                priority=self._z.Priority.REAL_TIME, express=True)
-            self._pubs[key] = pub
-        pub.put(payload)
+        self._publisher(self._pubs, key, self._z.CongestionControl.BLOCK).put(payload)
 
     def publish_droppable(self, key: str, payload: bytes) -> None:
         """Publish with DROP congestion control: a congested link drops the sample instead of
         blocking the publisher. For the start-up heartbeats only, which are repeated until the
         world starts (with 100 nodes starting on 2 cores, BLOCK heartbeats every 50 ms left 18
         robots never ready after 300 s; docs/performance.md)."""
-        pub = self._drop_pubs.get(key)
+        self._publisher(self._drop_pubs, key, self._z.CongestionControl.DROP).put(payload)
+
+    def _publisher(self, pubs: dict[str, Any], key: str, cc: Any) -> Any:
+        """The publisher of ``key`` in ``pubs``, declared on first use."""
+        pub = pubs.get(key)
         if pub is None:
-            pub = self.session.declare_publisher(
-                key, congestion_control=self._z.CongestionControl.DROP,
-                priority=self._z.Priority.REAL_TIME, express=True)
-            self._drop_pubs[key] = pub
-        pub.put(payload)
+            pub = pubs[key] = self.session.declare_publisher(
+                key, congestion_control=cc, priority=self._z.Priority.REAL_TIME, express=True)
+        return pub
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
         def _cb(sample: Any) -> None:

@@ -325,16 +325,16 @@ class Decoder:
                 sg.timestamp = saved[1]
             self._sig_reasons.clear()
             return None
-        st = self.stats
-        out: list[Any] = []
-        for msg in frames:
-            if not finite_fields(msg):
-                st.bad_values += 1
-                st.count("non_finite")
-                continue
-            st.frames_ok += 1
-            out.append(msg)
-        return out
+        return [msg for msg in frames if self._value_ok(msg)]
+
+    def _value_ok(self, msg: Any) -> bool:
+        """Count a decoded message as good, or as a bad value (a NaN or infinite float field)."""
+        if not finite_fields(msg):
+            self.stats.bad_values += 1
+            self.stats.count("non_finite")
+            return False
+        self.stats.frames_ok += 1
+        return True
 
     def decode(self, payload: bytes) -> list[Any]:
         """Parse one batch; return the good messages. Bad input is counted in ``stats``."""
@@ -378,12 +378,8 @@ class Decoder:
                 st.unknown_ids += 1
                 st.count("unknown_id")
                 continue
-            if not finite_fields(msg):
-                st.bad_values += 1
-                st.count("non_finite")
-                continue
-            st.frames_ok += 1
-            out.append(msg)
+            if self._value_ok(msg):
+                out.append(msg)
         # Leftover bytes (a truncated final frame) are bad data too.
         if len(self._m.buf) - self._m.buf_index > 0:
             st.bad_frames += 1
