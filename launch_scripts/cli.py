@@ -48,16 +48,12 @@ def cmd_run(a: argparse.Namespace) -> int:
 
     path = _scenario_path(a.scenario)
     try:
-        sc = launcher.validate_file(path)
+        launcher.validate_file(path)
     except ConfigError as e:
         return _err(f"{path}: {e}")
-    try:
-        place = launcher.parse_place(a.place or [])
-        launcher.check_place(place, sc)
-    except ConfigError as e:
-        return _err(str(e))
-    if a.listen and a.connect:
-        return _err("--listen cannot be used with --connect (the run either hosts its router or uses an external one)")
+    # launcher.run checks the placement and --listen against --connect before it starts anything;
+    # its ConfigError is one line and exit 2 (main)
+    place = launcher.parse_place(a.place or [])
     if a.replay_faults:
         try:
             launcher.replayed_faults(a.replay_faults)

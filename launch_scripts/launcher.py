@@ -179,7 +179,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
     sc0 = validate_file(scenario_path)
     if listen and connect:
-        raise ConfigError("--listen", "cannot be used with --connect (the run either hosts its "
+        raise ConfigError("", "--listen cannot be used with --connect (the run either hosts its "
                           "router or uses an external one)")
     check_place(place, sc0)
     place = place or {}
