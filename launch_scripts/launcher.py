@@ -381,8 +381,8 @@ def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
         for ch in children:
             if ch.t_exit is None and ch.proc.poll() is not None:
                 ch.exit_code, ch.t_exit = ch.proc.returncode, now
-        if all(ch.proc.poll() is not None for ch in children) or now >= deadline:
-            break
+        if all(ch.t_exit is not None for ch in children) or now >= deadline:
+            break  # (on t_exit, not poll(): a child that ends between the two checks keeps its time)
         time.sleep(0.01)
     if any(ch.proc.poll() is None for ch in children) and pgid:
         try:
@@ -394,7 +394,9 @@ def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
             try:
                 ch.proc.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                pass
+                continue
+            if ch.t_exit is None:
+                ch.exit_code, ch.t_exit = ch.proc.returncode, time.monotonic()
     if pgid:
         try:
             os.killpg(pgid, signal.SIGKILL)
