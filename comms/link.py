@@ -244,7 +244,8 @@ class Link:
     """
 
     def __init__(self, transport: Transport, node: str, sysid: int, sysids: dict[int, str],
-                 fault_model: FaultModel | None = None, signing_key: bytes | None = None):
+                 fault_model: FaultModel | None = None, signing_key: bytes | None = None,
+                 decode_memo: dict[bytes, Any] | None = None):
         self.transport = transport
         self.node = node
         self.sysid = sysid
@@ -253,7 +254,7 @@ class Link:
         self._signing_key = signing_key
         self._clock = M.SigningClock()
         self._encoders: dict[str, M.Encoder] = {}
-        self._decoder = M.Decoder(signing_key)
+        self._decoder = M.Decoder(signing_key, decode_memo)  # decode_memo: see M.Decoder
         self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
         self._lock = threading.Lock()
         self.links: dict[str, LinkCounters] = {}  # sender -> counters (this node receiving)
@@ -359,11 +360,14 @@ class Link:
         last = self._last_seq.get(sk)
         first = msgs[0].get_seq()
         gap = 0 if last is None else (first - last - 1) % 256
-        self._last_seq[sk] = msgs[-1].get_seq()
         tick0 = int(getattr(msgs[0], "tick", -1))
-        if tick0 < 0:  # start-up handshake (heartbeats): counted apart, their number is timing
+        if tick0 < 0:  # start-up handshake (heartbeats): counted apart, their number is timing, and
+            # so are their losses (they may be dropped under congestion): the loss count of a
+            # stream starts at its first ticked frame
             c.handshake += len(msgs)
+            self._last_seq.pop(sk, None)
             return Arrival(key, sender, tick0, list(msgs), 0, 0)
+        self._last_seq[sk] = msgs[-1].get_seq()
         c.lost += gap
         c.sent += gap + len(msgs)
         if faulty and tick0 > self.tick:

@@ -252,7 +252,11 @@ class Decoder:
     message with a NaN or infinite float field is counted (``bad_values``) and dropped.
     """
 
-    def __init__(self, signing_key: bytes | None = None):
+    def __init__(self, signing_key: bytes | None = None, memo: dict[bytes, list[tuple[Any, bool]]] | None = None):
+        """``memo``: a dict shared by the unsigned decoders of one process that all receive the same
+        batches (the in-process engine's bus), so each batch is unpacked once; every decoder still
+        counts it in its own ``stats``. Ignored when signing (replay state is per receiver)."""
+        self._memo = memo if signing_key is None else None
         self._m = mav.MAVLink(_NullFile(), srcSystem=255, srcComponent=0)
         self._m.robust_parsing = True
         self._sig_reasons: list[str] = []  # why each failed signature check failed, in order
@@ -292,6 +296,20 @@ class Decoder:
         m.have_prefix_error = False
 
     def _fast(self, payload: bytes) -> list[Any] | None:
+        """:meth:`_split`, then the value check of every message (counted in ``stats``)."""
+        memo = self._memo
+        if memo is None or type(payload) is not bytes:
+            frames = self._split(payload)
+            return None if frames is None else [msg for msg in frames if self._value_ok(msg)]
+        checked = memo.get(payload)
+        if checked is None:
+            frames = self._split(payload)
+            if frames is None:
+                return None
+            checked = memo[payload] = [(msg, finite_fields(msg)) for msg in frames]
+        return [msg for msg, finite in checked if self._count_value(finite)]
+
+    def _split(self, payload: bytes) -> list[Any] | None:
         """The common case, a batch of whole well-formed MAVLink 2 frames of known ids (and, on a
         signed decoder, valid signatures): split it at the frames' own length bytes and hand each
         frame to pymavlink's ``decode`` (its CRC, signature and unpacking), skipping the
@@ -325,11 +343,14 @@ class Decoder:
                 sg.timestamp = saved[1]
             self._sig_reasons.clear()
             return None
-        return [msg for msg in frames if self._value_ok(msg)]
+        return frames
 
     def _value_ok(self, msg: Any) -> bool:
         """Count a decoded message as good, or as a bad value (a NaN or infinite float field)."""
-        if not finite_fields(msg):
+        return self._count_value(finite_fields(msg))
+
+    def _count_value(self, finite: bool) -> bool:
+        if not finite:
             self.stats.bad_values += 1
             self.stats.count("non_finite")
             return False

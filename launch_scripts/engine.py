@@ -44,14 +44,17 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
         world = WorldNode(sc, run_id, events.append)
         robot_cls, intruder_cls = RobotNode, IntruderNode
     base_faults = kinds.base_faults(sc)
-    wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table)
+    # every batch on the bus is unpacked once for all its receivers (each still counts it, and the
+    # fault models judge it per link as in processes); emptied every tick
+    memo: dict[bytes, Any] = {}
+    wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table, decode_memo=memo)
     wlink.subscribe(keys.cmd_all(run_id))
     robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
     intruders = [intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
     links: dict[str, Link] = {}
     for node in [*robots, *intruders]:
         fm = (fault_model or FaultTimeline(sc.seed, sc.dt, base_faults)) if node in robots else None
-        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm)
+        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm, decode_memo=memo)
         for key, faulty in node.subscriptions():
             lk.subscribe(key, faulty)
         links[node.name] = lk
@@ -66,6 +69,7 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     dead: set[str] = set()
     ticks = 0
     while not world.done() and (max_ticks is None or ticks < max_ticks):
+        memo.clear()
         for key, msgs in world.observations():
             wlink.send(key, msgs)
         for name in world.kill_requests:  # no process to end in one thread: the node just stops

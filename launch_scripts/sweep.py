@@ -293,8 +293,128 @@ class _Stop(Exception):
     pass
 
 
-def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int, subprocess.Popen],
-             stopping: Any = None) -> tuple[dict[str, Any], float]:
+class _Zygote:
+    """A warm worker (launch_scripts/zygote.py) that forks each in-process run: one per sweep
+    thread, started on its first run, replaced if it dies."""
+
+    def __init__(self, sd: Path):
+        env = dict(os.environ, PICKET_PARENT_PID=str(os.getpid()))  # it dies with the sweep
+        self.p = subprocess.Popen([sys.executable, "-m", "launch_scripts.zygote", "--sweep", str(sd)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True, env=env)
+        self._buf = b""
+
+    def _line(self, deadline: float | None) -> dict[str, Any] | None:
+        """The next reply, or None at the deadline. EOFError when the zygote is gone."""
+        import select
+
+        assert self.p.stdout is not None
+        fd = self.p.stdout.fileno()
+        while b"\n" not in self._buf:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                return None
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                raise EOFError("the warm worker died")
+            self._buf += chunk
+        line, _, self._buf = self._buf.partition(b"\n")
+        return json.loads(line)
+
+    def start(self, argv: list[str], stderr: Path) -> int:
+        """Fork a run of ``python -m launch_scripts.engine ARGV``; its pid (a session leader)."""
+        assert self.p.stdin is not None
+        self.p.stdin.write((json.dumps({"argv": argv, "stderr": str(stderr)}) + "\n").encode())
+        self.p.stdin.flush()
+        r = self._line(time.monotonic() + 60.0)
+        if r is None or "pid" not in r:
+            raise EOFError("the warm worker did not start the run")
+        return int(r["pid"])
+
+    def wait(self, timeout: float | None) -> int | None:
+        """The run's exit code (negative: killed by that signal), or None after ``timeout`` s."""
+        r = self._line(None if timeout is None else time.monotonic() + timeout)
+        return None if r is None else int(r["exit"])
+
+    def close(self) -> None:
+        try:
+            if self.p.stdin is not None:
+                self.p.stdin.close()
+            self.p.wait(5)
+        except (OSError, subprocess.TimeoutExpired):
+            self.p.kill()
+            self.p.wait(5)
+
+
+class _Zygotes:
+    """This sweep's warm workers, one per thread."""
+
+    def __init__(self, sd: Path):
+        import threading
+
+        self.sd, self._local, self._all = sd, threading.local(), []
+        self._lock = threading.Lock()
+
+    def get(self) -> _Zygote:
+        z = getattr(self._local, "z", None)
+        if z is None or z.p.poll() is not None:
+            z = self._local.z = _Zygote(self.sd)
+            with self._lock:
+                self._all.append(z)
+        return z
+
+    def close(self) -> None:
+        for z in self._all:
+            z.close()
+
+
+class _Forked:
+    """What ``procs`` keeps of a forked run: its pid (its process group)."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+
+
+def _run_forked(z: _Zygote, argv: list[str], rd: Path, ex: Experiment, procs: dict[int, Any], index: int,
+                stopping: Any) -> tuple[int | None, str]:
+    """One in-process run forked by a warm worker, with the spawned run's timeout and stop rules:
+    its exit code (None if the worker died) and its stderr."""
+    rd.mkdir(parents=True)
+    errf = rd / "engine.stderr"
+    try:
+        pid = z.start(argv, errf)
+    except (EOFError, OSError, ValueError) as e:
+        return None, str(e)
+    procs[index] = _Forked(pid)
+    err = None
+    try:
+        if stopping is not None and stopping.is_set():
+            os.killpg(pid, signal.SIGINT)
+        code = z.wait(ex.timeout)
+        if code is None:
+            err = f"timeout after {ex.timeout} s"
+            for sig, grace in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
+                try:
+                    os.killpg(pid, sig)
+                except ProcessLookupError:
+                    pass
+                code = z.wait(grace)
+                if code is not None:
+                    break
+    except (EOFError, OSError, ValueError) as e:
+        code, err = None, str(e)
+    finally:
+        procs.pop(index, None)
+    if err is None:
+        try:
+            err = errf.read_text()
+        except OSError:
+            err = ""
+    return code, err
+
+
+def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int, Any],
+             stopping: Any = None, zygotes: _Zygotes | None = None) -> tuple[dict[str, Any], float]:
     rd = runs / task.run_id
     summ = rd / "summary.json"
     if summ.exists():
@@ -317,10 +437,35 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
                 "--out", str(runs), "--run-id", task.run_id, "--headless"]
         if not ex.telemetry:
             argv.append("--no-telemetry")
+    if ex.engine == "inprocess" and zygotes is not None:  # forked by a warm worker (same run)
+        returncode, err = _run_forked(zygotes.get(), argv[3:], rd, ex, procs, task.index, stopping)
+    else:
+        returncode, err = _run_spawned(argv, ex, procs, task.index, stopping)
+    wall = time.monotonic() - t0
+    s = None
+    if summ.exists():
+        try:
+            s = json.loads(summ.read_text())
+        except ValueError:
+            s = None
+    if returncode == 0 and s and s.get("status") == "finished":
+        return row_from_summary(task, s, "finished", ""), wall
+    reason = (s or {}).get("reason") or (err or "").strip().splitlines()[-1:] or ["failed"]
+    if isinstance(reason, list):
+        reason = reason[0] if reason else "failed"
+    if returncode in (-signal.SIGINT, 130) or (s or {}).get("status") == "interrupted":
+        raise _Stop()  # the sweep is being interrupted: this run is redone on resume
+    return row_from_summary(task, s, "failed", str(reason)), wall
+
+
+def _run_spawned(argv: list[str], ex: Experiment, procs: dict[int, Any], index: int,
+                 stopping: Any) -> tuple[int | None, str]:
+    """One run as a new process (``picket run``, or the engine without a warm worker): its exit
+    code and its stderr."""
     env = dict(os.environ, PICKET_PARENT_PID=str(os.getpid()))  # the run dies with the sweep
     p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          start_new_session=True, env=env)
-    procs[task.index] = p
+    procs[index] = p
     if stopping is not None and stopping.is_set():  # the sweep stopped while this one started
         os.killpg(p.pid, signal.SIGINT)
     try:
@@ -334,22 +479,8 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
             p.wait(5)
         err = f"timeout after {ex.timeout} s"
     finally:
-        procs.pop(task.index, None)
-    wall = time.monotonic() - t0
-    s = None
-    if summ.exists():
-        try:
-            s = json.loads(summ.read_text())
-        except ValueError:
-            s = None
-    if p.returncode == 0 and s and s.get("status") == "finished":
-        return row_from_summary(task, s, "finished", ""), wall
-    reason = (s or {}).get("reason") or (err or "").strip().splitlines()[-1:] or ["failed"]
-    if isinstance(reason, list):
-        reason = reason[0] if reason else "failed"
-    if p.returncode in (-signal.SIGINT, 130) or (s or {}).get("status") == "interrupted":
-        raise _Stop()  # the sweep is being interrupted: this run is redone on resume
-    return row_from_summary(task, s, "failed", str(reason)), wall
+        procs.pop(index, None)
+    return p.returncode, err
 
 
 def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False,
@@ -374,7 +505,7 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     tasks = tasks_of(ex)
     rows: dict[int, dict[str, Any]] = {}
     walls: dict[int, float] = {}
-    procs: dict[int, subprocess.Popen] = {}
+    procs: dict[int, Any] = {}
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                TimeElapsedColumn, TimeRemainingColumn)
 
@@ -388,7 +519,8 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     with prog:
         bar = prog.add_task("runs", total=len(tasks), info="")
         pool = ThreadPoolExecutor(max_workers=max(1, jobs))
-        futs = {pool.submit(run_task, t, cfgs[point_key(t.point)], runs, ex, procs, stopping): t
+        zygotes = _Zygotes(sd) if ex.engine == "inprocess" else None
+        futs = {pool.submit(run_task, t, cfgs[point_key(t.point)], runs, ex, procs, stopping, zygotes): t
                 for t in tasks}
         try:
             for f in as_completed(futs):
@@ -417,6 +549,8 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
                     except ProcessLookupError:
                         pass
             pool.shutdown(wait=True, cancel_futures=True)
+            if zygotes is not None:
+                zygotes.close()
     _csv_atomic(sd / "results.csv", [rows[i] for i in sorted(rows)], COLUMNS)
     _csv_atomic(sd / "timings.csv", [{"run_id": tasks[i].run_id, "wall_s": f"{w:.3f}"} for i, w in sorted(walls.items())],
                 ["run_id", "wall_s"])

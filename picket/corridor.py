@@ -31,7 +31,7 @@ class Corridor:
         if self.k < 0:
             raise ValueError("k must be >= 0")
 
-    @property
+    @cached_property
     def a(self) -> float:
         """Cell side √2·R (Assumption 7.1)."""
         return math.sqrt(2.0) * self.R
@@ -40,23 +40,23 @@ class Corridor:
     def rows(self) -> int:
         return 3
 
-    @property
+    @cached_property
     def blocks(self) -> int:
         return max(1, 2 * self.k)
 
-    @property
+    @cached_property
     def cols(self) -> int:
         return 3 * self.blocks
 
-    @property
+    @cached_property
     def n_cells(self) -> int:
         return self.rows * self.cols
 
-    @property
+    @cached_property
     def width(self) -> float:
         return self.cols * self.a
 
-    @property
+    @cached_property
     def height(self) -> float:
         return self.rows * self.a
 
@@ -85,8 +85,18 @@ class Corridor:
         row = min(max(math.floor(xy[1] / self.a), 0), self.rows - 1)
         return self.cell(row, col)
 
+    @cached_property
+    def _targets(self) -> tuple[tuple[int | None, ...], ...]:
+        """(n_cells, 9) :meth:`move_target` of every cell and move, computed once."""
+        return tuple(tuple(self._move_target(c, m) for m in range(len(MOVES))) for c in range(self.n_cells))
+
     def move_target(self, cell: int, move: int) -> int | None:
         """The cell reached by king move ``move`` (index into MOVES), or None if off the corridor."""
+        if 0 <= cell < self.n_cells and 0 <= move < len(MOVES):
+            return self._targets[cell][move]
+        return self._move_target(cell, move)
+
+    def _move_target(self, cell: int, move: int) -> int | None:
         row, col = self.rc(cell)
         dc, dr = MOVES[move]
         r2, c2 = row + dr, col + dc

@@ -40,6 +40,17 @@ def load_obj(path: str) -> Any:
     return getattr(importlib.import_module(mod), attr)
 
 
+def preload() -> None:
+    """Import every registered kind's scenario module and nodes (a warm worker does it once:
+    launch_scripts/zygote.py)."""
+    for name in KINDS.names():
+        k = KINDS.get(name)
+        importlib.import_module(k.scenario)
+        for obj in (k.world, k.robot, k.intruder):
+            if obj:
+                load_obj(obj)
+
+
 def of(sc_or_data: Any) -> Kind | None:
     """The registered kind of a scenario (or its TOML/JSON dict); None for intercept."""
     k = sc_or_data.get("kind") if isinstance(sc_or_data, dict) else getattr(sc_or_data, "kind", "intercept")

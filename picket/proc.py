@@ -14,14 +14,18 @@ def die_with_parent() -> None:
     """Ask the kernel to send SIGTERM when the launcher dies (even by SIGKILL), and exit now if it
     is already gone. The parent pid comes from $PICKET_PARENT_PID; nothing happens without it."""
     want = os.environ.get(PARENT_ENV)
-    if not want:
-        return
+    if want:
+        die_with_parent_pid(int(want))
+
+
+def die_with_parent_pid(parent: int) -> None:
+    """:func:`die_with_parent` for a known parent pid (a child forked by a warm worker)."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
     except OSError:
         pass
-    if os.getppid() != int(want):
+    if os.getppid() != int(parent):
         os._exit(1)
 
 

@@ -79,6 +79,37 @@ def test_cooperative_optimum_is_the_brute_force_maximum(data, n, k):
     assert joint_action(c, list(reversed(ids)), u, pos) == ja
 
 
+def _first_best(c, ids, pu, pos):
+    """The reference: every combination in itertools.product order, the first with the best sum."""
+    opts = [[m for m in range(len(MOVES)) if c.move_target(pos[r], m) is not None] for r in ids]
+    best, arg = -math.inf, None
+    for combo in itertools.product(*opts):
+        t = [c.move_target(pos[r], m) for r, m in zip(ids, combo)]
+        if len(set(t)) < len(t):
+            continue
+        s = sum(pu[r][m] for r, m in zip(ids, combo))
+        if s > best:
+            best, arg = s, combo
+    return dict(zip(ids, arg))
+
+
+@settings(max_examples=80, deadline=None)
+@given(data=st.data(), n=st.integers(1, 4), k=st.integers(0, 1))
+def test_pruned_search_returns_exactly_the_full_enumerations_first_optimum(data, n, k):
+    """The depth-first search with its bound is an optimisation only: the same joint action as the
+    plain enumeration, ties included (payoffs from a few values, so ties are common)."""
+    from agents.igd.game import _exhaustive
+
+    c = Corridor(1.0, k)
+    cells = data.draw(st.lists(st.integers(0, c.n_cells - 1), min_size=n, max_size=n, unique=True))
+    ids = list(range(1, n + 1))
+    pos = dict(zip(ids, cells))
+    vals = st.sampled_from([0.0, 0.5, 1.0, 5.5, 6.0])
+    pu = {r: data.draw(st.lists(vals, min_size=len(MOVES), max_size=len(MOVES))) for r in ids}
+    opts = {r: [m for m in range(len(MOVES)) if c.move_target(pos[r], m) is not None] for r in ids}
+    assert _exhaustive(c, ids, pu, pos, opts) == _first_best(c, ids, pu, pos)
+
+
 def test_hungarian_above_the_exhaustive_limit_matches_exhaustive():
     c = Corridor(1.0, 1)
     rng = np.random.default_rng(3)

@@ -65,6 +65,25 @@ def test_sequence_gap_is_lost_in_transport():
     assert (c.sent, c.delivered, c.lost) == (5, 2, 3)
 
 
+def test_lost_start_up_heartbeats_are_not_lost_frames():
+    """Heartbeats share their stream's sequence numbers and may be dropped under congestion (their
+    number is timing): a gap between the last heartbeat seen and the first ticked frame is not a
+    loss, so the counters stay a function of the seed. Gaps after it still are."""
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GROUND_ROVER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                       mav.MAV_STATE_STANDBY, 3)
+    a, b = pair()
+    key = "picket/t/nbr/idx/1"
+    a.send(key, [hb])
+    a._encoders[key]._m.seq += 2  # two later heartbeats dropped
+    a.send(key, [st(0)])
+    a.send(key, [st(1)])
+    a._encoders[key]._m.seq += 1  # one ticked frame vanishes
+    a.send(key, [st(3)])
+    drain(b)
+    c = b.links["r1"]
+    assert (c.handshake, c.sent, c.delivered, c.lost) == (1, 4, 3, 1)
+
+
 def test_fault_model_is_deterministic_and_accounted():
     runs = []
     for _ in range(2):

@@ -7,7 +7,7 @@ import pytest
 import signal
 import time
 
-from conftest import ROOT, wait_gone
+from conftest import ROOT, procs_mentioning, wait_gone
 
 SMOKE = ROOT / "experiments" / "smoke.toml"
 
@@ -188,3 +188,52 @@ def test_nav_experiment_file_runs_at_reduced_size(cli, tmp_path):
     assert (sd / "collisions.png").stat().st_size > 0
     stats = list(csv.DictReader(open(sd / "stats.csv")))
     assert all(s["nav_runs"] == "1" for s in stats)
+
+
+def test_inprocess_runs_fork_from_warm_workers_with_timeouts_and_no_orphans(cli, tmp_path):
+    """In-process runs are forked by a warm worker per job (launch_scripts/zygote.py): a forked
+    run gives the row of a freshly started engine, the timeout still ends a run, and a kill -9 of
+    the sweep takes its workers and their running run with it."""
+    import csv
+    import subprocess
+    import sys
+
+    exp = tmp_path / "warm.toml"
+    exp.write_text(f'''
+name = "warm"
+scenario = "{ROOT / "scenarios" / "igd_k0.toml"}"
+seeds = 2
+telemetry = false
+engine = "inprocess"
+timeout = 2.0
+[base]
+runtime = {{ stop_when_done = false }}
+[grid]
+duration = [6.0, 900.0]
+''')
+    r = cli.run("sweep", str(exp), "--out", str(tmp_path / "a"), "--jobs", "2", timeout=120)
+    assert r.returncode == 0, r.stderr
+    sd = tmp_path / "a" / "warm"
+    rows = list(csv.DictReader(open(sd / "results.csv")))
+    st = sorted((json.loads(x["point"])["duration"], x["status"], x["reason"]) for x in rows)
+    assert st == [(6.0, "finished", ""), (6.0, "finished", ""),
+                  (900.0, "failed", "timeout after 2.0 s"), (900.0, "failed", "timeout after 2.0 s")]
+    assert wait_gone(str(tmp_path), 5) == []
+    short = next(x for x in rows if x["status"] == "finished")
+    from launch_scripts.sweep import point_key
+
+    cfg = sd / "cfg" / f"{point_key(json.loads(short['point']))}.json"
+    fresh = subprocess.run([sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", short["seed"],
+                            "--out", str(tmp_path / "fresh"), "--run-id", "x"], cwd=ROOT, timeout=60)
+    assert fresh.returncode == 0
+    assert json.loads((tmp_path / "fresh" / "x" / "summary.json").read_text())["trajectory_digest"] == short["digest"]
+    # kill -9 of the sweep while a forked run is going: nothing of it stays
+    p = cli.start("sweep", str(exp), "--out", str(tmp_path / "b"), "--jobs", "1", "--set", "duration=900")
+    deadline = time.monotonic() + 60
+    while not list((tmp_path / "b").glob("warm/runs/*/engine.stderr")):
+        assert time.monotonic() < deadline and p.poll() is None
+        time.sleep(0.05)
+    assert len(procs_mentioning(str(tmp_path / "b"))) >= 3  # the sweep, its worker, the forked run
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    assert wait_gone(str(tmp_path / "b"), 3) == []

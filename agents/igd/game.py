@@ -24,10 +24,9 @@ step 4) and plays its best response (eq. 4.24): the best payoff with μ1 = 0 on 
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
-from typing import Iterable, Literal, Mapping, Sequence
+from typing import Any, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 
@@ -138,14 +137,37 @@ def joint_action(corridor: Corridor, members: Sequence[int], u: Mapping[int, Seq
 
 def _exhaustive(corridor: Corridor, ids: list[int], pu: Mapping[int, list[float]],
                 positions: Mapping[int, int], options: Mapping[int, list[int]]) -> dict[int, int]:
+    """The best joint move by depth-first search over ``itertools.product(*options)`` order: the
+    first combination of distinct targets with the highest Σ pu (summed in ``ids`` order, so the
+    floats are those of a plain ``sum``). A prefix is cut when it clashes, or when even the best
+    remaining payoffs cannot beat the best sum so far (by more than a float margin far below the
+    tie-break): the answer is the one of a full enumeration, found in a fraction of it."""
+    n = len(ids)
+    cand = [[(m, corridor.move_target(positions[r], m), pu[r][m]) for m in options[r]] for r in ids]
+    rest = [0.0] * (n + 1)  # rest[i]: the sum of the best payoffs of robots i.. (an upper bound)
+    for i in range(n - 1, -1, -1):
+        rest[i] = rest[i + 1] + max(x for _, _, x in cand[i])
     best, arg = -math.inf, None
-    for combo in itertools.product(*(options[r] for r in ids)):
-        targets = [corridor.move_target(positions[r], m) for r, m in zip(ids, combo)]
-        if len(set(targets)) < len(targets):
-            continue
-        s = sum(pu[r][m] for r, m in zip(ids, combo))
-        if s > best:
-            best, arg = s, combo
+    combo = [0] * n
+    used: set[Any] = set()
+
+    def dfs(i: int, s: float) -> None:
+        nonlocal best, arg
+        if i == n:
+            if s > best:
+                best, arg = s, tuple(combo)
+            return
+        if s + rest[i] < best - 1e-12:
+            return
+        for m, t, x in cand[i]:
+            if t in used:
+                continue
+            used.add(t)
+            combo[i] = m
+            dfs(i + 1, s + x)
+            used.discard(t)
+
+    dfs(0, 0)
     assert arg is not None
     return dict(zip(ids, arg))
 
