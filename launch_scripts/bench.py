@@ -182,6 +182,10 @@ def run_scale(n: int, ticks: int, telemetry: bool, workdir: Path) -> dict[str, A
         "peak_rss_run_kib": sampler.peak_kib,
         "recording_bytes": rec.stat().st_size if rec.exists() else None,
         "digest": s.get("trajectory_digest"),
+        # what makes a run's trajectory differ from its repeats': a robot lost (its liveliness
+        # lapsed) or a command later than runtime.command_deadline — both timing, under overload
+        "lost": sorted((s.get("lost") or {}).keys()) if isinstance(s.get("lost"), dict) else s.get("lost") or [],
+        "missing_commands": s.get("missing_commands") or {},
     }
     if out["recording_bytes"]:
         out["recording_bytes_per_robot_tick"] = round(out["recording_bytes"] / (n * t_ticks), 1)
@@ -247,6 +251,7 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
             r = runs[len(runs) // 2]  # the median run (by tick rate): every figure of this N from it
             r["ticks_per_s_runs"] = [x["ticks_per_s"] for x in runs]
             r["same_digest_all_runs"] = len({x["digest"] for x in runs}) == 1
+            r["runs"] = [{k: x[k] for k in ("ticks_per_s", "digest", "lost", "missing_commands")} for x in runs]
             r["tick_over_floor"] = round(r["tick_ms"] / floor_ms, 2)
             scale.append(r)
         res["scale"] = scale
@@ -317,6 +322,11 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
               f"{cp.get('world', 0):>9.3f} {cp.get('launcher', 0):>12.3f} "
               f"{(r['peak_rss_kib']['robot_max'] or 0) / 1024:>7.1f}Mi {r['peak_rss_run_kib'] / 1024:>6.0f}Mi "
               f"{r['startup_s']:>7.1f}  {'/'.join(f'{x:.0f}' for x in r.get('ticks_per_s_runs', []))}", file=f)
+    for r in res["scale"]:
+        if not r.get("same_digest_all_runs", True):
+            why = "; ".join(f"{x['ticks_per_s']:.0f} ticks/s: digest {(x['digest'] or '')[:8]}, lost {x['lost'] or 'none'}, "
+                            f"commands missing {sum(x['missing_commands'].values())}" for x in r.get("runs", []))
+            print(f"N = {r['n']}: the runs' trajectories differ ({why})", file=f)
     g = res["growth_exponent"]
     fmt = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
     print(f"growth exponents vs N: frames sent {fmt(g['frames_sent'])}, received {fmt(g['frames_received'])}, "

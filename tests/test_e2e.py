@@ -271,6 +271,8 @@ def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
         assert set(x["cpu_ms_per_tick"]) == {"launcher", "world", "robot", "intruder"}
         assert x["peak_rss_kib"]["world"] > 10_000 and x["peak_rss_run_kib"] >= x["peak_rss_kib"]["world"]
         assert x["tick_over_floor"] > 1  # a lock-step tick is more than one round trip
+        # every run's record of what could make it differ from its repeats: nothing, here
+        assert [(y["digest"], y["lost"], y["missing_commands"]) for y in x["runs"]] == [(x["digest"], [], {})]
     assert by_n[6]["frames_sent_per_tick"] > by_n[3]["frames_sent_per_tick"] > 0
     assert 0.5 < res["growth_exponent"]["frames_sent"] < 1.5
     rr = res["rerun"]
