@@ -30,6 +30,11 @@ from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import loads
 from world.node import WorldNode
 
+#: s the world waits, after its STOP, for the nodes' liveliness tokens to go before it closes its
+#: own session: a node must see the STOP before it sees the world's token go (else it would take
+#: a normal end for the world's death, exit EXIT_WORLD_LOST and fail the run)
+STOP_GRACE = 2.0
+
 EXIT_OK, EXIT_ERROR, EXIT_STARTUP = 0, 1, 3
 REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
 
@@ -86,11 +91,17 @@ def run(run_dir: Path) -> int:
         world.on_record = on_record
 
     started = False
+    alive: set[str] = set()  # the nodes whose liveliness token is up, as far as the world has seen
+
+    def note_alive(a: Any) -> None:
+        if a.alive is not None and a.sender != nodes.WORLD:
+            (alive.add if a.alive else alive.discard)(a.sender)
 
     def take(a: Any) -> bool:
         """One arrival during a tick: a command (True if it answered the tick), an injection, or a
         node's liveliness change (a robot whose token goes is lost: see FaultApplier.on_node_lost)."""
         if a.alive is not None:
+            note_alive(a)
             if started and not a.alive:
                 world.on_node_lost(a.sender, time.time())
             elif started and a.alive:
@@ -124,6 +135,7 @@ def run(run_dir: Path) -> int:
             a = link.recv(min(left, 0.5))
             if a is None:
                 continue
+            note_alive(a)
             for m in a.delivered:
                 if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
                     ready.add(a.sender)
@@ -188,6 +200,7 @@ def run(run_dir: Path) -> int:
             os.fsync(traj.fileno())
             traj.close()
             os.replace(traj_part, run_dir / runinfo.RESULTS / "trajectory.json")
+            _await_stopped(link, alive, note_alive)
         finally:
             try:
                 os.fsync(ev_fd)
@@ -196,6 +209,18 @@ def run(run_dir: Path) -> int:
             tel.close()
             transport.close()
             session.close()
+
+
+def _await_stopped(link: Link, alive: set[str], note_alive: Any) -> None:
+    """Wait up to STOP_GRACE s for every node whose token is up to end (its token goes)."""
+    deadline = time.monotonic() + STOP_GRACE
+    try:
+        while alive and (left := deadline - time.monotonic()) > 0:
+            a = link.recv(left)
+            if a is not None:
+                note_alive(a)
+    except BaseException:  # a second signal: close now
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
