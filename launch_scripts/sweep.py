@@ -401,6 +401,8 @@ def _run_forked(z: _Zygote, argv: list[str], rd: Path, ex: Experiment, procs: di
                 code = z.wait(grace)
                 if code is not None:
                     break
+            else:  # the worker still owes this run's exit: replace it, or its next reply is stale
+                z.p.kill()
     except (EOFError, OSError, ValueError) as e:
         code, err = None, str(e)
     finally:
