@@ -184,7 +184,7 @@ def run_scale(n: int, ticks: int, telemetry: bool, workdir: Path) -> dict[str, A
         "digest": s.get("trajectory_digest"),
         # what makes a run's trajectory differ from its repeats': a robot lost (its liveliness
         # lapsed) or a command later than runtime.command_deadline — both timing, under overload
-        "lost": sorted((s.get("lost") or {}).keys()) if isinstance(s.get("lost"), dict) else s.get("lost") or [],
+        "lost": sorted(s.get("lost") or {}),
         "missing_commands": s.get("missing_commands") or {},
     }
     if out["recording_bytes"]:
@@ -226,6 +226,16 @@ def igd_table(seeds: int, jobs: int, workdir: Path) -> dict[str, Any]:
     return out
 
 
+def _median_run(label: str, repeat: int, run: Any, log: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """``run(k)`` for k < ``repeat``: the median run by tick rate, and every run by tick rate."""
+    runs = []
+    for k in range(repeat):
+        print(f"{label}, run {k + 1}/{repeat} …", file=log, flush=True)
+        runs.append(run(k))
+    runs.sort(key=lambda x: x["ticks_per_s"])
+    return runs[len(runs) // 2], runs
+
+
 def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, frames: int,
           do_igd: bool, do_rerun: bool, repeat: int = 3, log: Any = sys.stderr) -> dict[str, Any]:
     from launch_scripts import bench_comms
@@ -243,12 +253,9 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
         w = Path(td)
         scale = []
         for n in sizes:
-            runs = []
-            for k in range(repeat):
-                print(f"lock-step, N = {n}, run {k + 1}/{repeat} …", file=log, flush=True)
-                runs.append(run_scale(n, ticks, False, w / f"rep{k}"))
-            runs.sort(key=lambda x: x["ticks_per_s"])
-            r = runs[len(runs) // 2]  # the median run (by tick rate): every figure of this N from it
+            # the median run (by tick rate): every figure of this N from it
+            r, runs = _median_run(f"lock-step, N = {n}", repeat,
+                                  lambda k: run_scale(n, ticks, False, w / f"rep{k}"), log)
             r["ticks_per_s_runs"] = [x["ticks_per_s"] for x in runs]
             r["same_digest_all_runs"] = len({x["digest"] for x in runs}) == 1
             r["runs"] = [{k: x[k] for k in ("ticks_per_s", "digest", "lost", "missing_commands")} for x in runs]
@@ -264,12 +271,8 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
         }
         if do_rerun:
             n_r = 10 if 10 in sizes else sizes[0]
-            ons = []
-            for k in range(repeat):
-                print(f"Rerun on, N = {n_r}, run {k + 1}/{repeat} …", file=log, flush=True)
-                ons.append(run_scale(n_r, ticks, True, w / f"rerun{k}"))
-            ons.sort(key=lambda x: x["ticks_per_s"])
-            on = ons[len(ons) // 2]  # medians against medians
+            on, ons = _median_run(f"Rerun on, N = {n_r}", repeat,  # medians against medians
+                                  lambda k: run_scale(n_r, ticks, True, w / f"rerun{k}"), log)
             off = next(r for r in scale if r["n"] == n_r)
             res["rerun"] = {"n": n_r, "ticks_per_s_off": off["ticks_per_s"], "ticks_per_s_on": on["ticks_per_s"],
                             "overhead": round(off["ticks_per_s"] / on["ticks_per_s"] - 1.0, 4),
