@@ -393,15 +393,8 @@ def _run_forked(z: _Zygote, argv: list[str], rd: Path, ex: Experiment, procs: di
         code = z.wait(ex.timeout)
         if code is None:
             err = f"timeout after {ex.timeout} s"
-            for sig, grace in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
-                try:
-                    os.killpg(pid, sig)
-                except ProcessLookupError:
-                    pass
-                code = z.wait(grace)
-                if code is not None:
-                    break
-            else:  # the worker still owes this run's exit: replace it, or its next reply is stale
+            code = _end_group(pid, z.wait)
+            if code is None:  # the worker still owes this run's exit: replace it, or its next reply is stale
                 z.p.kill()
     except (EOFError, OSError, ValueError) as e:
         code, err = None, str(e)
@@ -460,6 +453,20 @@ def run_task(task: Task, cfg: Path, runs: Path, ex: Experiment, procs: dict[int,
     return row_from_summary(task, s, "failed", str(reason)), wall
 
 
+def _end_group(pid: int, wait: Any) -> int | None:
+    """A run past its timeout: SIGTERM its process group, 15 s, then SIGKILL, 5 s. ``wait(s)``
+    gives its exit code, or None if it has not ended within s; returns the last of those."""
+    for sig, grace in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(pid, sig)
+        except ProcessLookupError:
+            pass
+        code = wait(grace)
+        if code is not None:
+            return code
+    return None
+
+
 def _run_spawned(argv: list[str], ex: Experiment, procs: dict[int, Any], index: int,
                  stopping: Any) -> tuple[int | None, str]:
     """One run as a new process (``picket run``, or the engine without a warm worker): its exit
@@ -473,12 +480,13 @@ def _run_spawned(argv: list[str], ex: Experiment, procs: dict[int, Any], index: 
     try:
         _, err = p.communicate(timeout=ex.timeout)
     except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGTERM)
-        try:
-            p.wait(15)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait(5)
+        def wait(s: float) -> int | None:
+            try:
+                return p.wait(s)
+            except subprocess.TimeoutExpired:
+                return None
+
+        _end_group(p.pid, wait)
         err = f"timeout after {ex.timeout} s"
     finally:
         procs.pop(index, None)
