@@ -119,6 +119,13 @@ class ZenohTransport:
                 key, congestion_control=cc, priority=self._z.Priority.REAL_TIME, express=True)
         return pub
 
+    def matched(self, key: str) -> bool:
+        """Whether this session's publisher of ``key`` (declared now if need be) knows a matching
+        subscriber (Zenoh's matching status: the router has told it of one). The world waits for
+        this on every node's observation key before its first tick, rather than assuming that a
+        node ready to start can already be reached on it."""
+        return bool(self._publisher(self._pubs, key, self._z.CongestionControl.BLOCK).matching_status.matching)
+
     def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
         def _cb(sample: Any) -> None:
             try:

@@ -202,3 +202,36 @@ def test_owner_of_every_key_of_the_scheme():
     assert keys.stream_id(keys.nbr_cell("t", 17, 2, "r1")) == 16 * 1 + 2 and keys.stream_id(keys.cmd("t", "r1")) is None
     ids = {keys.stream_id(keys.nbr_cell("t", cx, cy, "r1")) for cx in range(5, 21) for cy in range(-3, 13)}
     assert len(ids) == 256  # any 16 x 16 block of cells: distinct streams
+
+
+def test_zenoh_publisher_matches_only_once_a_subscriber_is_known():
+    """The world's start-up condition (world/process.py): ``ZenohTransport.matched`` is False while
+    no session subscribes to the key, and turns True once one does (real sessions, loopback)."""
+    import time
+
+    from comms.link import ZenohTransport
+    from comms.session import ZenohEndpoints, open_session
+    from launch_scripts.launcher import free_port
+
+    port = free_port()
+    ep = ZenohEndpoints(connect=(f"tcp/127.0.0.1:{port}",), mode="client")
+    router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router"))
+    a, b = open_session(ep), open_session(ep)
+    ta, tb = ZenohTransport(a), ZenohTransport(b)
+    try:
+        key = "picket/t/obs/r1"
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:
+            assert not ta.matched(key)
+            time.sleep(0.01)
+        tb.subscribe(key, lambda k, p: None)
+        deadline = time.monotonic() + 10.0
+        while not ta.matched(key):
+            assert time.monotonic() < deadline, "no match 10 s after the subscriber was declared"
+            time.sleep(0.005)
+        assert not ta.matched("picket/t/obs/r2")  # another key: still nobody
+    finally:
+        for t, s in ((ta, a), (tb, b)):
+            t.close()
+            s.close()
+        router.close()

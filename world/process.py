@@ -124,15 +124,22 @@ def run(run_dir: Path) -> int:
         t_start = time.monotonic()
         want = set(world.robots) | set(world.intruders)
         ready: set[str] = set()
+        # and every node's observation key matched by the world's publisher: tick 0 is the first
+        # frame on it, and must not go out before the route to its subscriber is known
+        unmatched = {keys.obs(info.run_id, n): n for n in want}
         deadline = t_start + sc.runtime.startup_timeout
-        while ready != want:
+        while ready != want or unmatched:
+            unmatched = {k: n for k, n in unmatched.items() if not transport.matched(k)}
+            if ready == want and not unmatched:
+                break
             left = deadline - time.monotonic()
             if left <= 0:
                 print(f"world: nodes not ready after {sc.runtime.startup_timeout} s: "
-                      f"{sorted(want - ready)}", file=sys.stderr)
+                      f"{sorted(want - ready)}; not reachable on their observation key: "
+                      f"{sorted(unmatched.values())}", file=sys.stderr)
                 status, code = "startup_failed", EXIT_STARTUP
                 return code
-            a = link.recv(min(left, 0.5))
+            a = link.recv(min(left, 0.5 if ready != want else 0.005))
             if a is None:
                 continue
             note_alive(a)
