@@ -571,6 +571,23 @@ def read_entities(path: Path) -> dict[str, int]:
     return out
 
 
+def timeline_max(path: Path, timeline: str, recording_id: str | None = None) -> int | None:
+    """The largest value of a sequence timeline over every chunk of a recording file (or of one
+    recording in it), read with rerun's RrdReader; None if nothing was logged on it. Works on a
+    file without a footer (a hub stopped by a signal)."""
+    from rerun.chunk import RrdReader
+
+    best = None
+    for c in RrdReader(str(path)).stream():
+        if timeline not in c.timeline_names:
+            continue
+        col = c.to_record_batch().column(timeline).to_pylist()
+        vals = [v for v in col if v is not None]
+        if vals and (best is None or max(vals) > best):
+            best = max(vals)
+    return best
+
+
 def recording_ids(path: Path) -> list[str]:
     from rerun.chunk import RrdReader
 

@@ -155,44 +155,45 @@ def test_ctrl_c_stops_everything_and_keeps_outputs(cli, tmp_path):
 
 
 def test_live_streaming_to_a_viewer(cli, tmp_path):
-    """--viewer-url streams every process into a running (headless) viewer as one recording."""
+    """--viewer-url streams every process into a running gRPC hub as one recording. The hub is
+    ``rerun --save`` (a viewer's gRPC server with no window, so no render context is needed): what
+    it received is read back from its file."""
+    import socket
     import subprocess
     import sys
 
+    from comms import telemetry
     from launch_scripts.launcher import free_port
 
     port = free_port()
     rerun = Path(sys.executable).with_name("rerun")
-    v = subprocess.Popen([str(rerun), "--headless", "--bind", "127.0.0.1", "--port", str(port),
-                          str(tmp_path / "viewer-marker")], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+    hub = tmp_path / "hub.rrd"
+    v = subprocess.Popen([str(rerun), "--save", str(hub), "--bind", "127.0.0.1", "--port", str(port)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        from rerun.experimental import ViewerClient
-
-        url = f"rerun+http://127.0.0.1:{port}/proxy"
         deadline = time.monotonic() + 30
-        client = None
-        while client is None:
+        while True:  # the hub listens
             try:
-                client = ViewerClient.connect(url)
-                client.get_state()
-            except Exception:
-                client = None
-                assert time.monotonic() < deadline, "viewer did not come up"
-                time.sleep(0.2)
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline and v.poll() is None, "the hub did not come up"
+                time.sleep(0.1)
         out = tmp_path / "runs"
-        r = cli.run("run", "--out", str(out), "--viewer-url", url, timeout=120)
+        r = cli.run("run", "--out", str(out), "--viewer-url", f"rerun+http://127.0.0.1:{port}/proxy",
+                    timeout=120)
         assert r.returncode == 0, r.stderr
         s = load_summary(only_run_dir(out))
         deadline = time.monotonic() + 20
-        while True:
-            recs = [x for x in client.get_state().recordings if s["run_id"] in x.store_id]
-            ticks = [t for x in recs for t in x.timelines if t.name == "tick"]
-            if ticks and ticks[0].end == s["ticks"]:
-                break
-            assert time.monotonic() < deadline, recs
+        while True:  # everything the processes sent has reached the hub's file
+            try:
+                if telemetry.timeline_max(hub, "tick") == s["ticks"]:
+                    break
+            except Exception:
+                pass
+            assert time.monotonic() < deadline, "the hub never got the last tick"
             time.sleep(0.2)
-        assert len(recs) == 1
+        assert telemetry.recording_ids(hub) == [s["run_id"]]
     finally:
         os.killpg(v.pid, signal.SIGKILL)
         v.wait(5)
