@@ -26,7 +26,7 @@ from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry, install_exit_handlers
-from picket import nodes, runinfo
+from picket import nodes, rng, runinfo
 from picket.proc import usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import loads
@@ -170,7 +170,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     finally:
         try:
             res = node.result() if node is not None else {"node": node_name}
-            res.update({"status": status, "exit_code": code, **stats, "usage": usage()})
+            res.update({"status": status, "exit_code": code, **stats, "usage": usage(), "draws": rng.drawn()})
             if link is not None:
                 res["link"] = link.report()
             write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)

@@ -116,16 +116,20 @@ class FaultTimeline:
         for idx, spec in enumerate(self.specs):
             if not spec.active(tick, self.dt) or not spec.on_link(sender, receiver):
                 continue
+            # a draw that cannot change the verdict (p = 0 or 1, no jitter) is not made, so that
+            # the seed is reported to drive only the draws that matter (picket.rng.drawn)
             if spec.kind == "drop":
-                if rng.uniform(self.seed, "drop", idx, sender, receiver, mid, ordinal, tick) < spec.p:
+                if spec.p >= 1.0 or (spec.p > 0.0 and
+                                     rng.uniform(self.seed, "drop", idx, sender, receiver, mid, ordinal, tick) < spec.p):
                     return Verdict(False, 0, "drop")
             elif spec.kind == "burst":
                 bad = self._ge_bad(idx, spec, sender, receiver, tick)
                 loss = spec.loss_bad if bad else spec.loss_good
-                if rng.uniform(self.seed, "ge-loss", idx, sender, receiver, mid, ordinal, tick) < loss:
+                if loss >= 1.0 or (loss > 0.0 and
+                                   rng.uniform(self.seed, "ge-loss", idx, sender, receiver, mid, ordinal, tick) < loss):
                     return Verdict(False, 0, "burst")
             elif spec.kind == "latency":
-                u = rng.uniform(self.seed, "latency", idx, sender, receiver, mid, ordinal, tick)
+                u = rng.uniform(self.seed, "latency", idx, sender, receiver, mid, ordinal, tick) if spec.jitter else 0.0
                 delay = max(delay, spec.ticks + int(u * (spec.jitter + 1)))
         return Verdict(True, delay) if delay else DELIVER
 

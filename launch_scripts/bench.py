@@ -218,11 +218,11 @@ def igd_table(seeds: int, jobs: int, workdir: Path) -> dict[str, Any]:
            "wall_s": round(wall, 1), "s_per_run": round(wall * jobs / max(1, len(rows)), 3)}
     # the table kept in docs/results: every run of this sweep must give the same trajectory digest
     ref = exp.parent.parent / "docs" / "results" / "igd_table71_results.csv"
-    if ref.exists():
-        want = {r["run_id"]: r["digest"] for r in csv.DictReader(open(ref, newline=""))}
-        common = [r for r in rows if r["run_id"] in want]
+    if ref.exists():  # rows matched by point and seed (a run id names its resolved scenario)
+        want = {(r["point"], r["seed"]): r["digest"] for r in csv.DictReader(open(ref, newline=""))}
+        common = [r for r in rows if (r["point"], r["seed"]) in want]
         out["compared_with_docs_results"] = len(common)
-        out["same_digest_as_docs_results"] = sum(r["digest"] == want[r["run_id"]] for r in common)
+        out["same_digest_as_docs_results"] = sum(r["digest"] == want[(r["point"], r["seed"])] for r in common)
     return out
 
 

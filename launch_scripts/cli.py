@@ -12,6 +12,9 @@
     picket soak [--ticks 100000] [--robots 10] [--out FILE]   memory of a long run (benchmark)
     picket bench-comms [--pings N] [--out FILE]                the comms floor (benchmark)
     picket bench [--sizes 5,10,30,100] [--out FILE]            the benchmark suite (docs/performance.md)
+    picket sweep EXPERIMENT.toml [--jobs N] [--set K=V] [--record | --record-when EXPR]
+    picket report SWEEP_DIR               the sweep's statistics, comparisons and report.md
+    picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]   re-run a row, check its digest
 
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
@@ -208,20 +211,33 @@ def cmd_fault(a: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_sweep(a: argparse.Namespace) -> int:
-    from launch_scripts import sweep
-
+def _sets(items: list[str] | None) -> dict:
+    """``--set KEY=VALUE`` items (VALUE as JSON, else a string). ConfigError on a malformed one."""
     sets = {}
-    for item in a.set or []:
+    for item in items or []:
         if "=" not in item:
-            return _err(f"--set wants KEY=VALUE, not {item!r}")
+            raise ConfigError("--set", f"wants KEY=VALUE, not {item!r}")
         k, v = item.split("=", 1)
         try:
             sets[k.strip()] = json.loads(v)
         except ValueError:
             sets[k.strip()] = v
+    return sets
+
+
+def cmd_sweep(a: argparse.Namespace) -> int:
+    from launch_scripts import sweep
+    from launch_scripts.sweep.select import Selector
+
+    formats = tuple(f.strip() for f in a.format.split(",") if f.strip())
+    bad = [f for f in formats if f not in ("csv", "parquet")]
+    if bad or "csv" not in formats:
+        return _err(f"--format: a list of csv and parquet (csv always), not {a.format!r}")
     try:
-        sweep.read_experiment(a.experiment, a.seeds, sets, a.engine)
+        sets = _sets(a.set)
+        ld = sweep.read_experiment(a.experiment, a.seeds, sets, a.engine)
+        if a.record_when:
+            Selector(a.record_when, ld.kind)
     except ConfigError as e:
         return _err(f"{a.experiment}: {e}")
     import signal
@@ -231,21 +247,44 @@ def cmd_sweep(a: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _term)  # SIGTERM stops a sweep as Ctrl-C does: resumable
     try:
-        sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets, engine=a.engine)
+        sd = sweep.sweep(a.experiment, a.out, a.jobs, seeds=a.seeds, sets=sets, engine=a.engine,
+                         record=True if a.record else None, record_when=a.record_when, formats=formats,
+                         argv=["picket", *sys.argv[1:]])
     except KeyboardInterrupt:
         print("picket: sweep interrupted; run the same command again to resume", file=sys.stderr)
         return 130
     rep = sweep.report(sd)
     print(f"picket: sweep done: {sd / 'results.csv'}, {sd / 'stats.csv'}, {rep}", file=sys.stderr)
+    rec = sd / "recordings.csv"
+    if rec.is_file():
+        bad_rec = [r["run_id"] for r in sweep.read_rows(rec) if r["same_digest"] != "True"]
+        if bad_rec:
+            print(f"picket: {len(bad_rec)} recorded re-run(s) gave another digest than their row: "
+                  f"{', '.join(bad_rec)}", file=sys.stderr)
+            return 1
     return 0
+
+
+def cmd_rerun(a: argparse.Namespace) -> int:
+    """Run one row of a sweep again and check its trajectory digest against the row's."""
+    from launch_scripts import sweep
+
+    try:
+        r = sweep.rerun(Path(a.sweep_dir), a.run_id, a.engine, a.record, a.viewer)
+    except ConfigError as e:
+        return _err(str(e))
+    print(f"row    {r.run_id}: digest {r.row_digest or '(none)'}")
+    print(f"re-run ({r.engine}): digest {r.digest or '(the run did not finish: see ' + str(r.run_dir) + ')'}")
+    print(f"{'same digest' if r.same else 'DIGESTS DIFFER'}; outputs in {r.run_dir}")
+    return 0 if r.same else 1
 
 
 def cmd_report(a: argparse.Namespace) -> int:
     from launch_scripts import sweep
 
     sd = Path(a.sweep_dir)
-    if not (sd / "results.csv").is_file() or not (sd / "experiment.toml").is_file():
-        return _err(f"{sd} is not a sweep directory (no results.csv / experiment.toml)")
+    if not (sd / "results.csv").is_file() or not (sd / "manifest.json").is_file():
+        return _err(f"{sd} is not a sweep directory (no results.csv / manifest.json)")
     print(sweep.report(sd))
     return 0
 
@@ -371,8 +410,24 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("--engine", choices=["processes", "inprocess"], default=None,
                     help="override the experiment's engine (default: real processes)")
     sw.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a scenario parameter for every run, e.g. duration=20")
+                    help="override a scenario parameter for every run, e.g. duration=20 (new runs: "
+                    "a run's identity includes every override)")
+    rg = sw.add_mutually_exclusive_group()
+    rg.add_argument("--record", action="store_true", help="a Rerun recording of every row (in-process rows "
+                    "are re-run as processes to record them)")
+    rg.add_argument("--record-when", default=None, metavar="EXPR",
+                    help="a recording of the rows this selects, e.g. 'escaped' or 'min_margin < 0 and W_rose'")
+    sw.add_argument("--format", default="csv", help="table formats: csv (always), parquet (csv,parquet)")
     sw.set_defaults(fn=cmd_sweep)
+
+    rr = sub.add_parser("rerun", help="re-run one row of a sweep and check its trajectory digest")
+    rr.add_argument("sweep_dir")
+    rr.add_argument("run_id")
+    rr.add_argument("--engine", choices=["processes", "inprocess"], default=None,
+                    help="default: the row's engine (processes with --record or --viewer)")
+    rr.add_argument("--record", action="store_true", help="record it (real processes)")
+    rr.add_argument("--viewer", action="store_true", help="stream it live into a Rerun viewer")
+    rr.set_defaults(fn=cmd_rerun)
 
     rp = sub.add_parser("report", help="write SWEEP_DIR/report.md (tables and figures)")
     rp.add_argument("sweep_dir")

@@ -22,11 +22,13 @@ from world.node import WorldNode
 
 
 def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel | None = None,
-                  max_ticks: int | None = None) -> dict[str, Any]:
+                  max_ticks: int | None = None, before_integrate: Any = None) -> dict[str, Any]:
     """Run a resolved scenario to the end. Returns the world's result plus events and link reports.
 
     Robots' links get the scenario's fault timeline (one instance each, as in separate processes)
-    unless ``fault_model`` is given. Kills are applied by the world (no process to end here)."""
+    unless ``fault_model`` is given. Kills are applied by the world (no process to end here).
+    ``before_integrate(world)``: called every tick once the world holds the tick's commands (a study
+    that reads them: launch_scripts/exact_igd.py)."""
     from comms.faults import FaultTimeline
 
     from picket import kinds
@@ -92,6 +94,8 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
                     lk.send(key, msgs)
         for arr in drain(wlink):
             world.on_command(arr.sender, arr.delivered)
+        if before_integrate is not None:
+            before_integrate(world)
         world.integrate(world.expected())
         ticks += 1
     res = world.result()
@@ -115,7 +119,10 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     from picket import runinfo
     from picket.scenario import resolve
 
+    from picket import rng
+
     t0 = time.monotonic()
+    rng.reset_drawn()
     sc = resolve(validate_file(scenario_path), seed, Path(scenario_path).parent)
     rd = Path(out) / run_id
     rd.mkdir(parents=True, exist_ok=True)
@@ -125,7 +132,8 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
 
     section = kinds.summary_section(sc, r)
     summary = {
-        "run_id": run_id, "scenario": sc.name, "seed": sc.seed, "status": "finished", "exit_code": 0,
+        "run_id": run_id, "scenario": sc.name, "kind": kinds.name_of(sc), "seed": sc.seed,
+        "seed_drives": rng.drawn(), "status": "finished", "exit_code": 0,
         "reason": "", "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
         "killed": r.get("killed"), "faults": r.get("faults"), "link_view": r.get("link_view"),
         "ticks": r.get("ticks"), "sim_time": r.get("sim_time"),

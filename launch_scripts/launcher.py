@@ -185,7 +185,11 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     place = place or {}
     if replay_faults is not None:
         sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
+    from picket import rng
+
+    rng.reset_drawn()
     sc = resolve(sc0, seed, Path(scenario_path).parent)
+    resolve_draws = rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
     rid = run_id or make_run_id(sc)
     run_dir = Path(out) / rid
     run_dir.mkdir(parents=True, exist_ok=False)
@@ -367,7 +371,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             router.close()
         runinfo.remove_key(run_dir)
     wall = time.monotonic() - t0
-    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned)
+    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned, resolve_draws)
     if viewer_proc is not None and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(code, run_dir, reason, summary)
@@ -419,7 +423,8 @@ def _load_json(p: Path) -> Any:
 
 
 def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], status: str, code: int,
-               reason: str, wall: float, cpu_spawned: float | None = None) -> dict[str, Any]:
+               reason: str, wall: float, cpu_spawned: float | None = None,
+               resolve_draws: list[str] | None = None) -> dict[str, Any]:
     from comms import telemetry
 
     res_dir = run_dir / runinfo.RESULTS
@@ -450,10 +455,15 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
     section = kinds.summary_section(sc, world)
     timing = world.get("timing") or {}
     ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
+    draws = set(resolve_draws or []) | set(world.get("draws") or [])
+    for r in agents.values():
+        draws |= set((r or {}).get("draws") or [])
     summary = {
         "run_id": rid,
         "scenario": sc.name,
+        "kind": kinds.name_of(sc),
         "seed": sc.seed,
+        "seed_drives": sorted(draws),
         "status": status,
         "exit_code": code,
         "reason": reason,

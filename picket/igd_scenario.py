@@ -226,14 +226,21 @@ def resolve(sc: IgdScenario, seed: int | None = None, base_dir: Any = None) -> I
         robots = dataclasses.replace(robots, n=n, start=tuple(start))
     its = []
     for j, it in enumerate(sc.intruders):
-        cross = c.height / it.v
-        hi = it.appear_max if it.appear_max >= 0 else max(it.appear_min, sc.duration - cross - sc.epoch)
+        lo, hi = appear_window(sc, it)
         u = rng.uniform(sc.seed, "igd.appear", j + 1)
         plug = it.plugin
         if plug and base_dir is not None and not os.path.isabs(plug):
             plug = os.path.abspath(os.path.join(str(base_dir), plug))
-        its.append(dataclasses.replace(it, appear=it.appear_min + u * (hi - it.appear_min), plugin=plug))
+        its.append(dataclasses.replace(it, appear=lo + u * (hi - lo), plugin=plug))
     return dataclasses.replace(sc, robots=robots, intruders=tuple(its))
+
+
+def appear_window(sc: IgdScenario, it: IgdIntruderSpec) -> tuple[float, float]:
+    """[lo, hi) (s) of an intruder's appearance time, uniform from the seed: ``appear_min`` to
+    ``appear_max``, by default to the mission's end less one crossing of the corridor and one epoch."""
+    cross = sc.corridor.build().height / it.v
+    hi = it.appear_max if it.appear_max >= 0 else max(it.appear_min, sc.duration - cross - sc.epoch)
+    return it.appear_min, hi
 
 
 def comm_range(sc: IgdScenario) -> FaultSpec:

@@ -63,6 +63,12 @@ def of(sc_or_data: Any) -> Kind | None:
     return KINDS.get(k)
 
 
+def name_of(sc: Any) -> str:
+    """The kind's name of a scenario: a registered kind's, or "intercept"."""
+    k = of(sc)
+    return "intercept" if k is None else k.name
+
+
 def n_robots(sc: Any) -> int:
     return sc.n_robots if of(sc) is not None else sc.robots.n
 

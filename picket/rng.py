@@ -13,6 +13,52 @@ import numpy as np
 
 _SCALE = 1.0 / float(1 << 53)
 
+#: What each draw tag (the first id after the seed) samples: the words the reports use to say what
+#: the seed varies. A tag not listed here (a plug-in's own) is reported by its name.
+DRAWS = {
+    "robots.start": "robot starts",
+    "intruder.start": "intruder start",
+    "study": "robot starts (study configurations)",
+    "random_walk": "random-walk intruder steps",
+    "igd.appear": "intruder appearance time",
+    "igd.entry": "random entry point",
+    "igd.deploy": "Poisson deployment cells",
+    "igd.wander": "deployment wander",
+    "nav.field": "random obstacle field",
+    "nav.noise": "range-sensor noise",
+    "nav.obstacle_turn": "obstacle headings",
+    "drop": "fault draws (Bernoulli dropout)",
+    "ge": "fault draws (Gilbert–Elliott state)",
+    "ge-loss": "fault draws (Gilbert–Elliott loss)",
+    "latency": "fault draws (latency jitter)",
+}
+
+_drawn: set[str] = set()
+
+
+def _note(parts: tuple) -> None:
+    if len(parts) > 1 and isinstance(parts[1], str):
+        _drawn.add(parts[1])
+
+
+def drawn() -> list[str]:
+    """The draw tags this process has used since the last :func:`reset_drawn` (sorted)."""
+    return sorted(_drawn)
+
+
+def reset_drawn() -> None:
+    _drawn.clear()
+
+
+def describe(tags: "list[str] | set[str]") -> list[str]:
+    """The words for draw tags (DRAWS), duplicates merged, in a stable order."""
+    out: list[str] = []
+    for t in sorted(tags):
+        w = DRAWS.get(t, f"plug-in draws ({t!r})")
+        if w not in out:
+            out.append(w)
+    return out
+
 
 def _digest(parts: tuple) -> bytes:
     h = hashlib.blake2b(digest_size=16)
@@ -25,12 +71,14 @@ def _digest(parts: tuple) -> bytes:
 
 def uniform(*parts) -> float:
     """A uniform number in [0, 1) determined only by ``parts`` (ints, strings, floats)."""
+    _note(parts)
     v = int.from_bytes(_digest(parts)[:8], "little") >> 11
     return v * _SCALE
 
 
 def seed_int(*parts) -> int:
     """A 63-bit integer seed determined only by ``parts``."""
+    _note(parts)
     return int.from_bytes(_digest(parts)[:8], "little") >> 1
 
 

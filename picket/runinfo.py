@@ -89,10 +89,13 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to a temporary file beside ``path``, fsync it, rename it over ``path``: a
-    reader (or a resumed sweep after kill -9) sees the old file or the new one, never a part."""
+    reader (or a resumed sweep after kill -9) sees the old file or the new one, never a part. The
+    file gets the mode a plain ``open`` would give it (0666 less the umask: 0644 by default), not
+    mkstemp's 0600: results are for the group to read (the run key is written apart, 0600)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "w") as f:
             f.write(text)
             f.flush()
@@ -102,6 +105,17 @@ def write_text_atomic(path: Path, text: str) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _read_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()  # read once, at import: os.umask is process-wide and threads write files
+#: The mode of an output file: what a plain ``open`` gives (0644 under the usual umask).
+FILE_MODE = 0o666 & ~_UMASK
 
 
 def _default(o: Any) -> Any:

@@ -145,7 +145,7 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
     assert rows and all(x["status"] == "finished" for x in rows), [x["reason"] for x in rows]
     assert all(x["kind"] == "igd" for x in rows)
     rep = (sd / "report.md").read_text()
-    assert "detection rate (95 % CI)" in rep and (sd / "detection_rate.png").stat().st_size > 0
+    assert "| detection rate |" in rep and "Wilson" in rep and (sd / "detection_rate.png").stat().st_size > 0
     assert "![detection_rate](detection_rate.png)" in rep
     assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
     if engine == "inprocess":
@@ -157,8 +157,8 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
     fast = list(csv.DictReader(open(tmp_path / "inproc" / name / "results.csv")))
     assert {x["engine"] for x in rows} == {"processes"} and {x["engine"] for x in fast} == {"inprocess"}
     assert all(len(x["digest"]) == 64 for x in rows)
-    strip = [{k: v for k, v in x.items() if k != "engine"} for x in rows]
-    assert strip == [{k: v for k, v in x.items() if k != "engine"} for x in fast]
+    strip = [{k: v for k, v in x.items() if k not in ("engine", "identity")} for x in rows]
+    assert strip == [{k: v for k, v in x.items() if k not in ("engine", "identity")} for x in fast]
     r = cli.run("compare", str(sd), str(tmp_path / "inproc" / name), timeout=60)
     assert r.returncode == 0 and f"{len(rows)} runs in both; {len(rows)} identical" in r.stdout, r.stdout
     bad = tmp_path / "bad"
@@ -184,10 +184,10 @@ def test_nav_experiment_file_runs_at_reduced_size(cli, tmp_path):
     assert {json.loads(x["point"])["robots.law"] for x in rows} == {"pesa", "mpesa", "trap"}
     assert all(x["gap_condition"] == "True" and int(x["switching_steps"]) > 0 for x in rows)
     rep = (sd / "report.md").read_text()
-    assert "runs with a collision (95 % CI)" in rep and "![collisions](collisions.png)" in rep
+    assert "| runs with a collision |" in rep and "![collisions](collisions.png)" in rep
     assert (sd / "collisions.png").stat().st_size > 0
     stats = list(csv.DictReader(open(sd / "stats.csv")))
-    assert all(s["nav_runs"] == "1" for s in stats)
+    assert all(s["claim_rate_n"] == "1" and s["collision_rate_n"] == "1" for s in stats)
 
 
 def test_inprocess_runs_fork_from_warm_workers_with_timeouts_and_no_orphans(cli, tmp_path):
@@ -220,9 +220,8 @@ duration = [6.0, 900.0]
                   (900.0, "failed", "timeout after 2.0 s"), (900.0, "failed", "timeout after 2.0 s")]
     assert wait_gone(str(tmp_path), 5) == []
     short = next(x for x in rows if x["status"] == "finished")
-    from launch_scripts.sweep import point_key
-
-    cfg = sd / "cfg" / f"{point_key(json.loads(short['point']))}.json"
+    man = json.loads((sd / "manifest.json").read_text())
+    cfg = sd / next(p["cfg"] for p in man["points"] if p["point"] == json.loads(short["point"]))
     fresh = subprocess.run([sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", short["seed"],
                             "--out", str(tmp_path / "fresh"), "--run-id", "x"], cwd=ROOT, timeout=60)
     assert fresh.returncode == 0

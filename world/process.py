@@ -24,7 +24,7 @@ from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry, install_exit_handlers
-from picket import nodes, runinfo
+from picket import nodes, rng, runinfo
 from picket.proc import usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import loads
@@ -200,7 +200,7 @@ def run(run_dir: Path) -> int:
             res = world.result()
             res.update({"status": status, "exit_code": code, "timing": timing,
                         "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
-                        "link": link.report(), "usage": usage()})
+                        "link": link.report(), "usage": usage(), "draws": rng.drawn()})
             write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
             traj.write("\n]\n")
             traj.flush()

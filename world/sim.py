@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from picket.geometry import kth_margin, threat
+from picket.geometry import cell_condition, kth_margin, threat
 from picket.scenario import Scenario
 from world.kinematics import curve_step, point_step
 
@@ -129,8 +129,18 @@ class WorldCore:
             w, s = self.w_of(j)
             out.append({"intruder": j + 1, "tick": self.state.tick, "W_t0": w, "argsup_s": s,
                         "eps": self.eps, "holds": bool(w <= self.eps), "k": self.k,
-                        "equation": "3.7" if self.k == 1 else "4.9"})
+                        "equation": "3.7" if self.k == 1 else "4.9", **self._premise_c(j)})
         self.condition_t0 = out
+
+    def _premise_c(self, j: int) -> dict[str, Any]:
+        """The cell-guard law's premise (C) at t0 for intruder j (k = 1; picket/geometry.py:
+        cell_condition): whether it holds and its worst left-hand side (m)."""
+        if self.k != 1:
+            return {}
+        r = self.sc.robots
+        cc = cell_condition(self.curve, self.state.c, self.state.xi[j], r.v_max / self.sc.intruders[j].v_max,
+                            self.eps, r.v_max, self.dt)
+        return {"C_holds": cc["holds"], "C_worst": cc["worst"]}
 
     def _siege_condition(self) -> list[dict[str, Any]]:
         from picket.siege import max_h

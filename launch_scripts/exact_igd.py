@@ -1,0 +1,130 @@
+"""The exact detection probability of an IGD scenario over the intruder's appearance time.
+
+When the seed drives nothing but the appearance time U (uniform on [lo, hi), picket/igd_scenario.py:
+appear_window) — no fault draws, a fixed deployment — the robots follow one path whatever the seed
+(they never sense the intruder), and the outcome is a function of the tick the intruder appears
+at: the first tick a with a·dt + 1e-9 >= U (agents/igd/intruder.py, world/igd_sim.py: place). So
+
+    P(detected) = Σ_a  |(max(lo, (a−1)·dt + 1e-9), min(hi, a·dt + 1e-9)]| / (hi − lo) · detected(a),
+
+which this module computes exactly (up to the microsecond rounding of the observation time,
+a set of measure below 1e-6 s): one in-process run records the robots' commands of every tick,
+then for every a the world core (world/igd_sim.py) replays them from tick a with the intruder
+placed where its policy puts it (picket/corridor.py: least_risk_entry / least_risk_cell, as the
+intruder node does) and moving as it would (its velocity quantised to float32, as the wire does).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from picket import rng
+
+
+class NotExact(Exception):
+    """The scenario's outcome is not a function of the appearance time alone (or not one that this
+    module replays)."""
+
+
+def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
+    import json
+    import os
+    import tempfile
+
+    from launch_scripts.launcher import validate_file
+    from picket.scenario import resolve
+
+    fd, tmp = tempfile.mkstemp(suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(cfg, f)
+    try:
+        return resolve(validate_file(tmp), None, base_dir)
+    finally:
+        os.unlink(tmp)
+
+
+def robot_commands(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
+    """The robots' positions at the start of every tick and the velocity commands the world
+    integrated, over the whole mission (the intruder kept out of it), and the draws it made."""
+    from launch_scripts.engine import run_inprocess
+
+    it = dataclasses.replace(sc.intruders[0], appear=math.inf)
+    sc_r = dataclasses.replace(sc, intruders=(it,), runtime=dataclasses.replace(sc.runtime, stop_when_done=False))
+    xs: list[np.ndarray] = []
+    rvs: list[np.ndarray] = []
+
+    def keep(world: Any) -> None:
+        xs.append(world.core.xy.copy())
+        rvs.append(world._rv.copy())
+
+    rng.reset_drawn()
+    run_inprocess(sc_r, before_integrate=keep)
+    return xs, rvs, rng.drawn()
+
+
+def _outcome(sc: Any, a: int, xs: list[np.ndarray], rvs: list[np.ndarray]) -> bool:
+    """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on."""
+    from picket.corridor import least_risk_cell, least_risk_entry
+    from world.igd_sim import IgdWorldCore
+
+    spec = sc.intruders[0]
+    core = IgdWorldCore(dataclasses.replace(sc, intruders=(dataclasses.replace(spec, appear=a * sc.dt),)))
+    core.tick, core.xy = a, xs[a].copy()
+    c = core.c
+    if spec.kind == "crosser":
+        entry = (least_risk_entry(c, xs[a]), 0.0)
+        iv = np.asarray([[0.0, float(np.float32(spec.v))]])
+    else:
+        entry = tuple(c.centre(least_risk_cell(c, xs[a])))
+        iv = np.zeros((1, 2))
+    core.place(0, entry)
+    t = a
+    while core.intr[0].status == "active" and t < len(rvs):
+        core.step(rvs[t], iv)
+        t += 1
+    return core.intr[0].status == "detected"
+
+
+def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[str, Any]:
+    """{"exact": True, "p_detect", "ticks_evaluated", "window": [lo, hi], "a_lo", "outcomes"
+    (one character per tick from a_lo: 1 detected, 0 not), "dt"} for a scenario table. Raises
+    NotExact where the outcome is not a function of the appearance time alone."""
+    from picket.igd_scenario import appear_window
+
+    sc = _resolved(cfg, base_dir)
+    if getattr(sc, "kind", "") != "igd":
+        raise NotExact("not an IGD scenario")
+    if len(sc.intruders) != 1:
+        raise NotExact("more than one intruder")
+    spec = sc.intruders[0]
+    if spec.policy != "least_risk" or (spec.kind == "hider" and spec.creep):
+        raise NotExact(f"intruder policy {spec.policy!r}{' (creeping)' if spec.creep else ''}")
+    xs, rvs, draws = robot_commands(sc)
+    if draws:
+        raise NotExact(f"the robots' runs draw from the seed ({', '.join(rng.describe(draws))})")
+    lo, hi = appear_window(sc, spec)
+    dt = sc.dt
+    a_lo = max(0, int(math.ceil((lo - 1e-9) / dt - 1e-12)))
+    a_hi = int(math.ceil((hi - 1e-9) / dt))
+    p = 0.0
+    bits = []
+    for a in range(a_lo, min(a_hi, len(rvs) - 1) + 1):
+        w = (min(hi, a * dt + 1e-9) - max(lo, (a - 1) * dt + 1e-9)) / (hi - lo) if hi > lo else float(a == a_lo)
+        if w <= 0:
+            bits.append("-")
+            continue
+        hit = _outcome(sc, a, xs, rvs)
+        bits.append("1" if hit else "0")
+        p += w * hit
+    return {"exact": True, "p_detect": p, "ticks_evaluated": sum(b != "-" for b in bits), "window": [lo, hi],
+            "a_lo": a_lo, "outcomes": "".join(bits), "dt": dt, "kind": spec.kind}
+
+
+def appear_tick(appear: float, dt: float) -> int:
+    """The tick an intruder with appearance time ``appear`` (s) appears at."""
+    return int(math.ceil((appear - 1e-9) / dt - 1e-12))

@@ -1,0 +1,224 @@
+"""What a sweep's rows say: statistics per point, comparisons between arms, verdicts against dt,
+what the seed varies, and (where the outcome is a function of one drawn variable) its exact
+expectation and how it moves under perturbations the thesis does not pin."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from launch_scripts.sweep import table as T
+from launch_scripts.sweep.experiment import Experiment, cfg_key, get_path, points, with_dt_factor
+from picket import rng
+from picket.config import load
+from picket.stats import mean_diff, rate_diff, rate_diff_paired
+
+
+@dataclass
+class SweepData:
+    sd: Path
+    ex: Experiment
+    manifest: dict[str, Any]
+    kind: str
+    rows: list[dict[str, str]]
+    dt_rows: list[dict[str, str]]
+
+    @staticmethod
+    def read(sd: Path) -> "SweepData":
+        sd = Path(sd)
+        man = json.loads((sd / "manifest.json").read_text())
+        ex = load(Experiment, man["effective"])
+        dt_rows = T.read_rows(sd / "dt_results.csv") if (sd / "dt_results.csv").is_file() else []
+        return SweepData(sd, ex, man, man["kind"], T.read_rows(sd / "results.csv"), dt_rows)
+
+    def point_rows(self, point: dict[str, Any], rows: list[dict[str, str]] | None = None) -> list[dict[str, str]]:
+        pj = json.dumps(point, sort_keys=True)
+        return [r for r in (self.rows if rows is None else rows) if r["point"] == pj]
+
+    def cfg(self, point: dict[str, Any]) -> dict[str, Any]:
+        pj = json.dumps(point, sort_keys=True)
+        p = next(p for p in self.manifest["points"] if json.dumps(p["point"], sort_keys=True) == pj)
+        return json.loads((self.sd / p["cfg"]).read_text())
+
+
+def point_stats(data: SweepData) -> list[dict[str, Any]]:
+    return [T.point_stats(data.kind, list(data.ex.grid), p, data.rows) for p in points(data.ex)]
+
+
+# --------------------------------------------------------------------------- comparisons
+
+
+def _by_seed(m: T.Metric, rows: list[dict[str, str]]) -> dict[int, Any]:
+    out = {}
+    for r in rows:
+        if r["status"] == "finished":
+            v = m.of(r)
+            if v is not None:
+                out[int(r["seed"])] = v
+    return out
+
+
+def compare_arms(m: T.Metric, ra: list[dict[str, str]], rb: list[dict[str, str]]) -> Any:
+    """A − B for a metric: paired by seed when both arms have values at the same seeds (McNemar /
+    paired t on the common seeds), unpaired otherwise."""
+    a, b = _by_seed(m, ra), _by_seed(m, rb)
+    common = sorted(set(a) & set(b))
+    paired = bool(common) and len(common) >= 0.5 * max(len(a), len(b))
+    if m.kind == "rate":
+        if paired:
+            return rate_diff_paired([bool(a[s]) for s in common], [bool(b[s]) for s in common])
+        return rate_diff(sum(1 for v in a.values() if v), len(a), sum(1 for v in b.values() if v), len(b))
+    if paired:
+        return mean_diff([float(a[s]) for s in common], [float(b[s]) for s in common], True)
+    return mean_diff([float(v) for v in a.values()], [float(v) for v in b.values()], False)
+
+
+def comparisons(data: SweepData) -> list[dict[str, Any]]:
+    """Every ``[[compare]]`` of the experiment, at every value of the other grid keys, for every
+    metric of the kind that has values in both arms."""
+    out = []
+    for c in data.ex.compare:
+        others = [k for k in data.ex.grid if k != c.key]
+        for pa in points(data.ex):
+            if pa[c.key] != c.a:
+                continue
+            pb = {**pa, c.key: c.b}
+            ra, rb = data.point_rows(pa), data.point_rows(pb)
+            for m in T.METRICS[data.kind]:
+                d = compare_arms(m, ra, rb)
+                if d.est != d.est:
+                    continue
+                sa, sb = T.summarise(m, ra), T.summarise(m, rb)
+                out.append({"compare": c.label or f"{c.key}: {c.a} vs {c.b}", "key": c.key, "a": c.a, "b": c.b,
+                            "at": json.dumps({k: pa[k] for k in others}, sort_keys=True), "metric": m.name,
+                            "label": m.label, "kind": m.kind, "better": m.better, "a_value": sa["value"],
+                            "a_n": sa["n"], "b_value": sb["value"], "b_n": sb["n"], "diff": d.est, "lo": d.lo,
+                            "hi": d.hi, "p": d.p, "test": d.test, "paired": d.paired, "pairs": d.n[0] if d.paired else "",
+                            "shown": d.shown})
+    return out
+
+
+def verdict_word(c: dict[str, Any], a: str, b: str) -> str:
+    """What a comparison may say: 'A beats B' only when the difference's interval excludes 0."""
+    if not c["shown"]:
+        return "no difference shown"
+    if not c["better"]:
+        return f"{a} {'higher' if c['shown'] > 0 else 'lower'}"
+    return f"{a} beats {b}" if c["shown"] * c["better"] > 0 else f"{b} beats {a}"
+
+
+# --------------------------------------------------------------------------- dt convergence
+
+
+def dt_convergence(data: SweepData) -> list[dict[str, Any]]:
+    """Each verdict metric at dt, dt/f... on the same seeds, and how many runs flip their verdict
+    between the scenario's dt and the finest."""
+    if not data.ex.dt_factors:
+        return []
+    out = []
+    for point in points(data.ex):
+        base = data.point_rows(point)
+        fine = data.point_rows(point, data.dt_rows)
+        by_f = {1: base, **{f: [r for r in fine if int(r["dt_factor"]) == f] for f in data.ex.dt_factors}}
+        seeds = sorted({int(r["seed"]) for r in by_f[data.ex.dt_factors[-1]]})
+        for m in T.METRICS[data.kind]:
+            if not m.verdict:
+                continue
+            vals = {f: _by_seed(m, rs) for f, rs in by_f.items()}
+            common = [s for s in seeds if all(s in v for v in vals.values())]
+            if not common:
+                continue
+            line: dict[str, Any] = {"point": json.dumps(point, sort_keys=True), "metric": m.name, "label": m.label,
+                                    "n": len(common), "dt": float(data.cfg(point).get("dt", 0.05))}
+            for f in by_f:
+                k = sum(1 for s in common if vals[f][s])
+                line[f"k@{f}"] = k
+                line[f"rate@{f}"] = k / len(common)
+            finest = data.ex.dt_factors[-1]
+            line["flips"] = sum(1 for s in common if len({bool(vals[f][s]) for f in by_f}) > 1)
+            line["flips_to_finest"] = sum(1 for s in common if bool(vals[1][s]) != bool(vals[finest][s]))
+            line["flipped_seeds"] = ";".join(str(s) for s in common if len({bool(vals[f][s]) for f in by_f}) > 1)
+            out.append(line)
+    return out
+
+
+# --------------------------------------------------------------------------- the seed
+
+
+def seed_drives(data: SweepData) -> dict[str, list[str]]:
+    """Per point: the random draws its runs made (picket.rng tags), over every finished row."""
+    out = {}
+    for point in points(data.ex):
+        tags: set[str] = set()
+        for r in data.point_rows(point):
+            tags |= {t for t in (r.get("seed_drives") or "").split(";") if t}
+        out[json.dumps(point, sort_keys=True)] = sorted(tags)
+    return out
+
+
+def seed_words(tags: list[str]) -> str:
+    return ", ".join(rng.describe(tags)) if tags else "nothing (every run of the point is the same run)"
+
+
+# --------------------------------------------------------------------------- exact forms
+
+
+def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """Per point whose outcome is a function of the appearance time alone (IGD, the seed drives
+    only ``igd.appear``): its exact detection probability (launch_scripts/exact_igd.py), with
+    ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
+    if data.kind != "igd":
+        return {}
+    from launch_scripts import exact_igd
+    from launch_scripts.sweep.experiment import _with_sets
+
+    drives = seed_drives(data)
+    out = {}
+    for point in points(data.ex):
+        pj = json.dumps(point, sort_keys=True)
+        if set(drives.get(pj, [])) - {"igd.appear"} or not drives.get(pj):
+            continue
+        cfg = _with_sets(data.cfg(point), sets or {})
+        cache = data.sd / "exact" / f"{cfg_key(cfg)}.json"
+        try:
+            res = json.loads(cache.read_text())
+        except (OSError, ValueError):
+            try:
+                res = exact_igd.exact_detection(cfg, data.sd / "cfg")
+            except exact_igd.NotExact as e:
+                res = {"exact": False, "why": str(e)}
+            cache.parent.mkdir(exist_ok=True)
+            from picket.runinfo import write_json_atomic
+
+            write_json_atomic(cache, res)
+        out[pj] = res
+    return out
+
+
+def robustness(data: SweepData) -> list[dict[str, Any]]:
+    """The headline's exact value at every point under each ``[robustness]`` perturbation."""
+    if not data.ex.robustness:
+        return []
+    base = exact_points(data)
+    out = []
+    for label, sets in data.ex.robustness.items():
+        pert = exact_points(data, sets)
+        for pj, b in base.items():
+            p = pert.get(pj)
+            if not b.get("exact") or not p or not p.get("exact"):
+                continue
+            out.append({"point": pj, "perturbation": label, "sets": json.dumps(sets, sort_keys=True),
+                        "base": b["p_detect"], "value": p["p_detect"], "change": p["p_detect"] - b["p_detect"],
+                        "relative": (p["p_detect"] - b["p_detect"]) / b["p_detect"] if b["p_detect"] else math.nan})
+    return out
+
+
+def dt_of(data: SweepData, point: dict[str, Any], factor: int) -> float:
+    return float(with_dt_factor(data.cfg(point), factor).get("dt", 0.05))
+
+
+def grid_value(point: dict[str, Any], key: str) -> Any:
+    return point.get(key, get_path(point, key))

@@ -1,0 +1,254 @@
+"""A sweep's statistics files and its report.
+
+    stats.csv           per point: runs, and every metric of the kind with n and its 95 % interval
+    compare.csv         every [[compare]]: A − B per metric, its interval, test and p-value
+    dt_convergence.csv  every verdict at dt, dt/f… on the same seeds, and the runs that flip
+    robustness.csv      the headline's exact value under each [robustness] perturbation
+    report.md           the manifest, what the seed varies, and the tables and figures above
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from launch_scripts.sweep import analysis as A
+from launch_scripts.sweep import table as T
+from launch_scripts.sweep.figures import axis_words, short, write_figures
+from launch_scripts.sweep.experiment import points
+from picket.runinfo import write_text_atomic
+
+#: The metrics of each kind's results table in the report (a column only where some point has data).
+SHOWN = {
+    "intercept": ["escape_rate", "min_margin", "escape_rate_when_holds", "escape_rate_when_max_H_holds",
+                  "C_share", "escape_rate_when_C_holds", "W_rose_rate"],
+    "igd": ["detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share"],
+    "nav": ["collision_rate", "claim_rate", "reach_rate", "min_clearance", "switching_steps", "baseline_samples",
+            "collision_rate_when_gap", "assumption_11_2_share", "collision_rate_when_11_2", "merges"],
+}
+
+
+def pct(x: float) -> str:
+    return "–" if x != x else f"{100 * x:.1f} %"
+
+
+def fmt_rate(st: dict[str, Any]) -> str:
+    """``k/n = p % (lo–hi)``."""
+    if not st.get("n"):
+        return "–"
+    return f"{st['k']}/{st['n']} = {pct(st['value'])} ({100 * st['lo']:.1f}–{100 * st['hi']:.1f})"
+
+
+def fmt_mean(st: dict[str, Any], unit: str = "") -> str:
+    if not st.get("n"):
+        return "–"
+    v, lo, hi = st["value"], st["lo"], st["hi"]
+    ci = "" if lo != lo else f" ({lo:+.3f} to {hi:+.3f})" if unit else f" ({lo:.3f}–{hi:.3f})"
+    return f"{v:+.3f}{ci}, n = {st['n']}" if unit else f"{v:.3f}{ci}, n = {st['n']}"
+
+
+def _stat(line: dict[str, Any], m: T.Metric) -> dict[str, Any]:
+    st = {"n": int(line.get(f"{m.name}_n") or 0), "value": line.get(m.name), "lo": line.get(f"{m.name}_lo"),
+          "hi": line.get(f"{m.name}_hi")}
+    if m.kind == "rate":
+        st["k"] = int(line.get(f"{m.name}_k") or 0)
+    return st
+
+
+def write_stats(sd: Path) -> list[dict[str, Any]]:
+    """stats.csv, compare.csv, dt_convergence.csv, robustness.csv and the figures."""
+    data = A.SweepData.read(sd)
+    stats = A.point_stats(data)
+    T.write_csv(sd / "stats.csv", stats, T.stats_columns(data.kind, list(data.ex.grid)))
+    cmp = A.comparisons(data)
+    if data.ex.compare:
+        T.write_csv(sd / "compare.csv", cmp, ["compare", "at", "metric", "a_value", "a_n", "b_value", "b_n",
+                                              "diff", "lo", "hi", "test", "p", "paired", "pairs", "shown"])
+    dtc = A.dt_convergence(data)
+    if data.ex.dt_factors:
+        cols = ["point", "metric", "dt", "n"] + [f"{w}@{f}" for f in (1, *data.ex.dt_factors) for w in ("k", "rate")]
+        T.write_csv(sd / "dt_convergence.csv", dtc, cols + ["flips", "flips_to_finest", "flipped_seeds"])
+    rob = A.robustness(data)
+    if data.ex.robustness:
+        T.write_csv(sd / "robustness.csv", rob, ["point", "perturbation", "sets", "base", "value", "change", "relative"])
+    write_figures(sd, data.ex, data.kind, stats)
+    return stats
+
+
+def _results_table(data: A.SweepData, stats: list[dict[str, Any]]) -> list[str]:
+    ms = [T.metric(data.kind, n) for n in SHOWN[data.kind]]
+    ms = [m for m in ms if any(int(st.get(f"{m.name}_n") or 0) for st in stats)]
+    head = [axis_words(k) for k in data.ex.grid] + ["runs"] + [m.label + (f" ({m.unit})" if m.unit else "") for m in ms]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for st in stats:
+        pt = json.loads(st["point"])
+        cells = [short(pt[k]) for k in data.ex.grid] + [f"{st['runs']}" + (f" ({st['failed']} failed)" if st["failed"] else "")]
+        for m in ms:
+            s = _stat(st, m)
+            cells.append(fmt_rate(s) if m.kind == "rate" else fmt_mean(s, m.unit))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + ["", "Rates: k/n with the 95 % Wilson interval; means: the 95 % Student t interval. "
+                        "n counts the runs where the metric is defined (e.g. runs with a crossing)."]
+
+
+def _seed_section(data: A.SweepData) -> list[str]:
+    drives = A.seed_drives(data)
+    distinct = {tuple(v) for v in drives.values()}
+    lines = ["## What the seed varies", ""]
+    if len(distinct) == 1:
+        lines.append(f"At every point the seed drives: **{A.seed_words(list(next(iter(distinct))))}**.")
+    else:
+        for pj, tags in drives.items():
+            pt = json.loads(pj)
+            lines.append(f"- {', '.join(f'{axis_words(k)} = {short(pt[k])}' for k in data.ex.grid)}: "
+                         f"{A.seed_words(tags)}")
+    return lines + ["", f"Seeds {data.ex.first_seed}–{data.ex.first_seed + data.ex.seeds - 1} "
+                    f"({data.ex.seeds} per point); every draw is a pure function of the seed and the ids involved "
+                    "(picket/rng.py).", ""]
+
+
+def _exact_section(data: A.SweepData) -> list[str]:
+    ex = A.exact_points(data)
+    if not ex:
+        return []
+    m = T.metric(data.kind, "detection_rate")
+    lines = ["## Exact expectation over the appearance time", "",
+             "Where the seed drives only the intruder's appearance time (no fault draws, fixed deployment), "
+             "the robots follow one fixed path and the outcome is a function of that time alone. Its expectation "
+             "is computed exactly, over every tick the intruder can appear at, weighted by the uniform "
+             "distribution of the time (launch_scripts/exact_igd.py), beside the Monte-Carlo estimate of the "
+             "rows:", "",
+             "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["Monte Carlo (n, 95 % CI)", "exact",
+                                                                        "appearance ticks", "exact inside the CI"]) + " |",
+             "|" + "---|" * (len(data.ex.grid) + 4)]
+    for point in points(data.ex):
+        pj = json.dumps(point, sort_keys=True)
+        e = ex.get(pj)
+        if not e:
+            continue
+        st = T.summarise(m, data.point_rows(point))
+        if not e.get("exact"):
+            val, ticks, inside = f"not exact: {e.get('why')}", "–", "–"
+        else:
+            val, ticks = pct(e["p_detect"]), str(e["ticks_evaluated"])
+            inside = "yes" if st["n"] and st["lo"] <= e["p_detect"] <= st["hi"] else "no"
+        lines.append("| " + " | ".join([short(point[k]) for k in data.ex.grid] + [fmt_rate(st), val, ticks, inside]) + " |")
+    return lines + [""]
+
+
+def _compare_section(data: A.SweepData) -> list[str]:
+    cmp = A.comparisons(data)
+    if not cmp:
+        return []
+    lines = ["## Comparisons", "",
+             "A − B per metric at each value of the other grid keys. The arms share seeds, so the test is paired: "
+             "McNemar's exact test and Newcombe's paired interval for rates, the paired t interval for means. "
+             "A beats B only where the interval of the difference excludes 0.", "",
+             "| comparison | at | metric | A | B | A − B (95 % CI) | p | verdict |", "|---|---|---|---|---|---|---|---|"]
+    for c in cmp:
+        if c["metric"] not in SHOWN[data.kind]:
+            continue
+        at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["at"]).items()) or "–"
+        f = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
+        d = (f"{100 * c['diff']:+.1f} pp ({100 * c['lo']:+.1f} to {100 * c['hi']:+.1f})" if c["kind"] == "rate"
+             else f"{c['diff']:+.3f} ({c['lo']:+.3f} to {c['hi']:+.3f})")
+        n = f", {c['pairs']} pairs" if c["paired"] else ""
+        lines.append(f"| {c['compare']} | {at} | {c['label']} | {f(c['a_value'])} | {f(c['b_value'])} | {d}{n} | "
+                     f"{c['p']:.3g} ({c['test']}) | {A.verdict_word(c, 'A', 'B')} |")
+    return lines + [""]
+
+
+def _dt_section(data: A.SweepData) -> list[str]:
+    dtc = A.dt_convergence(data)
+    if not dtc:
+        return []
+    fs = (1, *data.ex.dt_factors)
+    lines = ["## Verdicts against dt", "",
+             f"Every theorem-check rate at the scenario's dt and at dt/{', dt/'.join(map(str, data.ex.dt_factors))}, "
+             "on the same seeds (the first "
+             f"{data.ex.dt_seeds or data.ex.seeds} of each point). A run *flips* when its verdict is not the same at "
+             "every dt.", "",
+             "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["verdict", "n"] +
+                               [f"dt/{f}" if f > 1 else "dt" for f in fs] + ["runs that flip"]) + " |",
+             "|" + "---|" * (len(data.ex.grid) + 3 + len(fs))]
+    for line in dtc:
+        pt = json.loads(line["point"])
+        cells = [short(pt[k]) for k in data.ex.grid] + [line["label"], str(line["n"])]
+        cells += [f"{line[f'k@{f}']} ({pct(line[f'rate@{f}'])})" for f in fs]
+        cells.append(str(line["flips"]) + (f" (seeds {line['flipped_seeds']})" if line["flips"] else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + ["", f"dt = {dtc[0]['dt']} s at the first point."]
+
+
+def _robust_section(data: A.SweepData) -> list[str]:
+    rob = A.robustness(data)
+    if not rob:
+        return []
+    lines = ["## Robustness of the headline", "",
+             "The exact detection probability under perturbations the thesis does not pin:", "",
+             "| point | perturbation | unperturbed | perturbed | change |", "|---|---|---|---|---|"]
+    for r in rob:
+        pt = json.loads(r["point"])
+        at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in pt.items())
+        flag = " **(halves or worse)**" if r["value"] <= 0.5 * r["base"] else ""
+        lines.append(f"| {at} | {r['perturbation']} | {pct(r['base'])} | {pct(r['value'])} | "
+                     f"{100 * r['change']:+.1f} pp{flag} |")
+    return lines + [""]
+
+
+def _manifest_section(data: A.SweepData) -> list[str]:
+    man = data.manifest
+    sets = man.get("sets") or {}
+    lines = ["## Manifest", "", f"- experiment: `{man['experiment']}`, engine **{man['engine']}**"
+             + (" (overridden: `--engine`)" if man.get("engine_override") else ""),
+             f"- picket {man['picket']}, dialect {man['dialect']}",
+             f"- overrides: {', '.join(f'`--set {k}={json.dumps(v)}`' for k, v in sets.items()) or 'none'}"
+             + (f"; `--seeds {man['seeds']}`" if man.get("seeds") is not None else "")]
+    if man.get("command"):
+        lines.append(f"- command: `{' '.join(man['command'])}`")
+    if man.get("record") or man.get("record_when"):
+        lines.append(f"- recordings: {'every row' if man.get('record') else '`--record-when ' + man['record_when'] + '`'}")
+    return lines + [""]
+
+
+def report(sd: Path) -> Path:
+    """SWEEP_DIR/report.md (the statistics files and figures first)."""
+    sd = Path(sd)
+    stats = write_stats(sd)
+    data = A.SweepData.read(sd)
+    ex = data.ex
+    failed = [r for r in data.rows if r["status"] != "finished"]
+    lines = [f"# Sweep `{ex.name}`", "", ex.description, "",
+             f"{len(data.rows)} runs ({len(failed)} failed), {ex.seeds} seeds per point, scenario `{ex.scenario}`, "
+             f"kind **{data.kind}**.", ""]
+    lines += _manifest_section(data) + _seed_section(data)
+    lines += ["## Results", ""] + _results_table(data, stats) + [""]
+    lines += _exact_section(data) + _compare_section(data) + _robust_section(data) + _dt_section(data)
+    figs = [p for p in sorted(sd.glob("*.png"))]
+    lines += [""] + [f"![{f.stem}]({f.name})" for f in figs] + [""]
+    rec = sd / "recordings.csv"
+    if rec.is_file():
+        bad = [r for r in T.read_rows(rec) if r["same_digest"] != "True"]
+        lines += ["## Recordings", "", f"{len(T.read_rows(rec))} rows re-run with a recording; "
+                  f"{len(bad)} gave another digest than their row" + (": " + ", ".join(r["run_id"] for r in bad) if bad else "."), ""]
+    if failed:
+        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"] + [f"| {r['run_id']} | {r['reason']} |" for r in failed]
+    out = sd / "report.md"
+    write_text_atomic(out, "\n".join(lines) + "\n")
+    return out
+
+
+def compare_sweeps(a: Path, b: Path) -> dict[str, Any]:
+    """The rows of two sweep directories (say processes against in-process) for the runs both have:
+    which are identical in every column but the engine and the identity (digest included)."""
+    ra = {r["run_id"]: r for r in T.read_rows(Path(a) / "results.csv") if r["status"] == "finished"}
+    rb = {r["run_id"]: r for r in T.read_rows(Path(b) / "results.csv") if r["status"] == "finished"}
+    common = sorted(set(ra) & set(rb))
+    differ = []
+    for rid in common:
+        d = {k: (ra[rid][k], rb[rid].get(k)) for k in ra[rid]
+             if k not in ("engine", "identity", "recording") and ra[rid][k] != rb[rid].get(k)}
+        if d:
+            differ.append((rid, d))
+    return {"common": len(common), "identical": len(common) - len(differ), "differ": differ}

@@ -1,0 +1,89 @@
+"""A sweep row is the run it claims to be: identities, overrides, engines, re-runs, recordings."""
+
+import csv
+import json
+import stat
+
+from conftest import ROOT, wait_gone
+
+SMOKE = ROOT / "experiments" / "smoke.toml"
+
+
+def _rows(sd):
+    return list(csv.DictReader(open(sd / "results.csv", newline="")))
+
+
+def test_a_set_override_and_an_engine_change_give_new_rows_never_the_old_ones(cli, tmp_path):
+    out = tmp_path / "o"
+    sd = out / "smoke"
+    base = ["sweep", str(SMOKE), "--out", str(out), "--jobs", "2", "--engine", "inprocess"]
+    r = cli.run(*base, timeout=300)
+    assert r.returncode == 0, r.stderr
+    a = _rows(sd)
+    # ε does not enter the law: the same trajectories, but every margin moves by the change of ε
+    r = cli.run(*base, "--set", "robots.eps=0.1", timeout=300)
+    assert r.returncode == 0, r.stderr
+    b = _rows(sd)
+    assert len(b) == len(a) == 6 and not {x["run_id"] for x in a} & {x["run_id"] for x in b}
+    assert [x["digest"] for x in a] == [x["digest"] for x in b]
+    for x, y in zip(a, b):
+        assert abs((float(x["min_margin"]) - 0.4) - float(y["min_margin"])) < 1e-9
+    man = json.loads((sd / "manifest.json").read_text())
+    assert man["sets"] == {"robots.eps": 0.1} and man["engine"] == "inprocess"
+    assert "`--set robots.eps=0.1`" in (sd / "report.md").read_text()
+    # a parameter of the motion: new rows with new digests
+    r = cli.run(*base, "--set", "intruders[0].v_max=3.5", timeout=300)
+    assert r.returncode == 0, r.stderr
+    c = _rows(sd)
+    assert not {x["digest"] for x in c} & {x["digest"] for x in a}
+    # back to the file as given: the first rows again, reused (no run made), byte for byte
+    r = cli.run(*base, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert _rows(sd) == a and len((sd / "timings.csv").read_text().splitlines()) == 1
+    # the other engine: its own rows (its own identities), the same digests
+    r = cli.run("sweep", str(SMOKE), "--out", str(out), "--jobs", "2", "--engine", "processes", timeout=300)
+    assert r.returncode == 0, r.stderr
+    p = _rows(sd)
+    assert {x["engine"] for x in p} == {"processes"} and len(p) == 6
+    assert [x["digest"] for x in p] == [x["digest"] for x in a]
+    assert not {x["identity"] for x in p} & {x["identity"] for x in a}
+    # results are for the group to read
+    for f in ("results.csv", "stats.csv", "report.md", "manifest.json"):
+        assert stat.S_IMODE((sd / f).stat().st_mode) & 0o044 == 0o044, f
+    assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_rerun_reproduces_a_row_in_process_and_as_processes_and_says_when_it_does_not(cli, tmp_path):
+    out = tmp_path / "o"
+    sd = out / "smoke"
+    r = cli.run("sweep", str(SMOKE), "--out", str(out), "--engine", "inprocess", "--jobs", "2",
+                "--record-when", "escaped", "--format", "csv,parquet", timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = _rows(sd)
+    row = rows[1]
+    for engine in ("inprocess", "processes"):
+        r = cli.run("rerun", str(sd), row["run_id"], "--engine", engine, timeout=120)
+        assert r.returncode == 0, r.stdout + r.stderr
+        lines = r.stdout.splitlines()
+        assert lines[0].endswith(row["digest"]) and lines[1].endswith(row["digest"]) and "same digest" in lines[2]
+    # the rows that escaped were re-run as processes with a recording of the same digest
+    esc = [x for x in rows if int(x["escapes"] or 0) > 0]
+    assert esc and all(x["recording"] == f"recorded/{x['run_id']}/recording.rrd" for x in esc)
+    assert all(not x["recording"] for x in rows if x not in esc)
+    assert all((sd / x["recording"]).stat().st_size > 0 for x in esc)
+    rec = list(csv.DictReader(open(sd / "recordings.csv")))
+    assert sorted(x["run_id"] for x in rec) == sorted(x["run_id"] for x in esc)
+    assert all(x["same_digest"] == "True" for x in rec)
+    # the Parquet table holds the same rows, typed
+    import pandas as pd
+
+    df = pd.read_parquet(sd / "results.parquet")
+    assert list(df["run_id"]) == [x["run_id"] for x in rows] and df["escapes"].dtype.kind in "if"
+    # a tampered row: the re-run says so and exits 1
+    text = (sd / "results.csv").read_text().replace(row["digest"], "f" * 64)
+    (sd / "results.csv").write_text(text)
+    r = cli.run("rerun", str(sd), row["run_id"], timeout=120)
+    assert r.returncode == 1 and "DIGESTS DIFFER" in r.stdout
+    r = cli.run("rerun", str(sd), "nope-00000000-s0", timeout=60)
+    assert r.returncode == 2 and "no row" in r.stderr
+    assert wait_gone(str(tmp_path), 5) == []
