@@ -8,8 +8,8 @@ at: the first tick a with a·dt + 1e-9 >= U (agents/igd/intruder.py, world/igd_s
     P(detected) = Σ_a  |(max(lo, (a−1)·dt + 1e-9), min(hi, a·dt + 1e-9)]| / (hi − lo) · detected(a),
 
 which this module computes exactly (up to the microsecond rounding of the observation time,
-a set of measure below 1e-6 s): one in-process run records the robots' commands of every tick,
-then for every a the world core (world/igd_sim.py) replays them from tick a with the intruder
+a set of measure below 1e-6 s): one in-process run records the robots' positions at every tick,
+then for every a the world core (world/igd_sim.py: intruders_step) moves the intruder against them from tick a with the intruder
 placed where its policy puts it (picket/corridor.py: least_risk_entry / least_risk_cell, as the
 intruder node does) and moving as it would (its velocity quantised to float32, as the wire does).
 """
@@ -48,26 +48,27 @@ def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
         os.unlink(tmp)
 
 
-def robot_commands(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
-    """The robots' positions at the start of every tick and the velocity commands the world
-    integrated, over the whole mission (the intruder kept out of it), and the draws it made."""
+def robot_path(sc: Any) -> tuple[list[np.ndarray], list[str]]:
+    """The robots' positions (n, 2) at the start of every tick of the whole mission and at its end
+    (the intruder kept out of it: the robots never sense it), and the draws the run made."""
     from launch_scripts.engine import run_inprocess
 
     it = dataclasses.replace(sc.intruders[0], appear=math.inf)
     sc_r = dataclasses.replace(sc, intruders=(it,), runtime=dataclasses.replace(sc.runtime, stop_when_done=False))
     xs: list[np.ndarray] = []
-    rvs: list[np.ndarray] = []
+    last: dict[str, Any] = {}
 
     def keep(world: Any) -> None:
         xs.append(world.core.xy.copy())
-        rvs.append(world._rv.copy())
+        last["world"] = world
 
     rng.reset_drawn()
     run_inprocess(sc_r, before_integrate=keep)
-    return xs, rvs, rng.drawn()
+    xs.append(last["world"].core.xy.copy())
+    return xs, rng.drawn()
 
 
-def _outcome(sc: Any, a: int, xs: list[np.ndarray], rvs: list[np.ndarray]) -> bool:
+def _outcome(sc: Any, a: int, xs: list[np.ndarray]) -> bool:
     """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on."""
     from picket.corridor import least_risk_cell, least_risk_entry
     from world.igd_sim import IgdWorldCore
@@ -83,10 +84,9 @@ def _outcome(sc: Any, a: int, xs: list[np.ndarray], rvs: list[np.ndarray]) -> bo
         entry = tuple(c.centre(least_risk_cell(c, xs[a])))
         iv = np.zeros((1, 2))
     core.place(0, entry)
-    t = a
-    while core.intr[0].status == "active" and t < len(rvs):
-        core.step(rvs[t], iv)
-        t += 1
+    while core.intr[0].status == "active" and core.tick + 1 < len(xs):
+        core.intruders_step(iv, xs[core.tick], xs[core.tick + 1])  # the robots as they moved
+        core.tick += 1
     return core.intr[0].status == "detected"
 
 
@@ -104,24 +104,26 @@ def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[s
     spec = sc.intruders[0]
     if spec.policy != "least_risk" or (spec.kind == "hider" and spec.creep):
         raise NotExact(f"intruder policy {spec.policy!r}{' (creeping)' if spec.creep else ''}")
-    xs, rvs, draws = robot_commands(sc)
+    xs, draws = robot_path(sc)
     if draws:
         raise NotExact(f"the robots' runs draw from the seed ({', '.join(rng.describe(draws))})")
     lo, hi = appear_window(sc, spec)
     dt = sc.dt
     a_lo = max(0, int(math.ceil((lo - 1e-9) / dt - 1e-12)))
     a_hi = int(math.ceil((hi - 1e-9) / dt))
-    p = 0.0
+    p = total = 0.0
     bits = []
-    for a in range(a_lo, min(a_hi, len(rvs) - 1) + 1):
+    for a in range(a_lo, min(a_hi, len(xs) - 2) + 1):
         w = (min(hi, a * dt + 1e-9) - max(lo, (a - 1) * dt + 1e-9)) / (hi - lo) if hi > lo else float(a == a_lo)
         if w <= 0:
             bits.append("-")
             continue
-        hit = _outcome(sc, a, xs, rvs)
+        hit = _outcome(sc, a, xs)
         bits.append("1" if hit else "0")
         p += w * hit
-    return {"exact": True, "p_detect": p, "ticks_evaluated": sum(b != "-" for b in bits), "window": [lo, hi],
+        total += w
+    return {"exact": True, "p_detect": p, "weight": total, "ticks_evaluated": sum(b != "-" for b in bits),
+            "window": [lo, hi],
             "a_lo": a_lo, "outcomes": "".join(bits), "dt": dt, "kind": spec.kind}
 
 

@@ -76,6 +76,11 @@ class IgdRobotsSpec:
     absent_timeout_epochs: int = 4
     exhaustive_limit: int = 4
     relay_ticks: int = -1  # the consensus round at each epoch's start (ticks); -1: n − 2 (IGD), 0 (sweep)
+    #: ticks added to every epoch, through its consensus round (never shorter than 0 ticks): the
+    #: epoch timing the thesis does not pin, for robustness studies
+    epoch_shift: int = 0
+    #: which move wins a tie of payoffs: the lowest move index, or the highest (not pinned either)
+    tie_break: Literal["low", "high"] = "low"
     start: tuple[int, ...] = ()  # explicit start cells (overrides deployment)
 
     def __post_init__(self) -> None:
@@ -89,6 +94,8 @@ class IgdRobotsSpec:
             raise ConfigError("link_timeout_epochs", "timeouts must be >= 1 epoch")
         if self.relay_ticks < -1:
             raise ConfigError("relay_ticks", f"must be >= 0 (or -1: automatic), not {self.relay_ticks}")
+        if abs(self.epoch_shift) > 1000:
+            raise ConfigError("epoch_shift", f"must be within ±1000 ticks, not {self.epoch_shift}")
 
 
 @dataclass(frozen=True)
@@ -177,8 +184,10 @@ class IgdScenario:
         """The consensus round at the start of each epoch: ticks in which the shared data of the
         epoch's first tick is relayed across a component (a chain of n robots needs n − 2)."""
         if self.robots.relay_ticks >= 0:
-            return self.robots.relay_ticks
-        return 0 if self.robots.policy == "sweep" else max(0, self.n_robots - 2)
+            auto = self.robots.relay_ticks
+        else:
+            auto = 0 if self.robots.policy == "sweep" else max(0, self.n_robots - 2)
+        return max(0, auto + self.robots.epoch_shift)
 
     @property
     def epoch_ticks(self) -> int:

@@ -47,6 +47,8 @@ class IgdWorldCore:
         self.periods: list[dict[str, float]] = []
         self.scans = 0
         self.tol = 0.5 * sc.robots.v * sc.dt + 1e-9
+        #: how long a hider must stay undetected to be missed (s; default one sweep period)
+        self.deadline = [it.deadline or sc.sweep_period for it in sc.intruders]
         self._events: list[dict[str, Any]] = []
         self._scan(0.0)
 
@@ -111,14 +113,31 @@ class IgdWorldCore:
 
     def step(self, rv: np.ndarray, iv: np.ndarray) -> list[dict[str, Any]]:
         """Advance dt: robots by their velocities (n, 2), intruders (m, 2). Returns events."""
-        dt = self.dt
         r0 = self.xy.copy()
+        r1 = self.robots_next(rv)
+        events = self.intruders_step(iv, r0, r1)
+        self.xy = r1
+        self.tick += 1
+        self._scan(self.time)
+        events += self._events
+        self._events = []
+        return events
+
+    def robots_next(self, rv: np.ndarray) -> np.ndarray:
+        """The robots' positions (n, 2) m after dt at velocities ``rv`` (|v| <= V, eq. 7.5), in the corridor."""
+        r0 = self.xy
         r1 = r0.copy()
         for i in range(self.n):
             if not self.failed[i]:
-                r1[i] = r0[i] + clip_speed(rv[i], self.sc.robots.v * (1 + 1e-9)) * dt
+                r1[i] = r0[i] + clip_speed(rv[i], self.sc.robots.v * (1 + 1e-9)) * self.dt
         r1[:, 0] = np.clip(r1[:, 0], 0.0, self.c.width)
         r1[:, 1] = np.clip(r1[:, 1], 0.0, self.c.height)
+        return r1
+
+    def intruders_step(self, iv: np.ndarray, r0: np.ndarray, r1: np.ndarray) -> list[dict[str, Any]]:
+        """The intruders' move over this tick (velocities ``iv`` (m, 2), |v| <= v_I) while the robots
+        move r0 -> r1 (n, 2): detection checked continuously, escapes, hiders past their deadline."""
+        dt = self.dt
         events: list[dict[str, Any]] = []
         for j, st in enumerate(self.intr):
             spec = self.sc.intruders[j]
@@ -138,16 +157,9 @@ class IgdWorldCore:
                 st.status = "escaped"
                 events.append({"type": "escape", "intruder": j + 1, "tick": self.tick + 1,
                                "x": round(float(p1[0]), 9)})
-            elif spec.kind == "hider":
-                deadline = spec.deadline or self.sc.sweep_period
-                if (self.tick + 1) * dt - st.appeared > deadline:
-                    st.status = "missed"
-                    events.append({"type": "hider_missed", "intruder": j + 1, "tick": self.tick + 1})
-        self.xy = r1
-        self.tick += 1
-        self._scan(self.time)
-        events += self._events
-        self._events = []
+            elif spec.kind == "hider" and (self.tick + 1) * dt - st.appeared > self.deadline[j]:
+                st.status = "missed"
+                events.append({"type": "hider_missed", "intruder": j + 1, "tick": self.tick + 1})
         return events
 
     def done(self) -> bool:

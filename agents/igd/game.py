@@ -106,28 +106,33 @@ def payoffs(corridor: Corridor, kn: Knowledge, now: float, lam: float, w: Weight
     return out
 
 
-def _perturbed(u: Sequence[float], rank: int, n: int) -> list[float]:
-    """Deterministic tie-break: prefer lower move indices, more strongly for lower-ranked robots."""
+def _perturbed(u: Sequence[float], rank: int, n: int, prefer_high: bool = False) -> list[float]:
+    """Deterministic tie-break: prefer lower move indices (``prefer_high``: higher), more strongly
+    for lower-ranked robots."""
     scale = _TIE * (n - rank)
-    return [x - scale * m / len(u) for m, x in enumerate(u)]
+    last = len(u) - 1
+    return [x - scale * ((last - m) if prefer_high else m) / len(u) for m, x in enumerate(u)]
 
 
-def best_response(u: Sequence[float]) -> int:
-    """The move with the highest payoff; ties: the lowest move index (eq. 4.24)."""
+def best_response(u: Sequence[float], prefer_high: bool = False) -> int:
+    """The move with the highest payoff (eq. 4.24); ties: the lowest move index (``prefer_high``:
+    the highest)."""
     best, arg = -math.inf, STAY
-    for m, x in enumerate(u):
-        if x > best + 1e-15:
-            best, arg = x, m
+    for m in (range(len(u) - 1, -1, -1) if prefer_high else range(len(u))):
+        if u[m] > best + 1e-15:
+            best, arg = u[m], m
     return arg
 
 
 def joint_action(corridor: Corridor, members: Sequence[int], u: Mapping[int, Sequence[float]],
-                 positions: Mapping[int, int], exhaustive_limit: int = 4) -> dict[int, int]:
+                 positions: Mapping[int, int], exhaustive_limit: int = 4,
+                 prefer_high: bool = False) -> dict[int, int]:
     """The cooperative game's joint action: member -> move, maximising Σ u_i with distinct target
-    cells (infeasible moves excluded). Deterministic and independent of the order of ``members``."""
+    cells (infeasible moves excluded). Deterministic and independent of the order of ``members``;
+    ties go to lower move indices (``prefer_high``: higher)."""
     ids = sorted(members)
     n = len(ids)
-    pu = {r: _perturbed(u[r], k, n) for k, r in enumerate(ids)}
+    pu = {r: _perturbed(u[r], k, n, prefer_high) for k, r in enumerate(ids)}
     options = {r: [m for m in range(len(MOVES)) if corridor.move_target(positions[r], m) is not None]
                for r in ids}
     if n <= exhaustive_limit:
@@ -236,25 +241,26 @@ def hungarian(cost: np.ndarray) -> list[int]:
 
 
 def predicted_targets(corridor: Corridor, me: int, views: Mapping[int, Knowledge], now: float,
-                      lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age"
-                      ) -> dict[int, int]:
+                      lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age",
+                      prefer_high: bool = False) -> dict[int, int]:
     """Alg. 7.1 step 4: each teammate's predicted best target cell, from the last data of it
     (``views[j]``: robot me's reconstruction of j's knowledge)."""
     out = {}
     for j, kn in views.items():
         if j == me:
             continue
-        m = best_response(payoffs(corridor, kn, now, lam, w, mu4))
+        m = best_response(payoffs(corridor, kn, now, lam, w, mu4), prefer_high)
         t = corridor.move_target(kn.positions[j], m)
         out[j] = t if t is not None else kn.positions[j]
     return out
 
 
 def noncoop_move(corridor: Corridor, kn: Knowledge, predicted: Mapping[int, int], now: float,
-                 lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age") -> int:
+                 lam: float, w: Weights = Weights(), mu4: Literal["age", "distance"] = "age",
+                 prefer_high: bool = False) -> int:
     """The non-cooperative game: the best response to the teammates' predicted targets (eq. 4.24)."""
     blocked = {c for r, c in predicted.items() if r != kn.me}
-    return best_response(payoffs(corridor, kn, now, lam, w, mu4, blocked))
+    return best_response(payoffs(corridor, kn, now, lam, w, mu4, blocked), prefer_high)
 
 
 def components(ids: Iterable[int], up: Iterable[tuple[int, int]]) -> list[list[int]]:

@@ -109,6 +109,7 @@ class IgdRobotNode(PeerInbox):
         self.w = Weights(r.w1, r.w2, r.w3, r.w4)
         self.ep = sc.epoch_ticks
         self.relay = sc.relay_ticks
+        self.prefer_high = sc.robots.tie_break == "high"
         self.n_chunks = (self.c.n_cells + 47) // 48
         self.neighbours = [j for j in range(1, self.n + 1) if j != index]
         start = list(r.start)
@@ -369,7 +370,7 @@ class IgdRobotNode(PeerInbox):
         if len(comp) > 1:
             self.mode = MODE_COOP
             u, positions = self._member_payoffs(t0, comp)
-            ja = joint_action(self.c, comp, u, positions, sc.robots.exhaustive_limit)
+            ja = joint_action(self.c, comp, u, positions, sc.robots.exhaustive_limit, self.prefer_high)
             self.joint_log[t0] = dict(ja)
             snaps = self.snaps[t0]
             if any(not snaps[r].mask >> (q - 1) & 1 for r in comp for q in comp if q != r):
@@ -389,8 +390,9 @@ class IgdRobotNode(PeerInbox):
                 views[j] = Knowledge(me=j, mine=set(tm.own or set()), team=set(kn.mine) | set(tm.known or set()),
                                      last_scan=kn.last_scan if tm.last_scan is None else np.maximum(kn.last_scan, tm.last_scan),
                                      positions=kn.positions)
-            pred = predicted_targets(self.c, self.i, views, now, sc.robots.lam, self.w, sc.robots.mu4)
-            move = noncoop_move(self.c, kn, pred, now, sc.robots.lam, self.w, sc.robots.mu4)
+            pred = predicted_targets(self.c, self.i, views, now, sc.robots.lam, self.w, sc.robots.mu4,
+                                     self.prefer_high)
+            move = noncoop_move(self.c, kn, pred, now, sc.robots.lam, self.w, sc.robots.mu4, self.prefer_high)
             self.last_payoffs = payoffs(self.c, kn, now, sc.robots.lam, self.w, sc.robots.mu4,
                                         {c for r, c in pred.items()})
         t = self.c.move_target(self.cell, move)

@@ -132,7 +132,7 @@ def _exact_section(data: A.SweepData) -> list[str]:
             val, ticks, inside = f"not exact: {e.get('why')}", "–", "–"
         else:
             val, ticks = pct(e["p_detect"]), str(e["ticks_evaluated"])
-            inside = "yes" if st["n"] and st["lo"] <= e["p_detect"] <= st["hi"] else "no"
+            inside = "yes" if st["n"] and st["lo"] - 1e-9 <= e["p_detect"] <= st["hi"] + 1e-9 else "no"
         lines.append("| " + " | ".join([short(point[k]) for k in data.ex.grid] + [fmt_rate(st), val, ticks, inside]) + " |")
     return lines + [""]
 
@@ -147,7 +147,7 @@ def _compare_section(data: A.SweepData) -> list[str]:
              "A beats B only where the interval of the difference excludes 0.", "",
              "| comparison | at | metric | A | B | A − B (95 % CI) | p | verdict |", "|---|---|---|---|---|---|---|---|"]
     for c in cmp:
-        if c["metric"] not in SHOWN[data.kind]:
+        if c["metric"] not in SHOWN[data.kind] or not c["better"]:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["at"]).items()) or "–"
         f = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
@@ -185,16 +185,31 @@ def _robust_section(data: A.SweepData) -> list[str]:
     rob = A.robustness(data)
     if not rob:
         return []
-    lines = ["## Robustness of the headline", "",
-             "The exact detection probability under perturbations the thesis does not pin:", "",
-             "| point | perturbation | unperturbed | perturbed | change |", "|---|---|---|---|---|"]
+    labels = list(data.ex.robustness)
+    by_point: dict[str, dict[str, dict[str, Any]]] = {}
     for r in rob:
-        pt = json.loads(r["point"])
-        at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in pt.items())
-        flag = " **(halves or worse)**" if r["value"] <= 0.5 * r["base"] else ""
-        lines.append(f"| {at} | {r['perturbation']} | {pct(r['base'])} | {pct(r['value'])} | "
-                     f"{100 * r['change']:+.1f} pp{flag} |")
-    return lines + [""]
+        by_point.setdefault(r["point"], {})[r["perturbation"]] = r
+    lines = ["## Robustness of the headline", "",
+             "The exact detection probability under perturbations the thesis does not pin, with the change "
+             "in percentage points (**bold**: the headline halves or doubles):", "",
+             "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["unperturbed"] + labels) + " |",
+             "|" + "---|" * (len(data.ex.grid) + 1 + len(labels))]
+    for pj, per in by_point.items():
+        pt = json.loads(pj)
+        base = next(iter(per.values()))["base"]
+        cells = [short(pt[k]) for k in data.ex.grid] + [pct(base)]
+        for label in labels:
+            r = per.get(label)
+            if r is None:
+                cells.append("–")
+                continue
+            big = r["value"] <= 0.5 * base or r["value"] >= 2 * base > 0
+            txt = f"{pct(r['value'])} ({100 * r['change']:+.1f})"
+            cells.append(f"**{txt}**" if big else txt)
+        lines.append("| " + " | ".join(cells) + " |")
+    sets = "; ".join(f"{label}: {', '.join(f'`{k} = {json.dumps(v)}`' for k, v in s.items())}"
+                     for label, s in data.ex.robustness.items())
+    return lines + ["", f"Perturbations: {sets}.", ""]
 
 
 def _manifest_section(data: A.SweepData) -> list[str]:
