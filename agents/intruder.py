@@ -24,7 +24,8 @@ class IntruderNode:
         self.spec = spec
         self.ctx = IntruderContext(index=index, seed=sc.seed, curve=sc.build_curve(), v_i=spec.v_max,
                                    v_r=sc.robots.v_max, eps=sc.robots.eps, k=sc.robots.k, dt=sc.dt,
-                                   params=dict(spec.params))
+                                   params=dict(spec.params), ring=sc.ring() if sc.siege else None,
+                                   m1=sc.m1 if sc.siege else 0, eta=sc.robots.eta, d_r=sc.robots.d_r)
         self.policy = make_policy(spec.policy, self.ctx, spec.plugin, spec.plugin_class)
         self.tel = telemetry
         self.tick = -1

@@ -35,6 +35,49 @@ class IntruderContext:
     k: int
     dt: float
     params: dict[str, Any] = field(default_factory=dict)
+    #: the siege ring of Ch. 5–6 (picket.siege.Ring), None on an open S; with the team's split m1
+    #: (robots 1..m1 on S1), its η mode ("thesis" (6.9) | "nearest") and D_R of (6.7), m
+    ring: Any = None
+    m1: int = 0
+    eta: str = "thesis"
+    d_r: float = 0.0
+
+
+@dataclass(frozen=True)
+class ThreatPoint:
+    """The most dangerous point of S for the team now: its arc length ``s`` (m), its position
+    ``xy`` (2,) m, and the value ``w`` (m) of the sup there (> ε: the condition fails)."""
+
+    s: float
+    xy: np.ndarray
+    w: float
+
+
+def threat_point(ctx: "IntruderContext", obs: "IntruderObs", step: float = 0.02) -> ThreatPoint:
+    """The arg-sup point P* of (3.7) (k = 1) or (4.9) (k >= 2) — on the siege ring, of (5.10):
+    sup over P ∈ S of β(t, P) − α(x_I, P)·V_R/V_I, from the robots and the intruder as they are now.
+    The optimal dash of Thm 3.1's proof runs at it once, at t0; the prober every tick. ``step``: the
+    sampling of S (m); the robots' midpoints and the ends of S are always included."""
+    w, s = threat(ctx.curve, obs.robots_c, obs.position, ctx.v_r / ctx.v_i, ctx.k, step)
+    return ThreatPoint(float(s), ctx.curve.point(s), float(w))
+
+
+def siege_threat_point(ctx: "IntruderContext", obs: "IntruderObs", others: np.ndarray | None = None,
+                       step: float = 0.02) -> ThreatPoint:
+    """On the siege ring: the arg-sup of (5.10)/(6.14) with the team's η over every intruder's
+    position (``others`` (m−1, 2) m, the other intruders, if the plug-in knows them), each half
+    guarded by its own robots — the point the team's condition (5.22) is worst at. Raises
+    ValueError on an open S."""
+    if ctx.ring is None:
+        raise ValueError("siege_threat_point needs the siege ring (curve.kind = \"circle\")")
+    from picket.siege import ring_threat
+
+    x = np.asarray(obs.position, float).reshape(1, 2)
+    if others is not None and len(others):
+        x = np.concatenate([x, np.asarray(others, float).reshape(-1, 2)])
+    d_r = ctx.d_r or 2.0 * ctx.ring.radius
+    w, s = ring_threat(ctx.ring, obs.robots_c, ctx.m1, x, ctx.v_r / ctx.v_i, ctx.eta, d_r, step)
+    return ThreatPoint(float(s), ctx.curve.point(s), float(w))
 
 
 @dataclass(frozen=True)
@@ -88,9 +131,7 @@ class OptimalDash:
         if self.target is None:
             if not obs.visible:
                 return (0.0, 0.0)
-            _, s = threat(self.ctx.curve, obs.robots_c, obs.position, self.ctx.v_r / self.ctx.v_i,
-                          self.ctx.k, self.step)
-            self.target = _past(self.ctx.curve, s, obs.position)
+            self.target = _past(self.ctx.curve, threat_point(self.ctx, obs, self.step).s, obs.position)
         return _towards(obs.position, self.target, self.ctx.v_i)
 
 
@@ -105,8 +146,7 @@ class GreedyProber:
     def act(self, obs: IntruderObs) -> tuple[float, float]:
         if not obs.visible:
             return (0.0, 0.0)
-        _, s = threat(self.ctx.curve, obs.robots_c, obs.position, self.ctx.v_r / self.ctx.v_i,
-                      self.ctx.k, self.step)
+        s = threat_point(self.ctx, obs, self.step).s
         return _towards(obs.position, _past(self.ctx.curve, s, obs.position), self.ctx.v_i)
 
 

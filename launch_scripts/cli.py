@@ -15,6 +15,7 @@
     picket sweep EXPERIMENT.toml [--jobs N] [--set K=V] [--record | --record-when EXPR]
     picket report SWEEP_DIR               the sweep's statistics, comparisons and report.md
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]   re-run a row, check its digest
+    picket falsify SCENARIO --over FIELD[,FIELD...] --budget N [--premise]   the worst case (CMA-ES)
 
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
@@ -336,6 +337,10 @@ def main(argv: list[str] | None = None) -> int:
         from launch_scripts import bench
 
         return bench.main(args[1:])
+    if args[:1] == ["falsify"]:
+        from launch_scripts import falsify
+
+        return falsify.main(args[1:])
     if args[:1] == ["bench-comms"]:
         from launch_scripts import bench_comms
 
@@ -458,6 +463,8 @@ def main(argv: list[str] | None = None) -> int:
 
     sub.add_parser("bench", help="the benchmark suite: comms floor, tick rate vs N, fan-out, Rerun, RSS, "
                    "IGD table; picket bench --help")
+    sub.add_parser("falsify", help="search a scenario's free parameters for the worst run (CMA-ES); "
+                   "picket falsify --help")
     sub.add_parser("bench-comms", help="benchmark: Zenoh round trip between two processes, MAVLink "
                    "encode/decode; picket bench-comms --help")
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "

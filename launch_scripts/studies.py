@@ -40,9 +40,11 @@ CURVES = {
 def random_config(seed: int, curve: str = "straight", k: int = 1, n: int = 5, v_r: float = 3.0,
                   v_i: float = 4.2, eps: float = 0.5, law: str | None = None, policy: str = "dash",
                   params: dict[str, Any] | None = None, duration: float = 30.0, dt: float = 0.05,
-                  telemetry: bool = False, spread: str = "uniform") -> Scenario:
+                  telemetry: bool = False, spread: str = "uniform", plugin: str = "",
+                  plugin_class: str = "") -> Scenario:
     """``spread``: "uniform" (sorted uniform robots on S) or "jitter" (even spacing, each robot moved
-    by up to ±40 % of the spacing)."""
+    by up to ±40 % of the spacing). ``policy = "plugin"`` with ``plugin`` (a file) and
+    ``plugin_class``: a plug-in intruder, as in a scenario file (docs/plugins.md)."""
     cs, rs = CURVES[curve]
     L = cs.build().length
     g = rng.generator(seed, "study", curve, n, k, spread)
@@ -58,7 +60,8 @@ def random_config(seed: int, curve: str = "straight", k: int = 1, n: int = 5, v_
         name=f"study_{curve}_k{k}", curve=cs, region=rs,
         robots=RobotsSpec(n=n, v_max=v_r, eps=eps, law=law, k=k, start=start),
         intruders=(IntruderSpec(policy=policy, v_max=v_i, start="random", min_clearance=1.0,
-                                params=dict(params or {})),),
+                                params=dict(params or {}), plugin=str(Path(plugin).resolve()) if plugin else "",
+                                plugin_class=plugin_class),),
         seed=seed, dt=dt, duration=duration,
         telemetry=dataclasses.replace(Scenario.__dataclass_fields__["telemetry"].default, enabled=telemetry),
     )
