@@ -90,27 +90,46 @@ def configs(n_wanted: int, condition: str, first_seed: int = 0, max_tries: int =
     return out
 
 
-def escape_study(scs: list[Scenario]) -> dict[str, Any]:
+def escape_study(scs: list[Scenario], dt_factors: tuple[int, ...] = (), dt_seeds: int = 0) -> dict[str, Any]:
+    """Escape rate (95 % Wilson interval, n) over the configurations, and — for each factor f of
+    ``dt_factors`` — the verdict of each of the first ``dt_seeds`` configurations again at dt/f:
+    escapes at every dt and the seeds whose verdict flips."""
     from launch_scripts.engine import run_inprocess
 
-    esc, margins, rose, seeds_esc, not_crossed = 0, [], 0, [], 0
+    esc, margins, rose, seeds_esc, not_crossed, c_holds = 0, [], 0, [], 0, 0
+    verdicts: dict[int, dict[int, bool]] = {1: {}}
     for sc in scs:
         r = run_inprocess(sc)
+        escaped = bool(r["crossings"]) and not r["crossings"][0]["intercepted"]
+        verdicts[1][sc.seed] = escaped
         if r["crossings"]:
-            m = r["crossings"][0]["margin"]
-            margins.append(m)
-            if not r["crossings"][0]["intercepted"]:
+            margins.append(r["crossings"][0]["margin"])
+            if escaped:
                 esc += 1
                 seeds_esc.append(sc.seed)
         else:
             not_crossed += 1
         rose += bool(r["W_rose"])
+        c_holds += bool((r.get("condition_t0") or [{}])[0].get("C_holds"))
     n = len(scs)
     lo, hi = wilson(esc, n)
-    return {"runs": n, "escapes": esc, "escape_rate": esc / n if n else math.nan, "ci95": [lo, hi],
-            "not_crossed": not_crossed, "W_rose_runs": rose,
-            "min_margin": min(margins) if margins else None,
-            "mean_margin": float(np.mean(margins)) if margins else None, "escaped_seeds": seeds_esc}
+    out = {"runs": n, "escapes": esc, "escape_rate": esc / n if n else math.nan, "ci95": [lo, hi],
+           "not_crossed": not_crossed, "W_rose_runs": rose, "C_holds_runs": c_holds,
+           "min_margin": min(margins) if margins else None,
+           "mean_margin": float(np.mean(margins)) if margins else None, "escaped_seeds": seeds_esc}
+    if dt_factors:
+        sub = scs[:dt_seeds or len(scs)]
+        for f in dt_factors:
+            verdicts[f] = {}
+            for sc in sub:
+                r = run_inprocess(dataclasses.replace(sc, dt=sc.dt / f))
+                verdicts[f][sc.seed] = bool(r["crossings"]) and not r["crossings"][0]["intercepted"]
+        seeds = [sc.seed for sc in sub]
+        flipped = [s for s in seeds if len({verdicts[f][s] for f in verdicts}) > 1]
+        out["dt_check"] = {"n": len(seeds), "dt": scs[0].dt if scs else None,
+                     "escapes": {str(f): sum(verdicts[f][s] for s in seeds) for f in verdicts},
+                     "flips": len(flipped), "flipped_seeds": flipped}
+    return out
 
 
 def _cell(task: dict[str, Any]) -> dict[str, Any]:
@@ -118,6 +137,8 @@ def _cell(task: dict[str, Any]) -> dict[str, Any]:
     cond = task.pop("condition")
     n_seeds = task.pop("seeds")
     tag = task.pop("tag")
+    dt_factors = tuple(task.pop("dt_factors", ()))
+    dt_seeds = int(task.pop("dt_seeds", 0))
     if cond == "C":
         scs = []
         seed = 0
@@ -131,39 +152,52 @@ def _cell(task: dict[str, Any]) -> dict[str, Any]:
             seed += 1
     else:
         scs = configs(n_seeds, cond, **task)
-    res = escape_study(scs)
+    res = escape_study(scs, dt_factors, dt_seeds)
     res.update({"tag": tag, "condition": cond, **{k: v for k, v in task.items() if k != "params"},
                 "wall_s": round(time.monotonic() - t, 1)})
     return res
 
 
-def intercept_tasks(n_seeds: int) -> list[dict[str, Any]]:
+def intercept_tasks(n_seeds: int, dt_factors: tuple[int, ...] = (), dt_seeds: int = 0,
+                    plugins: tuple[dict[str, Any], ...] = ()) -> list[dict[str, Any]]:
+    """Every cell of the study: necessity, sufficiency per law and intruder (the built-in policies
+    and each of ``plugins``: {"plugin": file, "plugin_class": name, "params": {...}}), and (C)."""
     tasks: list[dict[str, Any]] = []
+    dtk = {"dt_factors": list(dt_factors), "dt_seeds": dt_seeds}
+    # the random walk draws its turn every tick: at another dt it is another walk, so its verdicts
+    # are not compared across dt (a flip there is not a time-step effect)
+    walk = {"dt_factors": [], "dt_seeds": 0}
+    intruders = [{"policy": p} for p in ("dash", "prober", "random_walk")] + \
+        [{"policy": "plugin", **pl} for pl in plugins]
     for curve in ("straight", "curved"):
         for k in (1, 2):
             tasks.append({"tag": "necessity", "condition": "fails", "seeds": n_seeds, "curve": curve,
-                          "k": k, "policy": "dash"})
+                          "k": k, "policy": "dash", **dtk})
             base_law = "eps_simplified" if k == 1 else "k_simplified"
             for law in (base_law, "balanced"):
-                for policy in ("dash", "prober", "random_walk"):
-                    tasks.append({"tag": "sufficiency", "condition": "holds", "seeds": n_seeds,
-                                  "curve": curve, "k": k, "law": law, "policy": policy, "duration": 20.0})
+                for it in intruders:
+                    tasks.append({"tag": "sufficiency", "condition": "holds", "seeds": n_seeds, "curve": curve,
+                                  "k": k, "law": law, "duration": 20.0, **it,
+                                  **(walk if it["policy"] == "random_walk" else dtk)})
     for law in ("eps_simplified", "cell_guard"):
-        for policy in ("dash", "prober", "random_walk"):
+        for it in intruders:
             tasks.append({"tag": "condition_C", "condition": "C", "seeds": n_seeds, "curve": "straight",
-                          "k": 1, "n": 10, "dt": 0.02, "spread": "jitter", "law": law, "policy": policy,
-                          "duration": 15.0})
+                          "k": 1, "n": 10, "dt": 0.02, "spread": "jitter", "law": law, "duration": 15.0,
+                          **it, **(walk if it["policy"] == "random_walk" else dtk)})
     return tasks
 
 
-def intercept_study(n_seeds: int, jobs: int = 1) -> dict[str, Any]:
+def intercept_study(n_seeds: int, jobs: int = 1, dt_factors: tuple[int, ...] = (), dt_seeds: int = 0,
+                    plugins: tuple[dict[str, Any], ...] = ()) -> dict[str, Any]:
     """Thm 3.1/4.1 measured: necessity (condition fails), sufficiency (it holds) per law and policy,
-    and picket's condition (C) with the cell-guard law."""
+    and picket's condition (C) with the cell-guard law; each verdict again at dt/f on the first
+    ``dt_seeds`` configurations of each cell."""
     from concurrent.futures import ProcessPoolExecutor
 
-    tasks = intercept_tasks(n_seeds)
+    tasks = intercept_tasks(n_seeds, dt_factors, dt_seeds, plugins)
     out: dict[str, Any] = {"setting": {"n": 5, "v_i": 4.2, "v_r": 3.0, "eps": 0.5, "dt": 0.05,
-                                       "seeds_per_cell": n_seeds}, "cells": []}
+                                       "seeds_per_cell": n_seeds, "dt_factors": list(dt_factors),
+                                       "dt_seeds": dt_seeds}, "cells": []}
     t0 = time.monotonic()
     if jobs > 1:
         import multiprocessing as mp
@@ -175,7 +209,7 @@ def intercept_study(n_seeds: int, jobs: int = 1) -> dict[str, Any]:
     for res in results:
         out["cells"].append(res)
         print(f"{res['tag']:11s} {res['curve']:8s} k={res['k']} {res.get('law', '-'):15s} "
-              f"{res['policy']:11s} escapes {res['escapes']:4d}/{res['runs']}"
+              f"{_intruder(res):11s} escapes {res['escapes']:4d}/{res['runs']}"
               f" ({100 * res['escape_rate']:.1f} %, CI {100 * res['ci95'][0]:.1f}-"
               f"{100 * res['ci95'][1]:.1f}) min margin {res['min_margin']}", file=sys.stderr)
     out["wall_s"] = round(time.monotonic() - t0, 1)
@@ -232,17 +266,22 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f} %"
 
 
+def _intruder(c: dict[str, Any]) -> str:
+    """A cell's intruder: its policy, or its plug-in class."""
+    return c.get("plugin_class") or c["policy"] if c["policy"] == "plugin" else c["policy"]
+
+
 def render_tables(res: dict[str, Any]) -> dict[str, str]:
-    """Markdown tables of an intercept study: SUFFICIENCY_TABLE, CELL_GUARD_TABLE, STUDY_META."""
+    """Markdown tables of an intercept study: SUFFICIENCY_TABLE, CELL_GUARD_TABLE, DT_TABLE, STUDY_META."""
     cells = res["cells"]
     head = ("| curve | k | law | intruder | runs | escapes | escape rate (95 % CI) | no crossing | "
-            "W rose | min margin (m) |\n|---|---|---|---|---|---|---|---|---|---|\n")
+            "W rose | (C) holds | min margin (m) |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
 
     def row(c: dict[str, Any]) -> str:
         mm = "–" if c["min_margin"] is None else f"{c['min_margin']:+.3f}"
-        return (f"| {c['curve']} | {c['k']} | {c.get('law', '–')} | {c['policy']} | {c['runs']} | "
+        return (f"| {c['curve']} | {c['k']} | {c.get('law', '–')} | {_intruder(c)} | {c['runs']} | "
                 f"{c['escapes']} | {_pct(c['escape_rate'])} ({_pct(c['ci95'][0])}–{_pct(c['ci95'][1])}) | "
-                f"{c['not_crossed']} | {c['W_rose_runs']} | {mm} |\n")
+                f"{c['not_crossed']} | {c['W_rose_runs']} | {c.get('C_holds_runs', '–')} | {mm} |\n")
 
     nec = [c for c in cells if c["tag"] == "necessity"]
     suf = [c for c in cells if c["tag"] == "sufficiency"]
@@ -251,11 +290,26 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
         row({**c, "law": "thesis"}) for c in nec)
     t_suf = "Sufficiency — (3.7)/(4.9) holds at t0:\n\n" + head + "".join(row(c) for c in suf)
     t_cg = "Condition (C) holds at t0 (10 robots, dt = 0.02 s):\n\n" + head + "".join(row(c) for c in cg)
-    meta = (f"{sum(c['runs'] for c in cells)} runs in {res.get('wall_s', '?')} s of wall time; "
-            f"seeds per cell: {res['setting']['seeds_per_cell']}; raw figures in "
+    fs = res["setting"].get("dt_factors") or []
+    t_dt = ""
+    if fs:
+        t_dt = ("The same verdicts (escaped or not) at dt, " + ", ".join(f"dt/{f}" for f in fs) +
+                f" on the first {res['setting'].get('dt_seeds')} configurations of each cell:\n\n"
+                "| tag | curve | k | law | intruder | dt (s) | n | " + " | ".join(["escapes at dt"] + [f"at dt/{f}" for f in fs]) +
+                " | runs that flip |\n|" + "---|" * (8 + len(fs)) + "\n")
+        for c in cells:
+            d = c.get("dt_check")
+            if not d:
+                continue
+            e = d["escapes"]
+            t_dt += (f"| {c['tag']} | {c['curve']} | {c['k']} | {c.get('law', 'thesis')} | {_intruder(c)} | {d['dt']} | "
+                     f"{d['n']} | " + " | ".join(str(e[str(f)]) for f in [1, *fs]) + f" | {d['flips']}"
+                     + (f" (seeds {', '.join(map(str, d['flipped_seeds']))})" if d["flips"] else "") + " |\n")
+    meta = (f"{sum(c['runs'] for c in cells)} runs at dt in {res.get('wall_s', '?')} s of wall time (the dt/f runs "
+            f"included); seeds per cell: {res['setting']['seeds_per_cell']}; raw figures in "
             f"`docs/results/intercept.json` (escaped seeds included, to replay any of them with "
             f"`launch_scripts.studies.random_config(seed, ...)`).")
-    return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "STUDY_META": meta}
+    return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "DT_TABLE": t_dt, "STUDY_META": meta}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -268,7 +322,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("docs/results/intercept.json"))
     ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
     ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
+    ap.add_argument("--dt-factors", default="", help="also run every cell at dt/f, e.g. 5,25")
+    ap.add_argument("--dt-seeds", type=int, default=30, help="configurations per cell re-run at dt/f")
+    ap.add_argument("--plugin", action="append", default=[], metavar="FILE:CLASS[:PARAMS_JSON]",
+                    help="a plug-in intruder's sufficiency cells too (docs/plugins.md)")
     a = ap.parse_args(argv)
+    plugins = []
+    for item in a.plugin:
+        f, _, rest = item.partition(":")
+        cls, _, params = rest.partition(":")
+        plugins.append({"plugin": str(Path(f).resolve()), "plugin_class": cls, "params": json.loads(params or "{}")})
+    factors = tuple(int(x) for x in a.dt_factors.split(",") if x.strip())
     if a.study == "igd":
         res = igd_table(a.seeds, a.k, a.intruder)
         a.out.parent.mkdir(parents=True, exist_ok=True)
@@ -282,12 +346,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.from_json:
         res = json.loads(a.out.read_text())
     else:
-        res = intercept_study(a.seeds, a.jobs)
+        res = intercept_study(a.seeds, a.jobs, factors, a.dt_seeds, tuple(plugins))
         a.out.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(a.out, json.dumps(res, indent=1))
     if a.markdown is not None:
         t = render_tables(res)
-        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "STUDY_META")) + "\n")
+        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "DT_TABLE",
+                                                                  "STUDY_META") if t[k]) + "\n")
     return 0
 
 
