@@ -13,24 +13,26 @@ import numpy as np
 
 _SCALE = 1.0 / float(1 << 53)
 
-#: What each draw tag (the first id after the seed) samples: the words the reports use to say what
-#: the seed varies. A tag not listed here (a plug-in's own) is reported by its name.
-DRAWS = {
-    "robots.start": "robot starts",
-    "intruder.start": "intruder start",
-    "study": "robot starts (study configurations)",
-    "random_walk": "random-walk intruder steps",
-    "igd.appear": "intruder appearance time",
-    "igd.entry": "random entry point",
-    "igd.deploy": "Poisson deployment cells",
-    "igd.wander": "deployment wander",
-    "nav.field": "random obstacle field",
-    "nav.noise": "range-sensor noise",
-    "nav.obstacle_turn": "obstacle headings",
-    "drop": "fault draws (Bernoulli dropout)",
-    "ge": "fault draws (Gilbert–Elliott state)",
-    "ge-loss": "fault draws (Gilbert–Elliott loss)",
-    "latency": "fault draws (latency jitter)",
+#: What each draw tag (the first id after the seed) samples — the words the reports use to say what
+#: the seed varies — and whether it is drawn per tick (at another dt such a draw is another sample:
+#: a verdict that moves with dt there is not a time-step effect). A tag not listed here (a
+#: plug-in's own) is reported by its name.
+DRAWS: dict[str, tuple[str, bool]] = {
+    "robots.start": ("robot starts", False),
+    "intruder.start": ("intruder start", False),
+    "study": ("robot starts (study configurations)", False),
+    "random_walk": ("random-walk intruder steps", True),
+    "igd.appear": ("intruder appearance time", False),
+    "igd.entry": ("random entry point", False),
+    "igd.deploy": ("Poisson deployment cells", False),
+    "igd.wander": ("deployment wander", False),
+    "nav.field": ("random obstacle field", False),
+    "nav.noise": ("range-sensor noise", True),
+    "nav.obstacle_turn": ("obstacle headings", False),
+    "drop": ("fault draws (Bernoulli dropout)", True),
+    "ge": ("fault draws (Gilbert–Elliott state)", True),
+    "ge-loss": ("fault draws (Gilbert–Elliott loss)", True),
+    "latency": ("fault draws (latency jitter)", True),
 }
 
 _drawn: set[str] = set()
@@ -54,10 +56,15 @@ def describe(tags: "list[str] | set[str]") -> list[str]:
     """The words for draw tags (DRAWS), duplicates merged, in a stable order."""
     out: list[str] = []
     for t in sorted(tags):
-        w = DRAWS.get(t, f"plug-in draws ({t!r})")
+        w = DRAWS[t][0] if t in DRAWS else f"plug-in draws ({t!r})"
         if w not in out:
             out.append(w)
     return out
+
+
+def per_tick(tags: "list[str] | set[str]") -> list[str]:
+    """The tags among ``tags`` drawn per tick (unknown tags count as per tick: a plug-in's own)."""
+    return sorted(t for t in tags if DRAWS.get(t, ("", True))[1])
 
 
 def _digest(parts: tuple) -> bytes:

@@ -138,6 +138,8 @@ def dt_convergence(data: SweepData) -> list[dict[str, Any]]:
                 line[f"k@{f}"] = k
                 line[f"rate@{f}"] = k / len(common)
             finest = data.ex.dt_factors[-1]
+            tags = {t for r in base for t in (r.get("seed_drives") or "").split(";") if t}
+            line["per_tick_draws"] = ";".join(rng.per_tick(tags))
             line["flips"] = sum(1 for s in common if len({bool(vals[f][s]) for f in by_f}) > 1)
             line["flips_to_finest"] = sum(1 for s in common if bool(vals[1][s]) != bool(vals[finest][s]))
             line["flipped_seeds"] = ";".join(str(s) for s in common if len({bool(vals[f][s]) for f in by_f}) > 1)

@@ -68,7 +68,8 @@ def write_stats(sd: Path) -> list[dict[str, Any]]:
     dtc = A.dt_convergence(data)
     if data.ex.dt_factors:
         cols = ["point", "metric", "dt", "n"] + [f"{w}@{f}" for f in (1, *data.ex.dt_factors) for w in ("k", "rate")]
-        T.write_csv(sd / "dt_convergence.csv", dtc, cols + ["flips", "flips_to_finest", "flipped_seeds"])
+        T.write_csv(sd / "dt_convergence.csv", dtc, cols + ["flips", "flips_to_finest", "flipped_seeds",
+                                                            "per_tick_draws"])
     rob = A.robustness(data)
     if data.ex.robustness:
         T.write_csv(sd / "robustness.csv", rob, ["point", "perturbation", "sets", "base", "value", "change", "relative"])
@@ -167,7 +168,7 @@ def _dt_section(data: A.SweepData) -> list[str]:
     lines = ["## Verdicts against dt", "",
              f"Every theorem-check rate at the scenario's dt and at dt/{', dt/'.join(map(str, data.ex.dt_factors))}, "
              "on the same seeds (the first "
-             f"{data.ex.dt_seeds or data.ex.seeds} of each point). A run *flips* when its verdict is not the same at "
+             f"{min(data.ex.dt_seeds or data.ex.seeds, data.ex.seeds)} of each point). A run *flips* when its verdict is not the same at "
              "every dt.", "",
              "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["verdict", "n"] +
                                [f"dt/{f}" if f > 1 else "dt" for f in fs] + ["runs that flip"]) + " |",
@@ -176,9 +177,12 @@ def _dt_section(data: A.SweepData) -> list[str]:
         pt = json.loads(line["point"])
         cells = [short(pt[k]) for k in data.ex.grid] + [line["label"], str(line["n"])]
         cells += [f"{line[f'k@{f}']} ({pct(line[f'rate@{f}'])})" for f in fs]
-        cells.append(str(line["flips"]) + (f" (seeds {line['flipped_seeds']})" if line["flips"] else ""))
+        cells.append(str(line["flips"]) + (f" (seeds {line['flipped_seeds'].replace(';', ', ')})" if line["flips"] else "")
+                     + (" †" if line["per_tick_draws"] else ""))
         lines.append("| " + " | ".join(cells) + " |")
-    return lines + ["", f"dt = {dtc[0]['dt']} s at the first point."]
+    return lines + ["", f"dt = {dtc[0]['dt']} s at the first point. † The seed drives draws made every tick "
+                    "there (fault draws, a random walk): at another dt they are other draws, so a flip there is "
+                    "another sample, not a time-step effect.", ""]
 
 
 def _robust_section(data: A.SweepData) -> list[str]:
