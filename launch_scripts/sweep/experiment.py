@@ -46,11 +46,12 @@ from typing import Any, Literal
 
 from picket.config import ConfigError, load, read_toml
 
-#: The code that decides a run's outcome (its .py files enter the build id): the packages of the
-#: nodes and their core, and the two engines that drive them. The sweep, the report, the CLI and the
-#: benchmarks do not: editing them keeps every finished row.
-CODE_PACKAGES = ("picket", "agents", "world", "comms")
-CODE_FILES = ("launch_scripts/engine.py", "launch_scripts/launcher.py", "launch_scripts/zygote.py")
+#: The code that decides a run's outcome enters the build id: every file of the packages of the
+#: nodes (decisions, dynamics, comms), and every project module a run loads (the scenario core and
+#: the two engines among them). The sweep, its statistics and report, the CLI and the benchmarks
+#: are not loaded by a run: editing them keeps every finished row.
+CODE_PACKAGES = ("agents", "world", "comms")
+RUN_MODULES = ("launch_scripts.engine", "launch_scripts.launcher", "launch_scripts.zygote")
 
 
 @dataclass(frozen=True)
@@ -204,9 +205,33 @@ def with_dt_factor(cfg: dict[str, Any], factor: int) -> dict[str, Any]:
 # --------------------------------------------------------------------------- identity
 
 
+_LOADED = """
+import importlib, sys
+for m in sys.argv[1:]:
+    importlib.import_module(m)
+from picket import kinds
+kinds.preload()
+print("\\n".join(sorted({getattr(m, "__file__", None) or "" for m in list(sys.modules.values())})))
+"""
+
+
+def _run_code(root: Path) -> list[Path]:
+    """The project files a run can execute (see CODE_PACKAGES), sorted: what a fresh interpreter
+    loads to run any kind, and every file of the node packages."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _LOADED, *RUN_MODULES], cwd=root, capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split("\n")
+    files = {p.resolve() for pkg in CODE_PACKAGES for p in (root / pkg).rglob("*.py")}
+    files |= {Path(f).resolve() for f in out if f.endswith(".py") and Path(f).resolve().is_relative_to(root)}
+    return sorted(p for p in files if "_generated" not in p.parts
+                  and p.relative_to(root).parts[0] in ("picket", "agents", "world", "comms", "launch_scripts"))
+
+
 @functools.lru_cache(maxsize=1)
 def build_id() -> str:
-    """picket's version and a hash of the code of every package that decides an outcome."""
+    """picket's version and a hash of the code a run executes (every file :func:`_run_code` lists)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -215,8 +240,7 @@ def build_id() -> str:
         ver = "0+unknown"
     root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    files = [p for pkg in CODE_PACKAGES for p in sorted((root / pkg).rglob("*.py")) if "_generated" not in p.parts]
-    for p in files + [root / f for f in CODE_FILES]:
+    for p in _run_code(root):
         h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     return f"{ver}+{h.hexdigest()[:12]}"
