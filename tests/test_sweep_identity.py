@@ -40,13 +40,17 @@ def test_a_set_override_and_an_engine_change_give_new_rows_never_the_old_ones(cl
     r = cli.run(*base, timeout=300)
     assert r.returncode == 0, r.stderr
     assert _rows(sd) == a and len((sd / "timings.csv").read_text().splitlines()) == 1
-    # the other engine: its own rows (its own identities), the same digests
-    r = cli.run("sweep", str(SMOKE), "--out", str(out), "--jobs", "2", "--engine", "processes", timeout=300)
+    # the other engine: its own rows (its own identities), the same digests; `--set
+    # telemetry.enabled=true` is honoured (a recording of every row) and changes no identity
+    r = cli.run("sweep", str(SMOKE), "--out", str(out), "--jobs", "2", "--engine", "processes",
+                "--set", "telemetry.enabled=true", timeout=300)
     assert r.returncode == 0, r.stderr
     p = _rows(sd)
     assert {x["engine"] for x in p} == {"processes"} and len(p) == 6
     assert [x["digest"] for x in p] == [x["digest"] for x in a]
+    assert [x["run_id"] for x in p] == [x["run_id"] for x in a]
     assert not {x["identity"] for x in p} & {x["identity"] for x in a}
+    assert all(x["recording"] == f"runs/{x['run_id']}/recording.rrd" and (sd / x["recording"]).is_file() for x in p)
     # results are for the group to read
     for f in ("results.csv", "stats.csv", "report.md", "manifest.json"):
         assert stat.S_IMODE((sd / f).stat().st_mode) & 0o044 == 0o044, f

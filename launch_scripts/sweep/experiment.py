@@ -260,6 +260,8 @@ def _outcome_cfg(cfg: dict[str, Any]) -> dict[str, Any]:
     tel = d.get("telemetry")
     if isinstance(tel, dict):
         tel.pop("enabled", None)
+        if not tel:
+            del d["telemetry"]
     for it in d.get("intruders", []) if isinstance(d.get("intruders"), list) else []:
         if isinstance(it, dict) and it.get("plugin"):
             try:
