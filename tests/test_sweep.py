@@ -148,6 +148,13 @@ def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
     assert "| detection rate |" in rep and "Wilson" in rep and (sd / "detection_rate.png").stat().st_size > 0
     assert "![detection_rate](detection_rate.png)" in rep
     assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
+    assert "## What the seed varies" in rep
+    if name == "igd_table71":  # the seed drives only the appearance time: exact forms, robustness, paired tests
+        assert "**intruder appearance time**" in rep and "## Exact expectation over the appearance time" in rep
+        assert "## Robustness of the headline" in rep and "epoch +1 tick" in rep
+        assert "## Comparisons" in rep and "(mcnemar)" in rep
+        rob = list(csv.DictReader(open(sd / "robustness.csv")))
+        assert len(rob) == 8 * 7 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
     if engine == "inprocess":
         assert {x["engine"] for x in rows} == {"inprocess"} and all(len(x["digest"]) == 64 for x in rows)
         return

@@ -91,3 +91,43 @@ def test_rerun_reproduces_a_row_in_process_and_as_processes_and_says_when_it_doe
     r = cli.run("rerun", str(sd), "nope-00000000-s0", timeout=60)
     assert r.returncode == 2 and "no row" in r.stderr
     assert wait_gone(str(tmp_path), 5) == []
+
+
+def test_dt_factors_check_every_verdict_at_finer_steps_on_the_first_seeds(cli, tmp_path):
+    exp = tmp_path / "dtc.toml"
+    exp.write_text(f'''
+name = "dtc"
+scenario = "{ROOT / "scenarios" / "eps_straight.toml"}"
+seeds = 3
+telemetry = false
+engine = "inprocess"
+dt_factors = [5]
+dt_seeds = 2
+[base]
+robots = {{ start = "random" }}
+intruders = [{{ policy = "dash", v_max = 4.2, start = "random" }}]
+[grid]
+"robots.law" = ["eps_simplified", "balanced"]
+[[compare]]
+key = "robots.law"
+a = "balanced"
+b = "eps_simplified"
+''')
+    r = cli.run("sweep", str(exp), "--out", str(tmp_path / "o"), "--jobs", "2", timeout=300)
+    assert r.returncode == 0, r.stderr
+    sd = tmp_path / "o" / "dtc"
+    assert len(_rows(sd)) == 6
+    fine = list(csv.DictReader(open(sd / "dt_results.csv")))
+    assert len(fine) == 4 and {x["dt_factor"] for x in fine} == {"5"} and {x["dt"] for x in fine} == {"0.01"}
+    dtc = list(csv.DictReader(open(sd / "dt_convergence.csv")))
+    esc = [x for x in dtc if x["metric"] == "escape_rate"]
+    assert len(esc) == 2 and all(x["n"] == "2" for x in esc)
+    for x in esc:  # flips counted from the rows themselves
+        p = json.loads(x["point"])
+        by = {(int(y["seed"]), f): int(y["escapes"]) > 0 for f, rows in (("1", _rows(sd)), ("5", fine))
+              for y in rows if json.loads(y["point"]) == p}
+        assert int(x["flips"]) == sum(by[(s, "1")] != by[(s, "5")] for s in (0, 1))
+    rep = (sd / "report.md").read_text()
+    assert "## Verdicts against dt" in rep and "## Comparisons" in rep and "robot starts" in rep
+    cmp = list(csv.DictReader(open(sd / "compare.csv")))
+    assert any(x["metric"] == "escape_rate" and x["paired"] == "True" and x["pairs"] == "3" for x in cmp)
