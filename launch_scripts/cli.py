@@ -26,6 +26,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from picket.config import ConfigError
 
@@ -324,31 +325,8 @@ def cmd_review(a: argparse.Namespace) -> int:
     return 0  # pragma: no cover
 
 
-def main(argv: list[str] | None = None) -> int:
-    from picket.proc import die_with_parent
-
-    die_with_parent()  # when started by `picket sweep`
-    args = sys.argv[1:] if argv is None else list(argv)
-    if args[:1] == ["soak"]:  # its own parser (argparse.REMAINDER does not pass options through)
-        from launch_scripts import soak
-
-        return soak.main(args[1:])
-    if args[:1] == ["bench"]:
-        from launch_scripts import bench
-
-        return bench.main(args[1:])
-    if args[:1] == ["falsify"]:
-        from launch_scripts import falsify
-
-        return falsify.main(args[1:])
-    if args[:1] == ["bench-comms"]:
-        from launch_scripts import bench_comms
-
-        return bench_comms.main(args[1:])
-    ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
-                                 "intruder interception, one OS process per robot, over Zenoh.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
-
+def _add_run_commands(sub: Any) -> None:
+    """run, validate, scenarios, agent, world, router, fault."""
     r = sub.add_parser("run", help="run a scenario: world + one process per robot and intruder")
     r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
     r.add_argument("--seed", type=int, default=None)
@@ -407,6 +385,10 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--for", dest="for_s", type=float, default=None, help="duration (s); default: to the end")
     f.set_defaults(fn=cmd_fault)
 
+
+
+def _add_study_commands(sub: Any) -> None:
+    """sweep, rerun, report, compare, review."""
     sw = sub.add_parser("sweep", help="run an experiment: a parameter grid x seeds, resumable")
     sw.add_argument("experiment")
     sw.add_argument("--jobs", type=int, default=1, help="runs at once (each is a multi-process run)")
@@ -449,6 +431,10 @@ def main(argv: list[str] | None = None) -> int:
     rv.add_argument("--print", dest="print_only", action="store_true", help="print the command only")
     rv.set_defaults(fn=cmd_review)
 
+
+
+def _add_other_commands(sub: Any) -> None:
+    """the benchmarks, the nav tables and falsify (their own parsers)."""
     b = sub.add_parser("bench-tick", help="lock-step tick rate of a scenario (multi-process)")
     b.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
     b.add_argument("--runs", type=int, default=3)
@@ -470,6 +456,34 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "
                    "picket soak --help")
 
+
+def main(argv: list[str] | None = None) -> int:
+    from picket.proc import die_with_parent
+
+    die_with_parent()  # when started by `picket sweep`
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["soak"]:  # its own parser (argparse.REMAINDER does not pass options through)
+        from launch_scripts import soak
+
+        return soak.main(args[1:])
+    if args[:1] == ["bench"]:
+        from launch_scripts import bench
+
+        return bench.main(args[1:])
+    if args[:1] == ["falsify"]:
+        from launch_scripts import falsify
+
+        return falsify.main(args[1:])
+    if args[:1] == ["bench-comms"]:
+        from launch_scripts import bench_comms
+
+        return bench_comms.main(args[1:])
+    ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
+                                 "intruder interception, one OS process per robot, over Zenoh.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    for add in (_add_run_commands, _add_study_commands, _add_other_commands):
+        add(sub)
     a = ap.parse_args(args)
     if a.cmd == "router" and not a.listen:
         a.listen = ["tcp/127.0.0.1:7447"]

@@ -21,6 +21,84 @@ from picket.scenario import Scenario
 from world.node import WorldNode
 
 
+class _Bus:
+    """One run's nodes on an in-memory bus: the world's link, every node's, and their names."""
+
+    def __init__(self, sc: Scenario, run_id: str, fault_model: FaultModel | None):
+        from comms.faults import FaultTimeline
+
+        from picket import kinds
+
+        bus = MemoryBus()
+        kind = kinds.of(sc)
+        n = kinds.n_robots(sc)
+        table = nodes.sysid_table(n, len(sc.intruders))
+        self.events: list[dict[str, Any]] = []
+        if kind is not None:
+            self.world: Any = kinds.load_obj(kind.world)(sc, run_id, self.events.append)
+            robot_cls = kinds.load_obj(kind.robot)
+            intruder_cls = kinds.load_obj(kind.intruder) if kind.intruder else None
+        else:
+            self.world = WorldNode(sc, run_id, self.events.append)
+            robot_cls, intruder_cls = RobotNode, IntruderNode
+        base_faults = kinds.base_faults(sc)
+        # every batch on the bus is unpacked once for all its receivers (each still counts it, and the
+        # fault models judge it per link as in processes); emptied every tick
+        self.memo: dict[bytes, Any] = {}
+        self.wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table, decode_memo=self.memo)
+        self.wlink.subscribe(keys.cmd_all(run_id))
+        self.robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
+        intruders = [intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
+        self.links: dict[str, Link] = {}
+        for node in [*self.robots, *intruders]:
+            fm = (fault_model or FaultTimeline(sc.seed, sc.dt, base_faults)) if node in self.robots else None
+            lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm,
+                      decode_memo=self.memo)
+            for key, faulty in node.subscriptions():
+                lk.subscribe(key, faulty)
+            self.links[node.name] = lk
+        self.by_name: dict[str, Any] = {nd.name: nd for nd in [*self.robots, *intruders]}
+        self.dead: set[str] = set()
+
+    @staticmethod
+    def drain(lk: Link) -> list[Any]:
+        out = []
+        while (a := lk.recv(0.0)) is not None:
+            out.append(a)
+        return out
+
+    def tick(self, before_integrate: Any = None) -> None:
+        """One lock-step tick: observations, every node's answer, the neighbour exchange, commands,
+        integration."""
+        world, links = self.world, self.links
+        self.memo.clear()
+        for key, msgs in world.observations():
+            self.wlink.send(key, msgs)
+        for name in world.kill_requests:  # no process to end in one thread: the node just stops
+            self.dead.add(name)
+        world.kill_requests.clear()
+        # every node takes its observation (intruders answer at once), robots publish their state
+        for name, node in self.by_name.items():
+            if name in self.dead:
+                continue
+            for arr in self.drain(links[name]):
+                dispatch(node, links[name], arr)
+        # robots take their neighbours' states, then decide
+        for name, node in self.by_name.items():
+            lk = links[name]
+            if node in self.robots and name not in self.dead:
+                for arr in self.drain(lk):
+                    dispatch(node, lk, arr)
+                assert not node.waiting_for(), "in-process delivery is synchronous"
+                for key, msgs in node.decide():
+                    lk.send(key, msgs)
+        for arr in self.drain(self.wlink):
+            world.on_command(arr.sender, arr.delivered)
+        if before_integrate is not None:
+            before_integrate(world)
+        world.integrate(world.expected())
+
+
 def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel | None = None,
                   max_ticks: int | None = None, before_integrate: Any = None) -> dict[str, Any]:
     """Run a resolved scenario to the end. Returns the world's result plus events and link reports.
@@ -29,80 +107,16 @@ def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel 
     unless ``fault_model`` is given. Kills are applied by the world (no process to end here).
     ``before_integrate(world)``: called every tick once the world holds the tick's commands (a study
     that reads them: launch_scripts/exact_igd.py)."""
-    from comms.faults import FaultTimeline
-
-    from picket import kinds
-
-    bus = MemoryBus()
-    kind = kinds.of(sc)
-    n = kinds.n_robots(sc)
-    table = nodes.sysid_table(n, len(sc.intruders))
-    events: list[dict[str, Any]] = []
-    if kind is not None:
-        world: Any = kinds.load_obj(kind.world)(sc, run_id, events.append)
-        robot_cls = kinds.load_obj(kind.robot)
-        intruder_cls = kinds.load_obj(kind.intruder) if kind.intruder else None
-    else:
-        world = WorldNode(sc, run_id, events.append)
-        robot_cls, intruder_cls = RobotNode, IntruderNode
-    base_faults = kinds.base_faults(sc)
-    # every batch on the bus is unpacked once for all its receivers (each still counts it, and the
-    # fault models judge it per link as in processes); emptied every tick
-    memo: dict[bytes, Any] = {}
-    wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table, decode_memo=memo)
-    wlink.subscribe(keys.cmd_all(run_id))
-    robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
-    intruders = [intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
-    links: dict[str, Link] = {}
-    for node in [*robots, *intruders]:
-        fm = (fault_model or FaultTimeline(sc.seed, sc.dt, base_faults)) if node in robots else None
-        lk = Link(MemoryTransport(bus), node.name, nodes.sysid_of(table, node.name), table, fm, decode_memo=memo)
-        for key, faulty in node.subscriptions():
-            lk.subscribe(key, faulty)
-        links[node.name] = lk
-    by_name: dict[str, Any] = {n.name: n for n in [*robots, *intruders]}
-
-    def drain(lk: Link) -> list[Any]:
-        out = []
-        while (a := lk.recv(0.0)) is not None:
-            out.append(a)
-        return out
-
-    dead: set[str] = set()
+    b = _Bus(sc, run_id, fault_model)
     ticks = 0
-    while not world.done() and (max_ticks is None or ticks < max_ticks):
-        memo.clear()
-        for key, msgs in world.observations():
-            wlink.send(key, msgs)
-        for name in world.kill_requests:  # no process to end in one thread: the node just stops
-            dead.add(name)
-        world.kill_requests.clear()
-        # every node takes its observation (intruders answer at once), robots publish their state
-        for name, node in by_name.items():
-            if name in dead:
-                continue
-            for arr in drain(links[name]):
-                dispatch(node, links[name], arr)
-        # robots take their neighbours' states, then decide
-        for name, node in by_name.items():
-            lk = links[name]
-            if node in robots and name not in dead:
-                for arr in drain(lk):
-                    dispatch(node, lk, arr)
-                assert not node.waiting_for(), "in-process delivery is synchronous"
-                for key, msgs in node.decide():
-                    lk.send(key, msgs)
-        for arr in drain(wlink):
-            world.on_command(arr.sender, arr.delivered)
-        if before_integrate is not None:
-            before_integrate(world)
-        world.integrate(world.expected())
+    while not b.world.done() and (max_ticks is None or ticks < max_ticks):
+        b.tick(before_integrate)
         ticks += 1
-    res = world.result()
-    res["events"] = events
-    res["digest"] = world.trajectory_digest()
-    res["links"] = {name: lk.report() for name, lk in links.items()}
-    res["agents"] = {name: node.result() for name, node in by_name.items()}
+    res = b.world.result()
+    res["events"] = b.events
+    res["digest"] = b.world.trajectory_digest()
+    res["links"] = {name: lk.report() for name, lk in b.links.items()}
+    res["agents"] = {name: node.result() for name, node in b.by_name.items()}
     return res
 
 

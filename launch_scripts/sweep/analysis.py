@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from launch_scripts.sweep import table as T
-from launch_scripts.sweep.experiment import Experiment, cfg_key, get_path, points, with_dt_factor
+from launch_scripts.sweep.experiment import Experiment, cfg_key, points
 from picket import rng
 from picket.config import load
 from picket.stats import mean_diff, rate_diff, rate_diff_paired
@@ -216,11 +216,3 @@ def robustness(data: SweepData) -> list[dict[str, Any]]:
                         "base": b["p_detect"], "value": p["p_detect"], "change": p["p_detect"] - b["p_detect"],
                         "relative": (p["p_detect"] - b["p_detect"]) / b["p_detect"] if b["p_detect"] else math.nan})
     return out
-
-
-def dt_of(data: SweepData, point: dict[str, Any], factor: int) -> float:
-    return float(with_dt_factor(data.cfg(point), factor).get("dt", 0.05))
-
-
-def grid_value(point: dict[str, Any], key: str) -> Any:
-    return point.get(key, get_path(point, key))
