@@ -179,6 +179,11 @@ def intercept_tasks(n_seeds: int, dt_factors: tuple[int, ...] = (), dt_seeds: in
                     tasks.append({"tag": "sufficiency", "condition": "holds", "seeds": n_seeds, "curve": curve,
                                   "k": k, "law": law, "duration": 20.0, **it,
                                   **(walk if it["policy"] == "random_walk" else dtk)})
+    for curve in ("straight", "curved"):  # the cell-guard law outside its premise (C): 5 robots, (3.7) holds
+        for it in intruders:
+            tasks.append({"tag": "cell_guard_outside_C", "condition": "holds", "seeds": n_seeds, "curve": curve,
+                          "k": 1, "law": "cell_guard", "duration": 20.0, **it,
+                          **(walk if it["policy"] == "random_walk" else dtk)})
     for law in ("eps_simplified", "cell_guard"):
         for it in intruders:
             tasks.append({"tag": "condition_C", "condition": "C", "seeds": n_seeds, "curve": "straight",
@@ -188,13 +193,13 @@ def intercept_tasks(n_seeds: int, dt_factors: tuple[int, ...] = (), dt_seeds: in
 
 
 def intercept_study(n_seeds: int, jobs: int = 1, dt_factors: tuple[int, ...] = (), dt_seeds: int = 0,
-                    plugins: tuple[dict[str, Any], ...] = ()) -> dict[str, Any]:
+                    plugins: tuple[dict[str, Any], ...] = (), only: tuple[str, ...] = ()) -> dict[str, Any]:
     """Thm 3.1/4.1 measured: necessity (condition fails), sufficiency (it holds) per law and policy,
     and picket's condition (C) with the cell-guard law; each verdict again at dt/f on the first
     ``dt_seeds`` configurations of each cell."""
     from concurrent.futures import ProcessPoolExecutor
 
-    tasks = intercept_tasks(n_seeds, dt_factors, dt_seeds, plugins)
+    tasks = [t for t in intercept_tasks(n_seeds, dt_factors, dt_seeds, plugins) if not only or t["tag"] in only]
     out: dict[str, Any] = {"setting": {"n": 5, "v_i": 4.2, "v_r": 3.0, "eps": 0.5, "dt": 0.05,
                                        "seeds_per_cell": n_seeds, "dt_factors": list(dt_factors),
                                        "dt_seeds": dt_seeds}, "cells": []}
@@ -286,10 +291,14 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
     nec = [c for c in cells if c["tag"] == "necessity"]
     suf = [c for c in cells if c["tag"] == "sufficiency"]
     cg = [c for c in cells if c["tag"] == "condition_C"]
+    out_c = [c for c in cells if c["tag"] == "cell_guard_outside_C"]
     t_nec = "Necessity — (3.7)/(4.9) fails at t0, optimal dash:\n\n" + head + "".join(
         row({**c, "law": "thesis"}) for c in nec)
     t_suf = "Sufficiency — (3.7)/(4.9) holds at t0:\n\n" + head + "".join(row(c) for c in suf)
     t_cg = "Condition (C) holds at t0 (10 robots, dt = 0.02 s):\n\n" + head + "".join(row(c) for c in cg)
+    if out_c:
+        t_cg += ("\nThe cell-guard law outside (C): the reference team (5 robots), starts where (3.7) holds:\n\n"
+                 + head + "".join(row(c) for c in out_c))
     fs = res["setting"].get("dt_factors") or []
     t_dt = ""
     if fs:
@@ -324,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
     ap.add_argument("--dt-factors", default="", help="also run every cell at dt/f, e.g. 5,25")
     ap.add_argument("--dt-seeds", type=int, default=30, help="configurations per cell re-run at dt/f")
+    ap.add_argument("--only", default="", help="only the cells of these tags (comma-separated)")
     ap.add_argument("--plugin", action="append", default=[], metavar="FILE:CLASS[:PARAMS_JSON]",
                     help="a plug-in intruder's sufficiency cells too (docs/plugins.md)")
     a = ap.parse_args(argv)
@@ -346,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.from_json:
         res = json.loads(a.out.read_text())
     else:
-        res = intercept_study(a.seeds, a.jobs, factors, a.dt_seeds, tuple(plugins))
+        res = intercept_study(a.seeds, a.jobs, factors, a.dt_seeds, tuple(plugins),
+                              tuple(t for t in a.only.split(",") if t))
         a.out.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(a.out, json.dumps(res, indent=1))
     if a.markdown is not None:
