@@ -102,4 +102,4 @@ add(Kind("nav", "picket.nav_scenario", "NavScenario", "world.nav_node:NavWorldNo
          "agents.nav.robot:NavRobotNode", None,
          ("law", "eps", "mu0", "safety", "collisions", "reached_goal", "min_clearance", "min_robot_separation", "robot_contacts",
           "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands", "moving", "merges",
-          "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2")))
+          "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2", "clearance_t0")))

@@ -165,6 +165,7 @@ class NavWorldNode(FaultApplier):
                 "min_robot_separation": None if not math.isfinite(core.min_sep) else round(core.min_sep, 9),
                 "robot_contacts": core.robot_contacts,
                 "gap_condition": field_gap_ok(sc), "n_obstacles": core.m,
+                "clearance_t0": round(core.clearance_t0, 9) if math.isfinite(core.clearance_t0) else None,
                 "moving": core.moving, "merges": core.field.merges, "obstacles_final": len(core.field.groups()),
                 "obstacle_speed_ratio_max": round(core.speed_ratio, 9),
                 "assumption_11_2": core.speed_ratio <= 1.0 + 1e-9,

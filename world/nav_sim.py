@@ -76,6 +76,9 @@ class NavWorldCore:
         self.truth = [RobotTruth() for _ in range(self.n)]
         self.min_clear = np.full((self.n, self.m), np.inf)
         self.now_clear = clearances(self.pose[:, :2], self.obstacles) if self.m else np.zeros((self.n, 0))
+        #: the smallest clearance of any robot at t0 (m; inf without obstacles): a start inside the
+        #: ε-band is outside every claim of Ch. 8–11, which presuppose a start at least ε away
+        self.clearance_t0 = float(self.now_clear.min()) if self.now_clear.size else math.inf
         self.min_sep = math.inf  # closest approach of two robots (m), stopped ones included
         self.robot_contacts = 0  # bodies touching (radius r_body; a stopped robot max(r_body, 5 cm))
         self.touching: set[tuple[int, int]] = set()

@@ -179,11 +179,15 @@ def _intercept_premise(r: dict[str, Any], sc: Any) -> tuple[float, str]:
 
 
 def _nav_premise(r: dict[str, Any], sc: Any) -> tuple[float, str]:
+    """Every claim of Ch. 8–11 presupposes a start at least ε from every obstacle (margin: the
+    smallest clearance at t0 less ε, m); Ch. 9–10 also the gap condition (±1), Ch. 11 (11.2)."""
+    c0 = r.get("clearance_t0")
+    start = math.inf if c0 is None else float(c0) - float(r["eps"])
     if sc.robots.law == "vff":
-        return 1.0 - float(r["obstacle_speed_ratio_max"]), "Assumption 11.2"
+        return min(start, 1.0 - float(r["obstacle_speed_ratio_max"])), "Assumption 11.2, start ≥ ε"
     if sc.robots.law == "pesa":
-        return 1.0, "Prop. 8.1 (one convex obstacle: none at t0)"
-    return (1.0 if r["gap_condition"] else -1.0), "(9.10)/(10.20)"
+        return min(start, 1.0), "Prop. 8.1: start ≥ ε"
+    return min(start, 1.0 if r["gap_condition"] else -1.0), "(9.10)/(10.20), start ≥ ε"
 
 
 PREMISES: dict[str, Callable[[dict[str, Any], Any], tuple[float, str]]] = {
@@ -234,7 +238,7 @@ def evaluate(data: dict[str, Any], base_dir: Path, values: dict[str, Any], seed:
     if kind not in ROBUSTNESS:
         raise ConfigError("kind", f"picket falsify has no robustness for the {kind!r} kind")
     out: dict[str, Any] = {"valid": True, "error": ""}
-    if premise and kind == "intercept":  # the premise is known at t0: no full run where it fails
+    if premise and (kind == "intercept" or sc.robots.law != "vff"):  # known at t0: no full run where it fails
         pm, eq = PREMISES[kind](run_inprocess(sc, max_ticks=1), sc)
         out.update(premise=pm, equation=eq)
         if pm < 0:
