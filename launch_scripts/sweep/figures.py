@@ -65,6 +65,9 @@ class Series:
         if not self.numeric:
             ax.set_xticks(range(len(self.xvals)))
             ax.set_xticklabels([short(v) for v in self.xvals], fontsize=7)
+        else:  # ticks at the grid's own values
+            ax.set_xticks([float(v) for v in self.xvals])
+            ax.set_xticklabels([short(v) for v in self.xvals], fontsize=7)
         ax.set_xlabel(axis_words(self.x))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -88,7 +91,9 @@ def series(ex: Experiment, stats: list[dict[str, Any]]) -> Series | None:
     return sr
 
 
-def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any]]) -> list[Path]:
+def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any]],
+                  exact: dict[str, float] | None = None) -> list[Path]:
+    """The kind's figures. ``exact``: point (JSON) -> the headline's exact value, drawn as a cross."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,6 +119,10 @@ def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any
             ns = sorted({int(r[f"{name}_n"]) for r in g})
             ntxt = f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}–{ns[-1]}"
             line = ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=f"{m.label}, {label} ({ntxt})")
+            ex_pts = [(x, exact[r["point"]]) for x, r in zip(xs, g) if exact and r["point"] in exact and m.headline]
+            if ex_pts:
+                ax.plot([p[0] for p in ex_pts], [p[1] for p in ex_pts], marker="x", linestyle="none", markersize=9,
+                        color=line[0].get_color(), label="× exact over the appearance time" if gi == 0 else "_nolegend_")
             if second:
                 m2 = T.metric(kind, second)
                 ax.plot(xs, [r[second] for r in g], marker="s", linestyle="--", color=line[0].get_color(),

@@ -73,7 +73,8 @@ def write_stats(sd: Path) -> list[dict[str, Any]]:
     rob = A.robustness(data)
     if data.ex.robustness:
         T.write_csv(sd / "robustness.csv", rob, ["point", "perturbation", "sets", "base", "value", "change", "relative"])
-    write_figures(sd, data.ex, data.kind, stats)
+    exact = {pj: e["p_detect"] for pj, e in A.exact_points(data).items() if e.get("exact")}
+    write_figures(sd, data.ex, data.kind, stats, exact)
     return stats
 
 
