@@ -305,7 +305,7 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
         t_dt = ("The same verdicts (escaped or not) at dt, " + ", ".join(f"dt/{f}" for f in fs) +
                 f" on the first {res['setting'].get('dt_seeds')} configurations of each cell:\n\n"
                 "| tag | curve | k | law | intruder | dt (s) | n | " + " | ".join(["escapes at dt"] + [f"at dt/{f}" for f in fs]) +
-                " | runs that flip |\n|" + "---|" * (8 + len(fs)) + "\n")
+                " | runs that flip |\n|" + "---|" * (9 + len(fs)) + "\n")
         for c in cells:
             d = c.get("dt_check")
             if not d:
