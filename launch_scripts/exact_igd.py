@@ -32,20 +32,10 @@ class NotExact(Exception):
 
 
 def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
-    import json
-    import os
-    import tempfile
-
-    from launch_scripts.launcher import validate_file
+    from launch_scripts.launcher import validate_table
     from picket.scenario import resolve
 
-    fd, tmp = tempfile.mkstemp(suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(cfg, f)
-    try:
-        return resolve(validate_file(tmp), None, base_dir)
-    finally:
-        os.unlink(tmp)
+    return resolve(validate_table(cfg), None, base_dir)
 
 
 def robot_path(sc: Any) -> tuple[list[np.ndarray], list[str]]:

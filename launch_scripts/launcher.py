@@ -58,6 +58,20 @@ def validate_file(path: str | Path) -> Scenario:
     return sc
 
 
+def validate_table(data: dict[str, Any]) -> Scenario:
+    """:func:`validate_file` for a scenario table (a dict as read from TOML) whose plug-in paths are
+    absolute (launch_scripts.sweep.experiment.scenario_for makes them so). Raises ConfigError."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix="picket-scenario-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f)
+        return validate_file(tmp)
+    finally:
+        os.unlink(tmp)
+
+
 def replayed_faults(events: str | Path) -> tuple:
     """The runtime fault injections recorded in an events.jsonl, as timeline entries."""
     from picket.config import load as _load

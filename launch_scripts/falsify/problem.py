@@ -4,10 +4,7 @@ premise, and one evaluation (a run of the in-process engine). See launch_scripts
 from __future__ import annotations
 
 import copy
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -207,16 +204,11 @@ def scenario_with(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any
 
 
 def _load(d: dict[str, Any], base_dir: Path, seed: int) -> Any:
-    from launch_scripts.launcher import validate_file
+    from launch_scripts.launcher import validate_table
+    from launch_scripts.sweep.experiment import scenario_for
     from picket.scenario import resolve
 
-    fd, tmp = tempfile.mkstemp(suffix=".json", dir=base_dir if os.access(base_dir, os.W_OK) else None)
-    with os.fdopen(fd, "w") as f:
-        json.dump(d, f)
-    try:
-        return resolve(validate_file(tmp), seed, base_dir)
-    finally:
-        os.unlink(tmp)
+    return resolve(validate_table(scenario_for(d, {}, base_dir)), seed, base_dir)
 
 
 def evaluate(data: dict[str, Any], base_dir: Path, values: dict[str, Any], seed: int, premise: bool,

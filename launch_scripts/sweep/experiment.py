@@ -38,7 +38,6 @@ import functools
 import hashlib
 import itertools
 import json
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -332,7 +331,7 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
     base = merge(read_toml(sp, "scenario"), ex.base)
     for k, v in (sets or {}).items():
         set_path(base, k, v)
-    from launch_scripts.launcher import validate_file
+    from launch_scripts.launcher import validate_table
 
     cfgs: dict[str, dict[str, Any]] = {}
     point_cfg = []
@@ -343,14 +342,10 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
         checks += [(f"robustness.{label}", _with_sets(d, s)) for label, s in variants]
         checks += [(f"dt_factors {f}", with_dt_factor(d, f)) for f in ex.dt_factors]
         for where, dd in checks:  # every run must be of a valid scenario: checked before any runs
-            tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"picket-check-{os.getpid()}.json"
-            tmp.write_text(json.dumps(dd))
             try:
-                validate_file(tmp)
+                validate_table(dd)
             except ConfigError as e:
                 raise ConfigError(where, str(e)) from None
-            finally:
-                tmp.unlink(missing_ok=True)
         key = cfg_key(d)
         cfgs[key] = d
         point_cfg.append((point, key))
