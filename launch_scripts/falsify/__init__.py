@@ -1,7 +1,7 @@
 """``picket falsify``: search a scenario's free parameters for the run that does worst.
 
     picket falsify SCENARIO --over robots.start,intruders[0].start --budget 300 [--premise]
-                   [--bounds FIELD=LO:HI[,LO:HI]] [--seed S] [--jobs N] [--out DIR]
+                   [--bounds FIELD=LO:HI[,LO:HI]] [--seed S] [--jobs N] [--out DIR] [--dt-factor F]
 
 In the spirit of the falsification tools of ARCH-COMP (S-TaLiRo, Breach, PSY-TaLiRo): the
 *robustness* of a run is a number that is negative exactly when the claim under test fails, and
@@ -45,13 +45,13 @@ __all__ = ["PREMISES", "ROBUSTNESS", "Search", "confirm", "evaluate", "falsify",
 
 def falsify(path: str | Path, over: list[str], budget: int, premise: bool = False, seed: int = 0,
             out: str | Path = "falsify", bounds: dict[str, str] | None = None, jobs: int = 1,
-            quiet: bool = False, do_confirm: bool = True) -> dict[str, Any]:
+            quiet: bool = False, do_confirm: bool = True, dt_factor: int = 1) -> dict[str, Any]:
     """The whole command: search, write history.csv, worst.toml and result.json under
     ``<out>/<scenario name>/``, and re-run the worst case."""
     from launch_scripts.sweep import table as T
     from picket.runinfo import write_json_atomic
 
-    s = Search.of(path, over, bounds or {}, premise, seed)
+    s = Search.of(path, over, bounds or {}, premise, seed, dt_factor)
     od = Path(out) / Path(path).stem
     od.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -64,7 +64,8 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
     save(history)
     best = worst(history, premise)
     res: dict[str, Any] = {"scenario": str(Path(path).resolve()), "over": over, "bounds": bounds or {},
-                           "budget": budget, "premise": premise, "seed": seed, "evals": len(history),
+                           "budget": budget, "premise": premise, "seed": seed, "dt_factor": dt_factor,
+                           "evals": len(history),
                            "wall_s": round(time.monotonic() - t0, 1),
                            "premise_held": sum(1 for h in history if h["valid"] and h["premise"] is not None
                                                and h["premise"] >= 0),
@@ -95,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default="falsify", help="parent directory of the outputs")
     ap.add_argument("--no-confirm", action="store_true", help="do not re-run the worst case at dt/5, dt/25, as processes")
+    ap.add_argument("--dt-factor", type=int, default=1, metavar="F",
+                    help="search at the scenario's dt / F (a worst case found at a coarse dt may be a time-step artefact)")
     a = ap.parse_args(argv)
     try:
         if a.budget < 1:
@@ -106,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError("--bounds", f"wants FIELD=LO:HI, not {b!r}")
             bounds[k.strip()] = v
         res = falsify(a.scenario, [f.strip() for f in a.over.split(",") if f.strip()], a.budget, a.premise, a.seed,
-                      a.out, bounds, a.jobs, do_confirm=not a.no_confirm)
+                      a.out, bounds, a.jobs, do_confirm=not a.no_confirm, dt_factor=a.dt_factor)
     except ConfigError as e:
         print(f"picket: error: {a.scenario}: {e}", file=sys.stderr)
         return 2

@@ -33,9 +33,11 @@ class Search:
     free: list[Free]
     premise: bool
     seed: int
+    dt_factor: int = 1  # the search runs at the scenario's dt / dt_factor
 
     @staticmethod
-    def of(path: str | Path, over: list[str], bounds: dict[str, str], premise: bool, seed: int) -> "Search":
+    def of(path: str | Path, over: list[str], bounds: dict[str, str], premise: bool, seed: int,
+           dt_factor: int = 1) -> "Search":
         from launch_scripts.launcher import validate_file
         from picket.scenario import resolve
 
@@ -46,7 +48,9 @@ class Search:
             raise ConfigError("kind", f"picket falsify has no robustness for the {kinds.name_of(sc)!r} kind")
         if not over:
             raise ConfigError("--over", "name at least one field to search, e.g. robots.start")
-        return Search(p, data, p.parent.resolve(), sc, free_params(data, sc, over, bounds), premise, seed)
+        if dt_factor < 1:
+            raise ConfigError("--dt-factor", f"must be >= 1, not {dt_factor}")
+        return Search(p, data, p.parent.resolve(), sc, free_params(data, sc, over, bounds), premise, seed, dt_factor)
 
     @property
     def dim(self) -> int:
@@ -101,7 +105,7 @@ def search(s: Search, budget: int, jobs: int = 1, quiet: bool = False, sigma0: f
                 popsize = es.popsize
                 while not es.stop() and len(history) < budget:
                     X = es.ask()[: budget - len(history)]
-                    args = [(s.data, s.base_dir, s.values(x), s.sc.seed, s.premise) for x in X]
+                    args = [(s.data, s.base_dir, s.values(x), s.sc.seed, s.premise, s.dt_factor) for x in X]
                     evs = pool.map(_eval_task, args) if pool else [_eval_task(a) for a in args]
                     fs = [objective(ev, s.premise) for ev in evs]
                     for x, ev, f in zip(X, evs, fs):
