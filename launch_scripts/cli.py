@@ -444,8 +444,9 @@ def _add_other_commands(sub: Any) -> None:
 
     nt = sub.add_parser("nav-tables", help="measure the thesis's Tables 8.1, 9.1, 10.1 (obstacle navigation)")
     nt.add_argument("--out", default=None)
+    nt.add_argument("--dt-factors", default="5,25", help="also run each set-up at dt/F ('' for none)")
     nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
-        ["--out", a.out] if a.out else []))
+        (["--out", a.out] if a.out else []) + ["--dt-factors", a.dt_factors]))
 
     sub.add_parser("bench", help="the benchmark suite: comms floor, tick rate vs N, fan-out, Rerun, RSS, "
                    "IGD table; picket bench --help")

@@ -50,7 +50,8 @@ def test_falsify_bad_input_is_one_line_and_exit_2(cli, tmp_path):
 
 
 @pytest.mark.parametrize("name,floor", [("counterexample_dash", -0.2), ("counterexample_prober", -0.2),
-                                        ("siege_counterexample_prober", -0.3)])
+                                        ("siege_counterexample_prober", -0.3),
+                                        ("vff_counterexample", -0.9)])
 def test_pinned_counterexamples_keep_their_sign_as_dt_shrinks(name, floor):
     """The premise holds at t0 and the margin stays below ``floor`` at dt, dt/5 and dt/25; the
     dash's has converged (dt/5 and dt/25 agree to 1e-6 m)."""
@@ -61,6 +62,8 @@ def test_pinned_counterexamples_keep_their_sign_as_dt_shrinks(name, floor):
     assert all(ev["robustness"] < floor for ev in evs.values()), {f: ev["robustness"] for f, ev in evs.items()}
     if name == "counterexample_dash":
         assert abs(evs[5]["robustness"] - evs[25]["robustness"]) < 1e-6
+    if name == "vff_counterexample":  # first-order convergence: the dt/5 → dt/25 step is the smaller
+        assert abs(evs[5]["robustness"] - evs[25]["robustness"]) < abs(evs[1]["robustness"] - evs[5]["robustness"]) / 3
 
 
 def test_a_plugin_built_on_the_threat_point_helper_moves_as_the_builtin_prober(tmp_path):

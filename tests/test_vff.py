@@ -156,17 +156,16 @@ def test_theorem_11_1_measured_on_seeded_fields():
 
 @pytest.mark.timeout(300)
 def test_pinned_counterexample_to_theorem_11_1():
-    """scenarios/vff_counterexample.toml: (11.2) holds (obstacles at the robot's speed, no boundary
-    point faster), the robot turns within a tick, yet two obstacles close the gap it is in and merge
-    with it between them: a collision. Found by experiments/vff_speed.toml (3 of 100 fields at speed
-    1.0 collide; this one even with instant turning). Before it the robot was nearer than 2ε at some
-    scans, where no ψ >= 0 meets (11.12): the law (11.11)/(11.16) does not keep the premise."""
+    """scenarios/vff_counterexample.toml: (11.2) holds (obstacles at half the robot's speed, no
+    boundary point faster), the robot turns within a tick and scans every 0.4 s, yet obstacle 1 runs
+    into it at t = 19.45 s. Found by experiments/vff_sojourn.toml (sojourn 0.4 s); its dt
+    convergence is tests/test_falsify.py's. Before it the robot was nearer than 2ε at some scans,
+    where no ψ >= 0 meets (11.12): the law (11.11)/(11.16) does not keep the premise."""
     sc, r = _run("vff_counterexample.toml")
-    assert r["assumption_11_2"] and r["obstacle_speed_ratio_max"] == pytest.approx(1.0)
+    assert r["assumption_11_2"] and r["obstacle_speed_ratio_max"] <= 1.0
     ev = [e for e in r["events"] if e["type"] == "collision"]
-    assert [e["obstacle"] for e in ev] == [2, 6]
-    merge = next(m for m in r["merges"] if 2 in m["obstacles"] and 6 in m["obstacles"])
-    assert ev[0]["tick"] <= merge["tick"] <= ev[-1]["tick"]  # squeezed as the gap closed
+    assert [e["obstacle"] for e in ev] == [1] and ev[0]["tick"] == 389  # t = 19.45 s at dt = 0.05 s
+    assert r["min_clearance"] == pytest.approx(-0.7237, abs=1e-4)
     assert r["agents"]["r1"]["outside_11_12"] > 0
 
 
