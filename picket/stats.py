@@ -145,8 +145,8 @@ def mean_diff(a: Sequence[float], b: Sequence[float], paired: bool) -> Diff:
         if len(a) < 2:
             return Diff(NAN, NAN, NAN, NAN, True, (len(a),), "paired t")
         d = [x - y for x, y in zip(a, b)]
-        if all(v == d[0] for v in d):  # no spread: the difference is exact
-            return Diff(d[0], d[0], d[0], 0.0 if d[0] else 1.0, True, (len(a),), "paired t")
+        if all(v == d[0] for v in d):  # no spread: the difference is exact, no test is needed
+            return Diff(d[0], d[0], d[0], 0.0 if d[0] else 1.0, True, (len(a),), "same in every pair")
         res = ttest_rel(a, b)
         ci = res.confidence_interval(CONF)
         return Diff(sum(d) / len(d), float(ci.low), float(ci.high), float(res.pvalue), True, (len(a),), "paired t")

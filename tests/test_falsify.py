@@ -51,6 +51,8 @@ def test_falsify_bad_input_is_one_line_and_exit_2(cli, tmp_path):
 
 @pytest.mark.parametrize("name,floor", [("counterexample_dash", -0.2), ("counterexample_prober", -0.2),
                                         ("siege_counterexample_prober", -0.3),
+                                        ("k2_curved", -0.4), ("eps_plugin", -0.1),
+                                        ("siege_counterexample_thesis", -0.35), ("nav_counterexample_pesa", -0.45),
                                         ("nav_counterexample_mpesa", -0.45), ("vff_counterexample", -0.9)])
 def test_pinned_counterexamples_keep_their_sign_as_dt_shrinks(name, floor):
     """The premise holds at t0 and the robustness stays below ``floor`` at dt, dt/5 and dt/25; the
@@ -61,7 +63,7 @@ def test_pinned_counterexamples_keep_their_sign_as_dt_shrinks(name, floor):
     evs = {f: evaluate(d, p.parent, {}, int(d.get("seed", 0)), False, f) for f in (1, 5, 25)}
     assert all(ev["premise"] >= 0 for ev in evs.values())
     assert all(ev["robustness"] < floor for ev in evs.values()), {f: ev["robustness"] for f, ev in evs.items()}
-    if name in ("counterexample_dash", "nav_counterexample_mpesa"):
+    if name in ("counterexample_dash", "nav_counterexample_pesa", "nav_counterexample_mpesa"):
         assert abs(evs[5]["robustness"] - evs[25]["robustness"]) < 1e-6
     if name == "vff_counterexample":  # first-order convergence: the dt/5 → dt/25 step is the smaller
         assert abs(evs[5]["robustness"] - evs[25]["robustness"]) < abs(evs[1]["robustness"] - evs[5]["robustness"]) / 3

@@ -68,3 +68,5 @@ def test_mean_differences():
     assert d.hi == pytest.approx(m + half, abs=1e-5)
     w = stats.mean_diff([1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 7.0], paired=False)
     assert w.est == pytest.approx(-3.5) and w.shown == -1 and w.test == "welch t"
+    e = stats.mean_diff([2.0, 3.0, 5.0], [1.0, 2.0, 4.0], paired=True)  # every pair differs by 1: exact
+    assert (e.est, e.lo, e.hi, e.test) == (1.0, 1.0, 1.0, "same in every pair") and e.shown == 1

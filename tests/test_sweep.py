@@ -106,6 +106,8 @@ def test_bad_experiment_files_exit_2(cli, tmp_path):
         "bad grid value": ('name = "x"\nscenario = "S"\n[grid]\n"robots.k" = [1, 3]\n', "robots.k: must be < n/2"),
         "empty grid list": ('name = "x"\nscenario = "S"\n[grid]\n"robots.k" = []\n', "grid.robots.k"),
         "missing scenario": ('name = "x"\nscenario = "nowhere.toml"\n', "scenario: file not found"),
+        "robustness of a kind with no exact form": ('name = "x"\nscenario = "S"\n[robustness]\nfast = {"robots.v_max" = 3.3}\n',
+                                                    "robustness: only for the kinds with an exact expectation (igd)"),
     }
     for what, (text, expect) in cases.items():
         p = tmp_path / f"{what.replace(' ', '_')}.toml"

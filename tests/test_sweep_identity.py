@@ -131,3 +131,17 @@ b = "eps_simplified"
     assert "## Verdicts against dt" in rep and "## Comparisons" in rep and "robot starts" in rep
     cmp = list(csv.DictReader(open(sd / "compare.csv")))
     assert any(x["metric"] == "escape_rate" and x["paired"] == "True" and x["pairs"] == "3" for x in cmp)
+
+
+def test_every_spelling_of_telemetry_enabled_decides_the_recording():
+    from types import SimpleNamespace
+
+    from launch_scripts.sweep.runner import _record_asked
+
+    ex = SimpleNamespace(telemetry=False, base={})
+    assert _record_asked(ex, None) is False
+    assert _record_asked(ex, {"telemetry.enabled": True}) is True
+    assert _record_asked(ex, {"telemetry": {"enabled": True}}) is True
+    assert _record_asked(SimpleNamespace(telemetry=False, base={"telemetry": {"enabled": True}}), None) is True
+    on = SimpleNamespace(telemetry=True, base={"telemetry": {"enabled": True}})
+    assert _record_asked(on, {"telemetry.enabled": False}) is False  # --set wins over the file

@@ -66,20 +66,6 @@ def test_sufficiency_counter_example_k2_dash():
     assert r["W_rose"]
 
 
-def test_sufficiency_counter_example_dash_pinned():
-    """Even the optimal dash of the proof escapes from a start where (3.7) holds (W(t0) = −1.74)."""
-    sc0 = random_config(6, policy="dash")
-    sc = resolve(Scenario(name="pinned_dash", curve=sc0.curve, region=sc0.region,
-        robots=RobotsSpec(n=5, v_max=3.0, eps=0.5, law="eps_simplified", k=1,
-                          start=(0.9590511526417766, 3.729765676621928, 4.924546034341255,
-                                 13.489646013541254, 19.461814392027975)),
-        intruders=(IntruderSpec(policy="dash", v_max=4.2, start=(14.721340916071853, 6.3795345578998885)),),
-        seed=6, dt=0.05, duration=30.0))
-    assert condition_t0(sc) == pytest.approx(-1.7398939, abs=1e-6)
-    r = run_inprocess(sc)
-    assert not r["crossings"][0]["intercepted"] and r["W_rose"]
-
-
 def test_sufficiency_measured_escape_rates():
     """Over the first 40 seeded starts where (3.7) holds (the reference setting), the counts that
     docs/results/intercept.md reports: the dash escapes 4 times, and the prober escapes too."""

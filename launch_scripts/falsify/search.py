@@ -160,7 +160,8 @@ def write_worst(s: Search, best: dict[str, Any], out: Path) -> Path:
 
 def confirm(path: Path, premise: bool, factors: tuple[int, ...] = (1, 5, 25), processes: bool = True) -> dict[str, Any]:
     """The worst case re-run: robustness at dt/f for each factor (engine), and as real processes
-    (digest compared with the engine's at dt)."""
+    (digest compared with the engine's at dt). It *survives* when the robustness is negative
+    everywhere and, with ``premise``, the premise holds (>= 0) at every dt too."""
     data = read_toml(path, "scenario")
     out: dict[str, Any] = {"dt": {}}
     for f in factors:
@@ -178,7 +179,8 @@ def confirm(path: Path, premise: bool, factors: tuple[int, ...] = (1, 5, 25), pr
             out["processes"] = {"status": s.get("status"), "robustness": rob, "digest": s.get("trajectory_digest"),
                                 "same_digest": s.get("trajectory_digest") == out["dt"].get("1", {}).get("digest")}
     robs = [v["robustness"] for v in out["dt"].values()] + ([out["processes"]["robustness"]] if processes else [])
-    out["survives"] = all(r is not None and r < 0 for r in robs)
+    held = all(v["premise"] is not None and v["premise"] >= 0 for v in out["dt"].values()) if premise else True
+    out["survives"] = held and all(r is not None and r < 0 for r in robs)
     return out
 
 

@@ -168,11 +168,15 @@ def seed_words(tags: list[str]) -> str:
 # --------------------------------------------------------------------------- exact forms
 
 
+#: the kinds whose outcome can be an exact function of one drawn variable (exact_points, robustness)
+EXACT_KINDS = ("igd",)
+
+
 def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
     """Per point whose outcome is a function of the appearance time alone (IGD, the seed drives
     only ``igd.appear``): its exact detection probability (launch_scripts/exact_igd.py), with
     ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
-    if data.kind != "igd":
+    if data.kind not in EXACT_KINDS:
         return {}
     from launch_scripts import exact_igd
     from launch_scripts.sweep.experiment import _with_sets

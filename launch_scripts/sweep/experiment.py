@@ -192,6 +192,17 @@ def scenario_for(base: dict[str, Any], point: dict[str, Any], base_dir: Path) ->
     return d
 
 
+def _check_robustness_kind(ex: Any, sc: Any) -> None:
+    """``[robustness]`` is computed on exact expectations: an experiment of another kind is refused,
+    not silently left without its rows."""
+    from launch_scripts.sweep.analysis import EXACT_KINDS
+    from picket import kinds
+
+    if ex.robustness and kinds.name_of(sc) not in EXACT_KINDS:
+        raise ConfigError("robustness", f"only for the kinds with an exact expectation ({', '.join(EXACT_KINDS)}); "
+                                        f"this experiment is of kind {kinds.name_of(sc)!r}")
+
+
 def with_dt_factor(cfg: dict[str, Any], factor: int) -> dict[str, Any]:
     """The scenario table with dt divided by ``factor`` (the dt-convergence rows)."""
     if factor == 1:
@@ -343,9 +354,10 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
         checks += [(f"dt_factors {f}", with_dt_factor(d, f)) for f in ex.dt_factors]
         for where, dd in checks:  # every run must be of a valid scenario: checked before any runs
             try:
-                validate_table(dd)
+                sc = validate_table(dd)
             except ConfigError as e:
                 raise ConfigError(where, str(e)) from None
+        _check_robustness_kind(ex, sc)
         key = cfg_key(d)
         cfgs[key] = d
         point_cfg.append((point, key))

@@ -185,6 +185,17 @@ def write_tables(sd: Path, ld: Loaded, tasks: list[Task], rows: dict[int, dict[s
         T.write_csv(sd / "dt_results.csv", dt_rows, cols + ["dt_factor"])
 
 
+def _record_asked(ex: Any, sets: dict[str, Any] | None) -> bool:
+    """Whether every row records: ``--set telemetry.enabled=…`` (or ``--set telemetry={enabled=…}``)
+    first, then the experiment's ``[base] telemetry.enabled``, then its ``telemetry`` key."""
+    tables = [{"telemetry": {"enabled": v}} if k == "telemetry.enabled" else {k: v} for k, v in (sets or {}).items()]
+    for t in [*reversed(tables), ex.base]:
+        tel = t.get("telemetry") if isinstance(t, dict) else None
+        if isinstance(tel, dict) and "enabled" in tel:
+            return bool(tel["enabled"])
+    return bool(ex.telemetry)
+
+
 def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False,
           seeds: int | None = None, sets: dict[str, Any] | None = None, engine: str | None = None,
           record: bool | None = None, record_when: str | None = None, formats: tuple[str, ...] = ("csv",),
@@ -196,7 +207,7 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     ld = read_experiment(path, seeds, sets, engine)
     selector = Selector(record_when, ld.kind) if record_when else None
     if record is None:
-        record = bool((sets or {}).get("telemetry.enabled", ld.ex.telemetry))
+        record = _record_asked(ld.ex, sets)
     sd = prepare(ld, out, record, record_when, formats, argv)
     tasks = tasks_of(ld)
 
