@@ -23,7 +23,7 @@ import numpy as np
 
 from picket import rng
 from picket.runinfo import write_text_atomic
-from picket.stats import wilson
+from picket.stats import CONF, wilson
 from picket.geometry import cell_condition, threat
 from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
 
@@ -276,8 +276,47 @@ def _intruder(c: dict[str, Any]) -> str:
     return c.get("plugin_class") or c["policy"] if c["policy"] == "plugin" else c["policy"]
 
 
+THESIS_LAWS = ("eps_simplified", "k_simplified", "eps_general", "k_general")
+
+
+def paired_escapes(a: dict[str, Any], b: dict[str, Any]) -> Any:
+    """Escape rate of cell ``a`` minus cell ``b`` (picket.stats.Diff: Newcombe's paired interval,
+    McNemar's exact test). The two cells must be of the same (tag, curve, k, intruder): then they ran
+    on the same seeds (the first ``runs`` starts of :func:`configs`, which the law does not change),
+    so the pairs are rebuilt from the escaped seeds and ``runs``."""
+    from picket.stats import rate_diff_paired
+
+    if a["runs"] != b["runs"]:
+        raise ValueError("paired cells must have the same runs")
+    ea, eb = set(a["escaped_seeds"]), set(b["escaped_seeds"])
+    seen = sorted(ea | eb)
+    rest = a["runs"] - len(seen)  # seeds where neither escaped
+    return rate_diff_paired([x in ea for x in seen] + [False] * rest, [x in eb for x in seen] + [False] * rest)
+
+
+def compare_table(cells: list[dict[str, Any]]) -> str:
+    """Every other law against the thesis law on the same starts, per (tag, curve, k, intruder)."""
+    rows = []
+    for b in (c for c in cells if c.get("law") in THESIS_LAWS):
+        same = (b["tag"], b["curve"], b["k"], _intruder(b))
+        for a in (c for c in cells if (c["tag"], c["curve"], c["k"], _intruder(c)) == same and c is not b):
+            d = paired_escapes(a, b)
+            word = {1: f"{a['law']} lets more through", -1: f"{a['law']} lets fewer through", 0: "no difference shown"}
+            if d.shown and d.p >= 1 - CONF:
+                word[d.shown] = f"borderline (the interval excludes 0, p = {d.p:.2g})"
+            rows.append(f"| {b['tag']} | {b['curve']} | {b['k']} | {_intruder(b)} | {a['law']} − {b['law']} | "
+                        f"{a['escapes']} vs {b['escapes']} of {b['runs']} | {100 * d.est:+.1f} pp "
+                        f"({100 * d.lo:+.1f} to {100 * d.hi:+.1f}) | {d.p:.3g} | {word[d.shown]} |")
+    if not rows:
+        return ""
+    return ("Law against law on the same starts (escape-rate difference, Newcombe's paired 95 % interval, "
+            "McNemar's exact p):\n\n| tag | curve | k | intruder | A − B | escapes | A − B (95 % CI) | p | verdict |\n"
+            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+
+
 def render_tables(res: dict[str, Any]) -> dict[str, str]:
-    """Markdown tables of an intercept study: SUFFICIENCY_TABLE, CELL_GUARD_TABLE, DT_TABLE, STUDY_META."""
+    """Markdown tables of an intercept study: SUFFICIENCY_TABLE, CELL_GUARD_TABLE, COMPARE_TABLE,
+    DT_TABLE, STUDY_META."""
     cells = res["cells"]
     head = ("| curve | k | law | intruder | runs | escapes | escape rate (95 % CI) | no crossing | "
             "W rose | (C) holds | min margin (m) |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
@@ -318,7 +357,8 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
             f"included); seeds per cell: {res['setting']['seeds_per_cell']}; raw figures in "
             f"`docs/results/intercept.json` (escaped seeds included, to replay any of them with "
             f"`launch_scripts.studies.random_config(seed, ...)`).")
-    return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "DT_TABLE": t_dt, "STUDY_META": meta}
+    return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "COMPARE_TABLE": compare_table(cells),
+            "DT_TABLE": t_dt, "STUDY_META": meta}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -362,8 +402,8 @@ def main(argv: list[str] | None = None) -> int:
         write_text_atomic(a.out, json.dumps(res, indent=1))
     if a.markdown is not None:
         t = render_tables(res)
-        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "DT_TABLE",
-                                                                  "STUDY_META") if t[k]) + "\n")
+        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "COMPARE_TABLE",
+                                                                  "DT_TABLE", "STUDY_META") if t[k]) + "\n")
     return 0
 
 

@@ -70,3 +70,18 @@ def test_mean_differences():
     assert w.est == pytest.approx(-3.5) and w.shown == -1 and w.test == "welch t"
     e = stats.mean_diff([2.0, 3.0, 5.0], [1.0, 2.0, 4.0], paired=True)  # every pair differs by 1: exact
     assert (e.est, e.lo, e.hi, e.test) == (1.0, 1.0, 1.0, "same in every pair") and e.shown == 1
+
+
+def test_law_against_law_is_paired_on_the_shared_seeds():
+    """launch_scripts.studies.paired_escapes rebuilds the pairs from the escaped seeds: 16 escapes of
+    100 in B only (the cell-guard row of docs/results/intercept.md) is McNemar p = 2·0.5^16."""
+    from launch_scripts.studies import compare_table, paired_escapes
+
+    a = {"runs": 100, "escaped_seeds": []}
+    b = {"runs": 100, "escaped_seeds": list(range(3, 35, 2))}
+    d = paired_escapes(a, b)
+    assert d.est == pytest.approx(-0.16) and d.p == pytest.approx(2 * 0.5 ** 16) and d.shown == -1
+    same = {"tag": "t", "curve": "c", "k": 1, "policy": "dash", "runs": 10, "escapes": 2}
+    md = compare_table([{**same, "law": "eps_simplified", "escaped_seeds": [1, 2]},
+                        {**same, "law": "balanced", "escaped_seeds": [1, 2]}])
+    assert "balanced − eps_simplified" in md and "no difference shown" in md

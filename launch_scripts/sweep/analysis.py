@@ -14,6 +14,7 @@ from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import Experiment, cfg_key, points
 from picket import rng
 from picket.config import load
+from picket.stats import CONF
 from picket.stats import mean_diff, rate_diff, rate_diff_paired
 
 
@@ -102,9 +103,12 @@ def comparisons(data: SweepData) -> list[dict[str, Any]]:
 
 
 def verdict_word(c: dict[str, Any], a: str, b: str) -> str:
-    """What a comparison may say: 'A beats B' only when the difference's interval excludes 0."""
+    """What a comparison may say: 'A beats B' only when the difference's interval excludes 0 (and
+    'borderline' when the interval does but the test's p is not below 0.05: the two disagree)."""
     if not c["shown"]:
         return "no difference shown"
+    if isinstance(c.get("p"), float) and c["p"] >= 1 - CONF:  # NaN compares false
+        return f"borderline (the interval excludes 0, p = {c['p']:.2g})"
     if not c["better"]:
         return f"{a} {'higher' if c['shown'] > 0 else 'lower'}"
     return f"{a} beats {b}" if c["shown"] * c["better"] > 0 else f"{b} beats {a}"
