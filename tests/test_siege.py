@@ -144,3 +144,27 @@ def test_every_intruder_policy_runs_on_the_ring():
     assert sorted(c["intruder"] for c in r["crossings"]) == list(range(1, 8))
     way = next(c for c in r["crossings"] if c["intruder"] == 4)
     assert abs(way["x"]) < 1e-6 and way["y"] == pytest.approx(10.0)  # the waypoints' line, through S
+
+
+def test_the_plugin_helper_finds_the_point_the_world_checks_the_ring_condition_at():
+    """agents.intruders.siege_threat_point (docs/plugins.md), at t0 of
+    scenarios/siege_counterexample_prober.toml: the value and arc length the world reports for
+    (5.22) in summary.json (max 𝓗 = -0.0210 m); on an open S it refuses."""
+    import dataclasses
+
+    from agents.intruders import IntruderContext, IntruderObs, siege_threat_point
+    from launch_scripts.launcher import validate_file
+
+    sc = S.resolve(validate_file(SCENARIOS / "siege_counterexample_prober.toml"))
+    spec = sc.intruders[0]
+    ctx = IntruderContext(index=1, seed=sc.seed, curve=sc.build_curve(), v_i=spec.v_max, v_r=sc.robots.v_max,
+                          eps=sc.robots.eps, k=sc.robots.k, dt=sc.dt, ring=sc.ring(), m1=sc.m1,
+                          eta=sc.robots.eta, d_r=sc.robots.d_r)
+    obs = IntruderObs(0, 0.0, np.asarray(spec.start, float), np.asarray(sc.robots.start, float),
+                      np.zeros((sc.robots.n, 2)), True)
+    world = run_inprocess(sc, max_ticks=1)["condition_t0"][0]
+    p = siege_threat_point(ctx, obs)
+    assert p.w == pytest.approx(world["max_H"], abs=1e-9)  # (5.22)'s max 𝓗, with the team's η
+    assert 0.0 <= p.s < sc.build_curve().length and np.allclose(p.xy, sc.build_curve().point(p.s))
+    with pytest.raises(ValueError, match="siege ring"):
+        siege_threat_point(dataclasses.replace(ctx, ring=None), obs)

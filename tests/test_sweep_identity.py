@@ -145,3 +145,16 @@ def test_every_spelling_of_telemetry_enabled_decides_the_recording():
     assert _record_asked(SimpleNamespace(telemetry=False, base={"telemetry": {"enabled": True}}), None) is True
     on = SimpleNamespace(telemetry=True, base={"telemetry": {"enabled": True}})
     assert _record_asked(on, {"telemetry.enabled": False}) is False  # --set wins over the file
+
+
+def test_results_are_group_readable_and_the_run_key_is_the_owners(tmp_path):
+    import stat
+
+    from picket import runinfo
+
+    runinfo.write_json_atomic(tmp_path / "summary.json", {"a": 1})
+    runinfo.write_text_atomic(tmp_path / "report.md", "x\n")
+    for f in ("summary.json", "report.md"):
+        assert stat.S_IMODE((tmp_path / f).stat().st_mode) & 0o044 == 0o044, f
+    runinfo.create_key(tmp_path)
+    assert stat.S_IMODE((tmp_path / runinfo.KEY).stat().st_mode) == 0o600

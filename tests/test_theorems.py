@@ -95,5 +95,14 @@ def test_cell_guard_restores_the_guarantee_under_condition_C(policy):
         assert seed < 3000
     for sc in found:
         r = run_inprocess(sc)
+        assert r["condition_t0"][0]["C_holds"] is True and r["condition_t0"][0]["C_worst"] <= 0.5  # summary.json
         for cr in r["crossings"]:
             assert cr["intercepted"], (sc.seed, cr)
+
+
+def test_summary_reports_condition_C_and_the_reference_team_misses_it():
+    """summary.json's condition_t0[j].C_holds / C_worst (m): for the reference team (5 robots on
+    20 m) (C) fails at t0 with (3.7) holding, as docs/results/intercept.md reports for 4,400 runs."""
+    sc = configs(1, "holds", law="cell_guard")[0]
+    c = run_inprocess(sc, max_ticks=1)["condition_t0"][0]
+    assert c["holds"] is True and c["C_holds"] is False and c["C_worst"] > 0.5
