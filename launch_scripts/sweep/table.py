@@ -117,6 +117,11 @@ def nav_row(nv: dict[str, Any], agents: dict[str, Any]) -> dict[str, Any]:
             "outside_11_12": sum(int((a or {}).get("outside_11_12") or 0) for a in agents.values())}
 
 
+def _moving(r: dict[str, Any]) -> bool:
+    """A nav row among moving obstacles (Ch. 11): its largest obstacle speed ratio is above 0."""
+    return (_num(r.get("speed_ratio")) or 0.0) > 0.0
+
+
 KIND_ROWS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
     "intercept": _intercept_row,
     "igd": _igd_row,
@@ -206,11 +211,12 @@ METRICS: dict[str, list[Metric]] = {
         Metric("gap_share", "gap condition holds", "rate", lambda r: _flag(r["gap_condition"])),
         Metric("collision_rate_when_gap", "runs with a collision where the gap condition holds", "rate",
                _if(lambda r: _flag(r["gap_condition"]) is True, lambda r: (_num(r["collisions"]) or 0) > 0), -1),
-        Metric("assumption_11_2_share", "(11.2) held", "rate", lambda r: _flag(r["assumption_11_2"])),
+        # Ch. 11's metrics are defined only among moving obstacles (a static field meets (11.2) vacuously)
+        Metric("assumption_11_2_share", "(11.2) held", "rate", _if(_moving, lambda r: _flag(r["assumption_11_2"]))),
         Metric("collision_rate_when_11_2", "runs with a collision where (11.2) held", "rate",
-               _if(lambda r: _flag(r["assumption_11_2"]) is True, lambda r: (_num(r["collisions"]) or 0) > 0), -1,
-               verdict=True),
-        Metric("merges", "merges", "mean", lambda r: _num(r["merges"])),
+               _if(lambda r: _moving(r) and _flag(r["assumption_11_2"]) is True,
+                   lambda r: (_num(r["collisions"]) or 0) > 0), -1, verdict=True),
+        Metric("merges", "merges", "mean", _if(_moving, lambda r: _num(r["merges"]))),
     ],
 }
 
