@@ -38,28 +38,33 @@ def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
     return resolve(validate_table(cfg), None, base_dir)
 
 
-def robot_path(sc: Any) -> tuple[list[np.ndarray], list[str]]:
-    """The robots' positions (n, 2) at the start of every tick of the whole mission and at its end
-    (the intruder kept out of it: the robots never sense it), and the draws the run made."""
+def robot_path(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
+    """The robots' positions (n, 2) and which of them have failed (n,) (killed: they no longer
+    detect) at the start of every tick of the whole mission and at its end (the intruder kept out
+    of it: the robots never sense it), and the draws the run made."""
     from launch_scripts.engine import run_inprocess
 
     it = dataclasses.replace(sc.intruders[0], appear=math.inf)
     sc_r = dataclasses.replace(sc, intruders=(it,), runtime=dataclasses.replace(sc.runtime, stop_when_done=False))
     xs: list[np.ndarray] = []
+    fails: list[np.ndarray] = []
     last: dict[str, Any] = {}
 
     def keep(world: Any) -> None:
         xs.append(world.core.xy.copy())
+        fails.append(np.asarray(world.core.failed, bool).copy())
         last["world"] = world
 
     rng.reset_drawn()
     run_inprocess(sc_r, before_integrate=keep)
     xs.append(last["world"].core.xy.copy())
-    return xs, rng.drawn()
+    fails.append(np.asarray(last["world"].core.failed, bool).copy())
+    return xs, fails, rng.drawn()
 
 
-def _outcome(sc: Any, a: int, xs: list[np.ndarray]) -> bool:
-    """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on."""
+def _outcome(sc: Any, a: int, xs: list[np.ndarray], fails: list[np.ndarray]) -> bool:
+    """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on, the
+    robots as they moved and failed (a killed robot detects nothing)."""
     from picket.corridor import least_risk_cell, least_risk_entry
     from world.igd_sim import IgdWorldCore
 
@@ -75,6 +80,7 @@ def _outcome(sc: Any, a: int, xs: list[np.ndarray]) -> bool:
         iv = np.zeros((1, 2))
     core.place(0, entry)
     while core.intr[0].status == "active" and core.tick + 1 < len(xs):
+        core.failed = fails[core.tick].copy()
         core.intruders_step(iv, xs[core.tick], xs[core.tick + 1])  # the robots as they moved
         core.tick += 1
     return core.intr[0].status == "detected"
@@ -94,7 +100,7 @@ def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[s
     spec = sc.intruders[0]
     if spec.policy != "least_risk" or (spec.kind == "hider" and spec.creep):
         raise NotExact(f"intruder policy {spec.policy!r}{' (creeping)' if spec.creep else ''}")
-    xs, draws = robot_path(sc)
+    xs, fails, draws = robot_path(sc)
     if draws:
         raise NotExact(f"the robots' runs draw from the seed ({', '.join(rng.describe(draws))})")
     lo, hi = appear_window(sc, spec)
@@ -108,7 +114,7 @@ def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[s
         if w <= 0:
             bits.append("-")
             continue
-        hit = _outcome(sc, a, xs)
+        hit = _outcome(sc, a, xs, fails)
         bits.append("1" if hit else "0")
         p += w * hit
         total += w

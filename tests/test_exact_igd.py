@@ -16,7 +16,8 @@ SCEN = ROOT / "scenarios"
 
 
 @pytest.mark.parametrize("point", [{"intruders[0].kind": "crosser"}, {"intruders[0].kind": "hider", "corridor.k": 1},
-                                   {"intruders[0].kind": "crosser", "robots.policy": "sweep"}])
+                                   {"intruders[0].kind": "crosser", "robots.policy": "sweep"},
+                                   {"intruders[0].kind": "crosser", "faults": [{"kind": "kill", "node": "r2", "start": 5.0}]}])
 def test_exact_outcome_of_every_appearance_tick_matches_the_engine(tmp_path, point):
     base = merge(tomllib.loads((SCEN / "igd_k0.toml").read_text()), {"runtime": {"stop_when_done": False},
                                                                     "duration": 40.0})
@@ -26,7 +27,7 @@ def test_exact_outcome_of_every_appearance_tick_matches_the_engine(tmp_path, poi
     assert e["ticks_evaluated"] > 300 and set(e["outcomes"]) <= {"0", "1", "-"}
     f = tmp_path / "c.json"
     f.write_text(json.dumps(cfg))
-    for seed in range(6):
+    for seed in range(10):
         sc = resolve(validate_file(f), seed, SCEN)
         r = run_inprocess(sc)
         a = exact_igd.appear_tick(sc.intruders[0].appear, sc.dt)
@@ -38,3 +39,20 @@ def test_not_exact_when_the_seed_drives_more_than_the_appearance_time():
     cfg = scenario_for(base, {"faults": [{"kind": "drop", "p": 0.5}], "duration": 20.0}, SCEN)
     with pytest.raises(exact_igd.NotExact, match="Bernoulli dropout"):
         exact_igd.exact_detection(cfg, SCEN)
+
+
+def test_killed_robots_detect_nothing_in_the_exact_replay(tmp_path):
+    """experiments/igd_killed.toml's sweeping arm with r2 killed at 10 s: a killed robot stays where
+    it stood but detects nothing, in the engine and in the replay (the replay once let it detect:
+    55 % exact against 6 of 50 sampled)."""
+    base = merge(tomllib.loads((SCEN / "igd_k0.toml").read_text()), {"runtime": {"stop_when_done": False}})
+    cfg = scenario_for(base, {"robots.policy": "sweep", "faults": [{"kind": "kill", "node": "r2", "start": 10.0}]}, SCEN)
+    e = exact_igd.exact_detection(cfg, SCEN)
+    assert e["p_detect"] == pytest.approx(0.129, abs=0.002)
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps(cfg))
+    for seed in range(8):
+        sc = resolve(validate_file(f), seed, SCEN)
+        a = exact_igd.appear_tick(sc.intruders[0].appear, sc.dt)
+        r = run_inprocess(sc)
+        assert (r["intruders"][0]["status"] == "detected") == (e["outcomes"][a - e["a_lo"]] == "1"), (seed, a)
