@@ -145,7 +145,8 @@ def energy_table(sc: Any, r: dict[str, Any]) -> list[str]:
         lines.append(f"| {rb['robot']} | {rb['mission_s']:.2f} | {rb['path_length']:.2f} | {rb['scans']} | "
                      f"{rb['baseline_samples']} | {rb['baseline_samples'] / max(1, rb['scans']):.1f}× | "
                      f"{rb['energy_J']:.3f} | {rb['baseline_energy_J']:.3f} |")
-    lines += ["", "Thesis: 256 → 8 for robot 1 (28 dm at 500 mm/s).", ""]
+    lines += ["", "Thesis: 256 → 8 for robot 1 (28 dm at 500 mm/s; but 2.8 m at 0.5 m/s is 5.6 s, 56 samples at "
+                  "100 ms: the thesis's 256 does not follow from its own path and speed).", ""]
     return lines
 
 
