@@ -49,8 +49,10 @@ def claim_row(sc: Any, r: dict[str, Any]) -> dict[str, Any]:
             "collisions": r["collisions"], "holds": low >= bound - 1e-9 and r["collisions"] == 0}
 
 
-def dt_table(factors: tuple[int, ...]) -> list[str]:
-    """Each set-up's verdict at dt and at dt / f for every f in ``factors``."""
+def dt_table(factors: tuple[int, ...], at_dt: dict[str, tuple[Any, dict[str, Any]]] | None = None) -> list[str]:
+    """Each set-up's verdict at dt and at dt / f for every f in ``factors``; ``at_dt``: the runs at
+    dt already made (scenario file name -> (scenario, result)), not made again."""
+    at_dt = at_dt or {}
     lines = ["### The claims against dt", "",
              "Each set-up re-run with dt divided by 1, " + ", ".join(str(f) for f in factors) +
              " (the same obstacles, starts and sojourn time; the planning is event-driven, so only the "
@@ -59,7 +61,7 @@ def dt_table(factors: tuple[int, ...]) -> list[str]:
              "collisions | claim holds |", "|---|---|---|---|---|---|---|"]
     for label, name in SETUPS:
         for f in (1, *factors):
-            c = claim_row(*_run(name, dt_factor=f))
+            c = claim_row(*(at_dt[name] if f == 1 and name in at_dt else _run(name, dt_factor=f)))
             lines.append(f"| {label} | {c['dt']:g} | {c['steps']} | {c['low']:.4f} | {c['bound']:.3f} | "
                          f"{c['collisions']} | {'yes' if c['holds'] else 'NO'} |")
     return lines + [""]
@@ -152,15 +154,11 @@ def energy_table(sc: Any, r: dict[str, Any]) -> list[str]:
 
 def render(factors: tuple[int, ...] = (5, 25)) -> tuple[str, float]:
     t0 = time.monotonic()
-    out = []
-    sc, r = _run("pesa_one.toml")
-    out += table_81(sc, r)
-    sc, r = _run("mpesa_three.toml")
-    out += table_91(sc, r)
-    sc, r = _run("trap_table101.toml")
-    out += table_101(sc, r) + energy_table(sc, r)
+    runs = {name: _run(name) for _, name in SETUPS}
+    out = table_81(*runs["pesa_one.toml"]) + table_91(*runs["mpesa_three.toml"])
+    out += table_101(*runs["trap_table101.toml"]) + energy_table(*runs["trap_table101.toml"])
     if factors:
-        out += dt_table(factors)
+        out += dt_table(factors, runs)
     return "\n".join(out), time.monotonic() - t0
 
 
