@@ -439,33 +439,13 @@ def _load_json(p: Path) -> Any:
 def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], status: str, code: int,
                reason: str, wall: float, cpu_spawned: float | None = None,
                resolve_draws: list[str] | None = None) -> dict[str, Any]:
-    from comms import telemetry
-
     res_dir = run_dir / runinfo.RESULTS
     world = _load_json(res_dir / "world.json") or {}
     agents = {ch.node: _load_json(res_dir / f"{ch.node}.json") for ch in children[1:]}
-    links: dict[str, Any] = {}
-    decode: dict[str, Any] = {}
-    for name, r in agents.items():
-        if not r or "link" not in r:
-            continue
-        for sender, cnt in r["link"]["links_in"].items():
-            links[f"{sender}->{name}"] = cnt
-        decode[name] = r["link"]["decode"]
-    if world.get("link"):
-        decode["world"] = world["link"]["decode"]
+    links, decode = _link_counts(world, agents)
     security = _security({"world": world, **agents}, sc)
-    parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
     rec = run_dir / runinfo.RECORDING
-    rec_err = None
-    if parts:
-        try:
-            telemetry.merge(parts, rec)
-            for p in parts:
-                p.unlink()
-            (run_dir / runinfo.PARTS).rmdir()
-        except Exception as e:  # keep the parts: nothing is lost
-            rec_err = f"merge failed: {e}"
+    rec_err = _merge_recording(run_dir, rec)
     section = kinds.summary_section(sc, world)
     timing = world.get("timing") or {}
     ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
@@ -482,14 +462,7 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "exit_code": code,
         "reason": reason,
         "wall_s": round(wall, 3),
-        "processes": [{"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
-                       "killed_by_fault": ch.killed, "crashes": ch.crashes, "restarts": ch.restarts,
-                       "exit_after_world_s": (round(ch.t_exit - children[0].t_exit, 3)
-                                              if ch.t_exit is not None and children[0].t_exit is not None
-                                              else None),
-                       "argv": ch.argv[len(ch.prefix) + 1:],
-                       **({"place": ch.prefix} if ch.prefix else {}),
-                       "log": str(ch.log.relative_to(run_dir))} for ch in children],
+        "processes": [_process_row(ch, children[0], run_dir) for ch in children],
         "killed": world.get("killed"),
         "lost": world.get("lost"),
         "lost_wall_time": world.get("lost_wall_time"),
@@ -521,6 +494,51 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
     }
     write_json_atomic(run_dir / runinfo.SUMMARY, summary)
     return summary
+
+
+def _link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Frames per directed link ("sender->receiver") and each node's decode counters, from the
+    results the nodes wrote."""
+    links: dict[str, Any] = {}
+    decode: dict[str, Any] = {}
+    for name, r in agents.items():
+        if not r or "link" not in r:
+            continue
+        for sender, cnt in r["link"]["links_in"].items():
+            links[f"{sender}->{name}"] = cnt
+        decode[name] = r["link"]["decode"]
+    if world.get("link"):
+        decode["world"] = world["link"]["decode"]
+    return links, decode
+
+
+def _merge_recording(run_dir: Path, rec: Path) -> str | None:
+    """Merge the nodes' .rrd parts into the run's one recording; on failure keep the parts (nothing
+    is lost) and return the error."""
+    from comms import telemetry
+
+    parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
+    if not parts:
+        return None
+    try:
+        telemetry.merge(parts, rec)
+        for p in parts:
+            p.unlink()
+        (run_dir / runinfo.PARTS).rmdir()
+    except Exception as e:  # keep the parts: nothing is lost
+        return f"merge failed: {e}"
+    return None
+
+
+def _process_row(ch: Child, world: Child, run_dir: Path) -> dict[str, Any]:
+    """One process of the run as summary.json lists it (its exit measured from the world's)."""
+    return {"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
+            "killed_by_fault": ch.killed, "crashes": ch.crashes, "restarts": ch.restarts,
+            "exit_after_world_s": (round(ch.t_exit - world.t_exit, 3)
+                                   if ch.t_exit is not None and world.t_exit is not None else None),
+            "argv": ch.argv[len(ch.prefix) + 1:],
+            **({"place": ch.prefix} if ch.prefix else {}),
+            "log": str(ch.log.relative_to(run_dir))}
 
 
 def _security(results: dict[str, Any], sc: Scenario) -> dict[str, Any]:
