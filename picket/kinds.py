@@ -96,7 +96,8 @@ def _igd_faults(sc: Any) -> tuple:
 
 add(Kind("igd", "picket.igd_scenario", "IgdScenario", "world.igd_node:IgdWorldNode",
          "agents.igd.robot:IgdRobotNode", "agents.igd.intruder:IgdIntruderNode",
-         ("intruders", "detected", "periods", "mean_epochs_per_period", "scans", "cells", "epoch_s"),
+         ("intruders", "detected", "periods", "mean_epochs_per_period", "scans", "cells", "epoch_s", "epochs_ended",
+          "co_locations"),
          _igd_faults))
 add(Kind("nav", "picket.nav_scenario", "NavScenario", "world.nav_node:NavWorldNode",
          "agents.nav.robot:NavRobotNode", None,

@@ -26,7 +26,7 @@ KIND_COLUMNS: dict[str, list[str]] = {
     "intercept": ["crossings", "escapes", "intercepted", "min_margin", "condition_holds", "W_t0", "W_rose",
                   "W_rises", "W_climb", "max_H", "max_H_holds", "C_holds", "C_worst"],
     "igd": ["appeared", "detected", "missed", "epochs_per_full_scan", "coop_share", "noncoop_share",
-            "absent_share", "appear_time"],
+            "absent_share", "appear_time", "epochs_ended", "co_locations"],
     "nav": ["collisions", "reached_goal", "min_clearance", "claim_holds", "gap_condition", "switching_steps",
             "baseline_samples", "adjusted_steps", "assumption_11_2", "speed_ratio", "merges", "outside_11_12",
             "pesa_steps_in_band", *(f"{k}_steps" for k in RULES)],
@@ -94,7 +94,8 @@ def _igd_row(s: dict[str, Any]) -> dict[str, Any]:
             "epochs_per_full_scan": g.get("mean_epochs_per_period") or "",
             "coop_share": round(modes.get("coop", 0) / tot, 6), "noncoop_share": round(modes.get("noncoop", 0) / tot, 6),
             "absent_share": round(modes.get("absent", 0) / tot, 6),
-            "appear_time": ";".join(f"{x['appear']:.6f}" for x in g["intruders"])}
+            "appear_time": ";".join(f"{x['appear']:.6f}" for x in g["intruders"]),
+            "epochs_ended": g.get("epochs_ended", ""), "co_locations": g.get("co_locations", "")}
 
 
 def nav_row(nv: dict[str, Any], agents: dict[str, Any]) -> dict[str, Any]:
@@ -164,6 +165,11 @@ def _if(cond: Callable[[dict[str, Any]], bool], value: Callable[[dict[str, Any]]
     return lambda r: value(r) if cond(r) else None
 
 
+def _co_share(r: dict[str, Any]) -> float | None:
+    ended = _num(r["epochs_ended"])
+    return None if not ended else (_num(r["co_locations"]) or 0.0) / ended
+
+
 def _crossed(r: dict[str, Any]) -> bool:
     return (_num(r.get("crossings")) or 0) > 0
 
@@ -213,6 +219,8 @@ METRICS: dict[str, list[Metric]] = {
         Metric("coop_share", "coop epochs", "mean", lambda r: _num(r["coop_share"])),
         Metric("noncoop_share", "non-coop epochs", "mean", lambda r: _num(r["noncoop_share"])),
         Metric("absent_share", "absent epochs", "mean", lambda r: _num(r["absent_share"])),
+        Metric("co_location_share", "epochs ending with two robots on one cell", "mean",
+               lambda r: _co_share(r), -1),
     ],
     "nav": [
         Metric("collision_rate", "runs with a collision", "rate", lambda r: (_num(r["collisions"]) or 0) > 0, -1,
