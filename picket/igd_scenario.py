@@ -135,6 +135,10 @@ class IgdIntruderSpec:
 
     def __post_init__(self) -> None:
         _pos("v", self.v)
+        if self.deadline < 0:
+            raise ConfigError("deadline", f"must be >= 0 s (0: one sweep period), not {self.deadline!r}")
+        if self.appear_min < 0:
+            raise ConfigError("appear_min", f"must be >= 0 s, not {self.appear_min!r}")
         if self.policy == "scripted" and not self.waypoints:
             raise ConfigError("waypoints", "policy 'scripted' needs waypoints = [[x, y], ...] (m)")
         if self.policy == "plugin" and not (self.plugin and self.plugin_class):

@@ -303,6 +303,14 @@ def test_both_methods_give_the_hider_the_same_deadline():
     assert igd(intruders=[{**hider[0], "deadline": 3.0}]).deadline(0) == 3.0  # an explicit deadline stays
 
 
+@pytest.mark.parametrize("key,value", [("deadline", -1.0), ("appear_min", -0.5)])
+def test_negative_intruder_times_are_rejected_naming_the_field(key, value):
+    from picket.config import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"intruders\[0\]\.{key}: must be >= 0"):
+        igd(intruders=[{"kind": "hider", key: value}])
+
+
 #: every IGD experiment file but igd_killed, which tests/test_sweep.py runs as processes already
 CROSS_CHECKED = sorted(p.stem for p in (ROOT / "experiments").glob("igd_*.toml") if p.stem != "igd_killed")
 

@@ -729,13 +729,5 @@
       <field type="uint8_t" name="system_status" enum="MAV_STATE">System status flag.</field>
       <field type="uint8_t_mavlink_version" name="mavlink_version">MAVLink version, not writable by user, gets added by protocol because of magic data type: uint8_t_mavlink_version</field>
     </message>
-    <!-- picket's own (IGD, docs/igd.md: teammates outside a component); kept here, not in picket.xml, only because of who may edit which file (issue #17) -->
-    <message id="52029" name="TEAM_CELLS">
-      <description>Robot to teammates (IGD): the cell where it last knew each teammate to be, and how many decision epochs ago; part of the epoch's snapshot, relayed inside a component with the original robot and tick.</description>
-      <field type="uint32_t" name="tick">Simulation step.</field>
-      <field type="uint16_t" name="robot">Whose data: the sender, or the originator of a relayed frame.</field>
-      <field type="uint16_t[64]" name="cell">Last-known cell of robot k+1 (65535: no record).</field>
-      <field type="uint8_t[64]" name="age">Decision epochs since that cell was known (255: no record).</field>
-    </message>
   </messages>
 </mavlink>

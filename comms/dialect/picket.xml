@@ -171,6 +171,13 @@
       <field type="double" name="x" units="m">Entry x.</field>
       <field type="double" name="y" units="m">Entry y.</field>
     </message>
+    <message id="52029" name="TEAM_CELLS">
+      <description>Robot to teammates (IGD): the cell where it last knew each teammate to be, and how many decision epochs ago; part of the epoch's snapshot, relayed inside a component with the original robot and tick.</description>
+      <field type="uint32_t" name="tick">Simulation step.</field>
+      <field type="uint16_t" name="robot">Whose data: the sender, or the originator of a relayed frame.</field>
+      <field type="uint16_t[64]" name="cell">Last-known cell of robot k+1 (65535: no record).</field>
+      <field type="uint8_t[64]" name="age">Decision epochs since that cell was known (255: no record).</field>
+    </message>
     <message id="52030" name="RANGE_SCAN">
       <description>World to robot: a block of range-sensor rays (Ch. 8-10), taken on request.</description>
       <field type="uint32_t" name="tick">Simulation step.</field>
