@@ -311,13 +311,13 @@ def test_negative_intruder_times_are_rejected_naming_the_field(key, value):
         igd(intruders=[{"kind": "hider", key: value}])
 
 
-#: every IGD experiment file but igd_killed, which tests/test_sweep.py runs as processes already
-CROSS_CHECKED = sorted(p.stem for p in (ROOT / "experiments").glob("igd_*.toml") if p.stem != "igd_killed")
+#: every IGD experiment file
+IGD_EXPERIMENTS = sorted(p.stem for p in (ROOT / "experiments").glob("igd_*.toml"))
 
 
 def _without_robustness(name, tmp_path):
     """A copy of experiments/<name>.toml without its [robustness] table (exact replays of the
-    headline, no rows; the file's own test is tests/test_sweep.py), its scenario path absolute."""
+    headline, no rows), its scenario path absolute."""
     text = (ROOT / "experiments" / f"{name}.toml").read_text()
     if "\n[robustness]" in text:
         head, tail = text.split("\n[robustness]", 1)
@@ -329,32 +329,62 @@ def _without_robustness(name, tmp_path):
     return p
 
 
-@pytest.mark.timeout(300)
-@pytest.mark.parametrize("name", CROSS_CHECKED)
+def _sweep_rows(cli, exp, out, engine):
+    import csv
+
+    r = cli.run("sweep", str(exp), "--out", str(out), "--jobs", "2", "--seeds", "1", "--set", "duration=12",
+                "--engine", engine, timeout=900)
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader(open(out / exp.stem / "results.csv")))
+    assert rows and {x["engine"] for x in rows} == {engine} and all(x["kind"] == "igd" for x in rows)
+    assert all(x["status"] == "finished" and len(x["digest"]) == 64 for x in rows), [x["reason"] for x in rows]
+    return rows
+
+
+def _check_report(sd, name):
+    """The sweep's report: the detection table and figures, the seed's role, and for Table 7.1
+    (the seed drives only the appearance time) the exact forms, robustness and paired tests."""
+    import csv
+
+    rep = (sd / "report.md").read_text()
+    assert "| detection rate |" in rep and "Wilson" in rep and (sd / "detection_rate.png").stat().st_size > 0
+    assert "![detection_rate](detection_rate.png)" in rep and "## What the seed varies" in rep
+    assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
+    assert "epochs ending with two robots on one cell" in rep
+    if name == "igd_table71":
+        assert "**intruder appearance time**" in rep and "## Exact expectation over the appearance time" in rep
+        assert "## Robustness of the headline" in rep and "epoch +1 tick" in rep
+        assert "## Comparisons" in rep and "(mcnemar)" in rep
+        rob = list(csv.DictReader(open(sd / "robustness.csv")))
+        assert len(rob) == 8 * 7 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
+
+
+@pytest.mark.timeout(420)
+@pytest.mark.parametrize("name", IGD_EXPERIMENTS)
 def test_igd_experiment_gives_the_same_rows_as_processes_and_in_process(cli, tmp_path, name):
     """docs/igd.md's claim, for every IGD experiment file: every point of its grid at its first seed
     (12-s missions) run as real processes gives the same row as the in-process engine, trajectory
-    digest included (rows, then ``picket compare``)."""
-    import csv
-
+    digest included (rows, then ``picket compare``, which also flags a changed digest). The
+    in-process sweep runs the file as shipped (robustness included) and its report is checked."""
     exp = _without_robustness(name, tmp_path)
     assert "[robustness]" not in exp.read_text() and "[grid]" in exp.read_text()
-    rows = {}
-    for engine in ("processes", "inprocess"):
-        r = cli.run("sweep", str(exp), "--out", str(tmp_path / engine), "--jobs",
-                    "2", "--seeds", "1", "--set", "duration=12", "--engine", engine, timeout=900)
-        assert r.returncode == 0, r.stderr
-        rows[engine] = list(csv.DictReader(open(tmp_path / engine / name / "results.csv")))
-        assert rows[engine] and {x["engine"] for x in rows[engine]} == {engine}
-        assert all(x["status"] == "finished" and len(x["digest"]) == 64 for x in rows[engine])
+    procs = _sweep_rows(cli, exp, tmp_path / "processes", "processes")
+    fast = _sweep_rows(cli, ROOT / "experiments" / f"{name}.toml", tmp_path / "inprocess", "inprocess")
+    _check_report(tmp_path / "inprocess" / name, name)
 
     def strip(rs):
         return [{k: v for k, v in x.items() if k not in ("engine", "identity")} for x in rs]
 
-    assert strip(rows["processes"]) == strip(rows["inprocess"])
-    r = cli.run("compare", str(tmp_path / "processes" / name), str(tmp_path / "inprocess" / name), timeout=60)
-    n = len(rows["processes"])
+    assert strip(procs) == strip(fast)
+    a, b = tmp_path / "processes" / name, tmp_path / "inprocess" / name
+    r = cli.run("compare", str(a), str(b), timeout=60)
+    n = len(procs)
     assert r.returncode == 0 and f"{n} runs in both; {n} identical" in r.stdout, r.stdout
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "results.csv").write_text((b / "results.csv").read_text().replace(fast[0]["digest"], "0" * 64, 1))
+    r = cli.run("compare", str(a), str(bad), timeout=60)
+    assert r.returncode == 1 and r.stdout.startswith(fast[0]["run_id"] + ": digest"), r.stdout
 
 
 def test_outsiders_rule_is_a_checked_robots_key():

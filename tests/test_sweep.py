@@ -128,56 +128,6 @@ def test_review_opens_the_recording(cli, tmp_path):
     assert r.returncode == 2 and "no recording" in r.stderr
 
 
-@pytest.mark.parametrize("name,engine", [("igd_table71", "inprocess"), ("igd_table71_distance", "inprocess"),
-                                         ("igd_speed", "inprocess"), ("igd_dropout", "inprocess"),
-                                         ("igd_jam", "inprocess"), ("igd_killed", "processes")])
-def test_igd_experiment_files_run_at_reduced_size(cli, tmp_path, name, engine):
-    """Issue #4's experiment files, end to end at 1 seed a point, 12 s missions: every run finishes
-    and the report has the detection table. One of them (killed robots) also as real
-    multi-process runs, whose rows (trajectory digests included) must equal the in-process
-    engine's; the others in-process only (the suite's time budget; test_igd.py runs IGD as
-    processes against the engine too)."""
-    import csv
-
-    r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path), "--jobs", "2",
-                "--seeds", "1", "--set", "duration=12", "--engine", engine, timeout=600)
-    assert r.returncode == 0, r.stderr
-    sd = tmp_path / name
-    rows = list(csv.DictReader(open(sd / "results.csv")))
-    assert rows and all(x["status"] == "finished" for x in rows), [x["reason"] for x in rows]
-    assert all(x["kind"] == "igd" for x in rows)
-    rep = (sd / "report.md").read_text()
-    assert "| detection rate |" in rep and "Wilson" in rep and (sd / "detection_rate.png").stat().st_size > 0
-    assert "![detection_rate](detection_rate.png)" in rep
-    assert "![modes](modes.png)" in rep and (sd / "modes.png").stat().st_size > 0  # the IGD arms' modes
-    assert "## What the seed varies" in rep
-    if name == "igd_table71":  # the seed drives only the appearance time: exact forms, robustness, paired tests
-        assert "**intruder appearance time**" in rep and "## Exact expectation over the appearance time" in rep
-        assert "## Robustness of the headline" in rep and "epoch +1 tick" in rep
-        assert "## Comparisons" in rep and "(mcnemar)" in rep
-        rob = list(csv.DictReader(open(sd / "robustness.csv")))
-        assert len(rob) == 8 * 7 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
-    if engine == "inprocess":
-        assert {x["engine"] for x in rows} == {"inprocess"} and all(len(x["digest"]) == 64 for x in rows)
-        return
-    r = cli.run("sweep", str(ROOT / "experiments" / f"{name}.toml"), "--out", str(tmp_path / "inproc"),
-                "--jobs", "2", "--seeds", "1", "--set", "duration=12", "--engine", "inprocess", timeout=600)
-    assert r.returncode == 0, r.stderr
-    fast = list(csv.DictReader(open(tmp_path / "inproc" / name / "results.csv")))
-    assert {x["engine"] for x in rows} == {"processes"} and {x["engine"] for x in fast} == {"inprocess"}
-    assert all(len(x["digest"]) == 64 for x in rows)
-    strip = [{k: v for k, v in x.items() if k not in ("engine", "identity")} for x in rows]
-    assert strip == [{k: v for k, v in x.items() if k not in ("engine", "identity")} for x in fast]
-    r = cli.run("compare", str(sd), str(tmp_path / "inproc" / name), timeout=60)
-    assert r.returncode == 0 and f"{len(rows)} runs in both; {len(rows)} identical" in r.stdout, r.stdout
-    bad = tmp_path / "bad"
-    bad.mkdir()
-    text = (tmp_path / "inproc" / name / "results.csv").read_text()
-    (bad / "results.csv").write_text(text.replace(fast[0]["digest"], "0" * 64, 1))
-    r = cli.run("compare", str(sd), str(bad), timeout=60)
-    assert r.returncode == 1 and r.stdout.startswith(fast[0]["run_id"] + ": digest"), r.stdout
-
-
 def test_nav_experiment_file_runs_at_reduced_size(cli, tmp_path):
     """Issue #6's random-field experiment, 1 seed a point, 20-s missions, in-process: every run
     finishes, the rows are nav rows, the report has the collision table and figure."""

@@ -23,7 +23,8 @@ from picket.runinfo import write_text_atomic
 SHOWN = {
     "intercept": ["escape_rate", "min_margin", "escape_rate_when_holds", "escape_rate_when_max_H_holds",
                   "C_share", "escape_rate_when_C_holds", "W_rose_rate"],
-    "igd": ["detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share"],
+    "igd": ["detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share",
+            "co_location_share"],
     "nav": ["collision_rate", "claim_rate", "reach_rate", "min_clearance", "switching_steps", "baseline_samples",
             "collision_rate_when_gap", "assumption_11_2_share", "collision_rate_when_11_2", "merges"],
 }
