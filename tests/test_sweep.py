@@ -195,3 +195,31 @@ duration = [6.0, 900.0]
     os.kill(p.pid, signal.SIGKILL)
     p.wait(10)
     assert wait_gone(str(tmp_path / "b"), 3) == []
+
+
+def test_compare_metrics_pairs_two_sweeps_by_seed(cli, tmp_path):
+    """``picket compare --metrics A B``: per point and metric, A, B and A − B paired by seed. Four
+    seeds; A detects at 3 of them, B at 1, discordant pairs 2–0: +50 pp, McNemar's exact p = 0.5."""
+    from launch_scripts.sweep import table as T
+
+    def rows(detected):
+        out = []
+        for seed, d in enumerate(detected):
+            r = {c: "" for c in T.columns("igd")}
+            r.update(run_id=f"x-s{seed}", point='{"robots.policy": "igd"}', seed=seed, status="finished", kind="igd",
+                     appeared=1, detected=int(d), missed=1 - int(d), epochs_ended=10, co_locations=seed)
+            out.append(r)
+        return out
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    T.write_csv(a, rows([1, 1, 1, 0]), T.columns("igd"))
+    T.write_csv(b, rows([1, 0, 0, 0]), T.columns("igd"))
+    r = cli.run("compare", "--metrics", str(a), str(b), timeout=60)
+    assert r.returncode == 0, r.stderr
+    det = next(x for x in r.stdout.splitlines() if "| detection rate |" in x)
+    assert "| 3/4 = 75.0 % (" in det and "| 1/4 = 25.0 % (" in det and "+50.0 pp" in det and ", 4 |" in det
+    assert "| 0.5 (mcnemar) | no difference shown |" in det
+    co = next(x for x in r.stdout.splitlines() if "two robots on one cell" in x)
+    assert "0.150 (" in co and "+0 (+0 to +0), 4" in co  # co-locations 0..3 of 10 epochs in both
+    r = cli.run("compare", "--metrics", str(a), str(tmp_path / "none.csv"), timeout=60)
+    assert r.returncode == 2 and "neither a sweep directory nor a results CSV" in r.stderr

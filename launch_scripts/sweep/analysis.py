@@ -114,6 +114,28 @@ def verdict_word(c: dict[str, Any], a: str, b: str) -> str:
     return f"{a} beats {b}" if c["shown"] * c["better"] > 0 else f"{b} beats {a}"
 
 
+def paired_metrics(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str, str]]) -> list[dict[str, Any]]:
+    """Two sweeps of one kind point by point (say a re-run after a change against the published
+    rows): every metric with values in both, A, B and A − B paired by seed (:func:`compare_arms`).
+    A metric that one sweep's rows have no column for is skipped at that point."""
+    out = []
+    for pj in sorted({r["point"] for r in rows_a} & {r["point"] for r in rows_b}):
+        ra = [r for r in rows_a if r["point"] == pj]
+        rb = [r for r in rows_b if r["point"] == pj]
+        for m in T.METRICS[kind]:
+            try:
+                d = compare_arms(m, ra, rb)
+                sa, sb = T.summarise(m, ra), T.summarise(m, rb)
+            except KeyError:
+                continue
+            if d.est != d.est:
+                continue
+            out.append({"point": pj, "metric": m.name, "label": m.label, "kind": m.kind, "a": sa, "b": sb,
+                        "diff": d.est, "lo": d.lo, "hi": d.hi, "p": d.p, "test": d.test,
+                        "pairs": d.n[0] if d.paired else "", "shown": d.shown})
+    return out
+
+
 # --------------------------------------------------------------------------- dt convergence
 
 

@@ -260,6 +260,24 @@ def report(sd: Path) -> Path:
     return out
 
 
+def metrics_table(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str, str]]) -> list[str]:
+    """Markdown: the kind's reported metrics of two sweeps point by point, A, B and A − B paired by
+    seed with its interval and test (:func:`analysis.paired_metrics`)."""
+    lines = ["| point | metric | A | B | A − B (95 % CI), pairs | p | |", "|---|---|---|---|---|---|---|"]
+    for c in A.paired_metrics(kind, rows_a, rows_b):
+        if c["metric"] not in SHOWN[kind]:
+            continue
+        at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["point"]).items()) or "–"
+        rate = c["kind"] == "rate"
+        f = fmt_rate if rate else fmt_mean
+        d = (f"{100 * c['diff']:+.1f} pp ({100 * c['lo']:+.1f} to {100 * c['hi']:+.1f})" if rate
+             else f"{c['diff']:+.4g} ({c['lo']:+.4g} to {c['hi']:+.4g})")
+        p = f"{c['p']:.3g} ({c['test']})" if c["p"] == c["p"] else f"– ({c['test']})"
+        lines.append(f"| {at} | {c['label']} | {f(c['a'])} | {f(c['b'])} | {d}, {c['pairs'] or 'unpaired'} | {p} | "
+                     f"{'differs' if c['shown'] else 'no difference shown'} |")
+    return lines
+
+
 def compare_sweeps(a: Path, b: Path) -> dict[str, Any]:
     """The rows of two sweep directories (say processes against in-process) for the runs both have:
     which are identical in every column but the engine and the identity (digest included)."""
