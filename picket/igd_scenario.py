@@ -169,6 +169,8 @@ class IgdScenario:
         n = self.n_robots
         if n > c.n_cells:
             raise ConfigError("robots.n", f"{n} robots do not fit in {c.n_cells} cells")
+        if n > 64:  # LINK_STATE's up_mask and TEAM_CELLS' arrays hold 64 robots
+            raise ConfigError("robots.n", f"must be <= 64 (the IGD frames hold 64 robots), not {n}")
         if self.robots.start and len(self.robots.start) != n:
             raise ConfigError("robots.start", f"must list {n} cells, not {len(self.robots.start)}")
         if self.robots.start and (len(set(self.robots.start)) != n or

@@ -303,6 +303,13 @@ def test_both_methods_give_the_hider_the_same_deadline():
     assert igd(intruders=[{**hider[0], "deadline": 3.0}]).deadline(0) == 3.0  # an explicit deadline stays
 
 
+def test_more_robots_than_the_frames_hold_is_rejected():
+    from picket.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"robots\.n: must be <= 64"):
+        igd(corridor={"R": 1.0, "k": 8}, robots={"n": 65})  # 144 cells: 65 fit
+
+
 @pytest.mark.parametrize("key,value", [("deadline", -1.0), ("appear_min", -0.5)])
 def test_negative_intruder_times_are_rejected_naming_the_field(key, value):
     from picket.config import ConfigError
