@@ -133,6 +133,25 @@ def test_modified_pesa_counterexample_to_prop_9_1():
     assert r2["collisions"] == 0
 
 
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("name,obstacle,tick,rule", [("nav_counterexample_pesa_extreme", 1, 196, "pesa"),
+                                                     ("nav_counterexample_mpesa_extreme", 2, 1026, "mpesa")])
+def test_counterexamples_under_the_extreme_points_reading(name, obstacle, tick, rule):
+    """The pinned collisions of the default reading of (8.2) (docs/results/obstacles.md): the gap
+    condition holds, the leader's last step before the contact is the thesis's own rule and saw
+    two obstacles; the safety extension prevents the collision."""
+    sc, r = _run(f"{name}.toml")
+    assert sc.robots.pesa_points == "extreme" and r["gap_condition"]
+    ev = [e for e in r["events"] if e["type"] == "collision"]
+    assert ev and (ev[0]["robot"], ev[0]["obstacle"], ev[0]["tick"]) == (1, obstacle, tick)
+    st = max((s for s in r["agents"]["r1"]["step_log"] if s["tick"] <= tick), key=lambda s: s["tick"])
+    assert st["rule"] == rule and st["clusters"] == 2
+    if rule == "mpesa":  # (9.16)'s bracket is not empty here, unlike the nearest-point case
+        assert st["alpha1"] < st["delta"] - st["alpha2"]
+    sc2, r2 = _run(f"{name}.toml", safety="clearance")
+    assert r2["collisions"] == 0 and sum(a["adjusted_steps"] for a in r2["agents"].values()) >= 1
+
+
 @pytest.mark.timeout(240)
 def test_broken_chain_holds_rejoins_and_never_collides():
     """scenarios/pesa_chain_faults.toml: a partition cuts r2 → r3 for 12 s, 30 % loss all along,
