@@ -198,8 +198,9 @@ duration = [6.0, 900.0]
 
 
 def test_compare_metrics_pairs_two_sweeps_by_seed(cli, tmp_path):
-    """``picket compare --metrics A B``: per point and metric, A, B and A − B paired by seed. Four
-    seeds; A detects at 3 of them, B at 1, discordant pairs 2–0: +50 pp, McNemar's exact p = 0.5."""
+    """``picket compare --metrics A B``: per point and metric, A, B and A − B paired by seed, over
+    the seeds both have. Four shared seeds; A detects at 3 of them, B at 1, discordant pairs 2–0:
+    +50 pp, McNemar's exact p = 0.5 (B's fifth seed is left out of its rate too)."""
     from launch_scripts.sweep import table as T
 
     def rows(detected):
@@ -213,7 +214,7 @@ def test_compare_metrics_pairs_two_sweeps_by_seed(cli, tmp_path):
 
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     T.write_csv(a, rows([1, 1, 1, 0]), T.columns("igd"))
-    T.write_csv(b, rows([1, 0, 0, 0]), T.columns("igd"))
+    T.write_csv(b, rows([1, 0, 0, 0, 1]), T.columns("igd"))  # seed 4: not in A, not counted
     r = cli.run("compare", "--metrics", str(a), str(b), timeout=60)
     assert r.returncode == 0, r.stderr
     det = next(x for x in r.stdout.splitlines() if "| detection rate |" in x)

@@ -117,11 +117,13 @@ def verdict_word(c: dict[str, Any], a: str, b: str) -> str:
 def paired_metrics(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str, str]]) -> list[dict[str, Any]]:
     """Two sweeps of one kind point by point (say a re-run after a change against the published
     rows): every metric with values in both, A, B and A − B paired by seed (:func:`compare_arms`).
-    A metric that one sweep's rows have no column for is skipped at that point."""
+    A metric that one sweep's rows have no column for is skipped at that point. Both sides are
+    summarised over the seeds they share, so A, B and A − B count the same runs."""
     out = []
     for pj in sorted({r["point"] for r in rows_a} & {r["point"] for r in rows_b}):
-        ra = [r for r in rows_a if r["point"] == pj]
-        rb = [r for r in rows_b if r["point"] == pj]
+        seeds = {r["seed"] for r in rows_a if r["point"] == pj} & {r["seed"] for r in rows_b if r["point"] == pj}
+        ra = [r for r in rows_a if r["point"] == pj and r["seed"] in seeds]
+        rb = [r for r in rows_b if r["point"] == pj and r["seed"] in seeds]
         for m in T.METRICS[kind]:
             try:
                 d = compare_arms(m, ra, rb)
