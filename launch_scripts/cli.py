@@ -295,8 +295,12 @@ def cmd_compare(a: argparse.Namespace) -> int:
     """Two sweeps' rows for the runs both have (e.g. real processes against the in-process engine)."""
     from launch_scripts import sweep
 
-    if a.metrics:
-        return _compare_metrics(Path(a.a), Path(a.b))
+    if a.metrics:  # the metrics point by point (launch_scripts/sweep/report.py: compare_metrics)
+        try:
+            print(sweep.compare_metrics(Path(a.a), Path(a.b)))
+        except ValueError as e:
+            return _err(str(e))
+        return 0
     for d in (a.a, a.b):
         if not (Path(d) / "results.csv").is_file():
             return _err(f"{d} is not a sweep directory (no results.csv)")
@@ -306,30 +310,6 @@ def cmd_compare(a: argparse.Namespace) -> int:
     print(f"{res['common']} runs in both; {res['identical']} identical rows (trajectory digests included); "
           f"{len(res['differ'])} differ")
     return 0 if res["common"] and not res["differ"] else 1
-
-
-def _compare_metrics(pa: Path, pb: Path) -> int:
-    """``compare --metrics``: A and B (sweep directories or results CSV files of one kind) point by
-    point, paired by seed, as a markdown table on stdout."""
-    from launch_scripts.sweep.report import metrics_table
-
-    rows = []
-    for p in (pa, pb):
-        f = p / "results.csv" if p.is_dir() else p
-        if not f.is_file():
-            return _err(f"{p} is neither a sweep directory nor a results CSV")
-        rows.append([r for r in sweep_rows(f) if r["status"] == "finished"])
-    kinds = {r["kind"] for rs in rows for r in rs}
-    if len(kinds) != 1:
-        return _err(f"{pa} and {pb} must hold finished rows of one kind, not {sorted(kinds) or 'none'}")
-    print("\n".join(metrics_table(kinds.pop(), rows[0], rows[1])))
-    return 0
-
-
-def sweep_rows(f: Path) -> list[dict[str, str]]:
-    from launch_scripts.sweep import read_rows
-
-    return read_rows(f)
 
 
 def cmd_review(a: argparse.Namespace) -> int:
@@ -412,7 +392,6 @@ def _add_run_commands(sub: Any) -> None:
     f.set_defaults(fn=cmd_fault)
 
 
-
 def _add_study_commands(sub: Any) -> None:
     """sweep, rerun, report, compare, review."""
     sw = sub.add_parser("sweep", help="run an experiment: a parameter grid x seeds, resumable")
@@ -458,7 +437,6 @@ def _add_study_commands(sub: Any) -> None:
     rv.add_argument("--web", action="store_true", help="use the web viewer")
     rv.add_argument("--print", dest="print_only", action="store_true", help="print the command only")
     rv.set_defaults(fn=cmd_review)
-
 
 
 def _add_other_commands(sub: Any) -> None:

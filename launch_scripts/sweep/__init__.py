@@ -5,7 +5,7 @@ claims to be (launch_scripts/sweep/experiment.py: a run's identity).
                  [--record | --record-when EXPR] [--format csv,parquet]
     picket report SWEEP_DIR
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]
-    picket compare SWEEP_A SWEEP_B
+    picket compare SWEEP_A SWEEP_B [--metrics]
 
 Modules: ``experiment`` (the file, the grid, identities, tasks), ``runner`` (running the tasks,
 resuming), ``workers`` (forked and spawned runs), ``table`` (rows and metrics per kind),
@@ -14,11 +14,11 @@ forms), ``figures``, ``select`` (``--record-when``), ``rerun`` (re-running rows)
 """
 
 from launch_scripts.sweep.experiment import Experiment, read_experiment, scenario_for, set_path
-from launch_scripts.sweep.report import compare_sweeps as compare
+from launch_scripts.sweep.report import compare_metrics, compare_sweeps as compare
 from launch_scripts.sweep.report import report
 from launch_scripts.sweep.rerun import rerun
 from launch_scripts.sweep.runner import sweep
 from launch_scripts.sweep.table import nav_row, read_rows
 
-__all__ = ["Experiment", "compare", "nav_row", "read_experiment", "read_rows", "report", "rerun", "scenario_for",
+__all__ = ["Experiment", "compare", "compare_metrics", "nav_row", "read_experiment", "read_rows", "report", "rerun", "scenario_for",
            "set_path", "sweep"]

@@ -278,6 +278,21 @@ def metrics_table(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str
     return lines
 
 
+def compare_metrics(pa: Path, pb: Path) -> str:
+    """The :func:`metrics_table` of A and B, each a sweep directory or a results CSV, finished
+    rows of one kind; ValueError (its message for the user) otherwise."""
+    rows = []
+    for p in (Path(pa), Path(pb)):
+        f = p / "results.csv" if p.is_dir() else p
+        if not f.is_file():
+            raise ValueError(f"{p} is neither a sweep directory nor a results CSV")
+        rows.append([r for r in T.read_rows(f) if r["status"] == "finished"])
+    kinds = {r["kind"] for rs in rows for r in rs}
+    if len(kinds) != 1:
+        raise ValueError(f"{pa} and {pb} must hold finished rows of one kind, not {sorted(kinds) or 'none'}")
+    return "\n".join(metrics_table(kinds.pop(), rows[0], rows[1]))
+
+
 def compare_sweeps(a: Path, b: Path) -> dict[str, Any]:
     """The rows of two sweep directories (say processes against in-process) for the runs both have:
     which are identical in every column but the engine and the identity (digest included)."""
