@@ -336,6 +336,21 @@ def _without_robustness(name, tmp_path):
     return p
 
 
+def _two_perturbations(name, tmp_path):
+    """experiments/<name>.toml as shipped, but with two of its [robustness] perturbations (each
+    one is an exact replay of every point: the suite's time), its scenario path absolute."""
+    text = (ROOT / "experiments" / f"{name}.toml").read_text().replace('scenario = "../', f'scenario = "{ROOT}/')
+    if "\n[robustness]" in text:
+        head, tail = text.split("\n[robustness]\n", 1)
+        keep = [ln for ln in tail.splitlines() if ln.startswith(('"epoch +1 tick"', '"ties to the highest move"'))]
+        assert len(keep) == 2 and "\n[" not in tail, "the test expects [robustness] last, with both perturbations"
+        text = head + "\n[robustness]\n" + "\n".join(keep) + "\n"
+    d = tmp_path / "shipped"
+    d.mkdir(exist_ok=True)
+    (d / f"{name}.toml").write_text(text)
+    return d / f"{name}.toml"
+
+
 def _sweep_rows(cli, exp, out, engine):
     import csv
 
@@ -363,7 +378,7 @@ def _check_report(sd, name):
         assert "## Robustness of the headline" in rep and "epoch +1 tick" in rep
         assert "## Comparisons" in rep and "(mcnemar)" in rep
         rob = list(csv.DictReader(open(sd / "robustness.csv")))
-        assert len(rob) == 8 * 7 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
+        assert len(rob) == 8 * 2 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
 
 
 @pytest.mark.timeout(420)
@@ -372,11 +387,12 @@ def test_igd_experiment_gives_the_same_rows_as_processes_and_in_process(cli, tmp
     """docs/igd.md's claim, for every IGD experiment file: every point of its grid at its first seed
     (12-s missions) run as real processes gives the same row as the in-process engine, trajectory
     digest included (rows, then ``picket compare``, which also flags a changed digest). The
-    in-process sweep runs the file as shipped (robustness included) and its report is checked."""
+    in-process sweep runs the file as shipped but for two of its robustness perturbations, and its
+    report is checked."""
     exp = _without_robustness(name, tmp_path)
     assert "[robustness]" not in exp.read_text() and "[grid]" in exp.read_text()
     procs = _sweep_rows(cli, exp, tmp_path / "processes", "processes")
-    fast = _sweep_rows(cli, ROOT / "experiments" / f"{name}.toml", tmp_path / "inprocess", "inprocess")
+    fast = _sweep_rows(cli, _two_perturbations(name, tmp_path), tmp_path / "inprocess", "inprocess")
     _check_report(tmp_path / "inprocess" / name, name)
 
     def strip(rs):
