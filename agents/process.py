@@ -47,7 +47,6 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
     from picket import kinds
 
-    kd = kinds.of(sc)
     table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
     idx = nodes.index_of(node_name)
     tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
@@ -62,19 +61,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     stats = {"neighbour_timeouts": 0, "ticks": 0}
     code = EXIT_ERROR
     try:
-        if kd is not None:
-            cls_path = kd.robot if kind == "robot" else kd.intruder
-            if cls_path is None:
-                raise ValueError(f"a {kd.name} scenario has no {kind} nodes")
-            node = kinds.load_obj(cls_path)(sc, info.run_id, idx, node_tel)
-        elif kind == "robot":
-            from agents.robot import RobotNode
-
-            node = RobotNode(sc, info.run_id, idx, node_tel)
-        else:
-            from agents.intruder import IntruderNode
-
-            node = IntruderNode(sc, info.run_id, idx, node_tel)
+        node = _make_node(kind, sc, info.run_id, idx, node_tel)
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
@@ -84,62 +71,12 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             link.subscribe(key, faulty)
         transport.declare_alive(keys.alive(info.run_id, node_name))
         link.watch_alive(keys.alive(info.run_id, nodes.WORLD))
-        cmd_key = keys.cmd(info.run_id, node_name)
-        peers = {nodes.robot(j) for j in getattr(node, "neighbours", [])}
-        heard: set[str] = set()
-        # ---- start-up handshake
-        deadline = time.monotonic() + sc.runtime.startup_timeout
-        next_hb = 0.0
-        # every node heartbeats until the world starts; with many nodes on few cores a 50-ms beat
-        # from each swamps the world and the router (N = 100: 4,000 frames/s), so it slows with N
-        hb_period = 0.05 * max(1.0, len(table) / 12)
-        started = False
-        while not started:
-            now = time.monotonic()
-            if now > deadline:
-                print(f"{node_name}: no start from the world within {sc.runtime.startup_timeout} s",
-                      file=sys.stderr)
-                code = EXIT_STARTUP
-                return code
-            if now >= next_hb:
-                ready = peers <= heard
-                link.send(cmd_key, [heartbeat(ready)], droppable=True)
-                if kind == "robot":
-                    link.send(node.state_key(), [heartbeat(ready)], droppable=True)
-                next_hb = now + hb_period
-            arr = link.recv(max(0.0, next_hb - time.monotonic()))
-            if arr is None:
-                continue
-            if "/nbr/" in arr.key:
-                heard.add(arr.sender)
-            started = dispatch(node, link, arr)
-        # ---- lock-step
+        if not _handshake(kind, node, link, sc, node_name, keys.cmd(info.run_id, node_name), len(table)):
+            code = EXIT_STARTUP
+            return code
         stats["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
-        idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0
-        while True:
-            if kind == "robot":
-                wait_until = time.monotonic() + sc.runtime.neighbour_deadline
-                while node.waiting_for():
-                    left = wait_until - time.monotonic()
-                    if left <= 0:
-                        stats["neighbour_timeouts"] += 1
-                        break
-                    a = link.recv(left)
-                    if a is not None:
-                        dispatch(node, link, a)
-                for key, msgs in node.decide():
-                    link.send(key, msgs)
-            stats["ticks"] += 1
-            # wait for the next observation
-            t_idle = time.monotonic() + idle
-            while True:
-                a = link.recv(max(0.0, t_idle - time.monotonic()))
-                if a is None:
-                    print(f"{node_name}: nothing from the world for {idle:.0f} s, stopping", file=sys.stderr)
-                    code = EXIT_WORLD_LOST
-                    return code
-                if dispatch(node, link, a):
-                    break
+        code = _lock_step(kind, node, link, sc, node_name, stats)
+        return code
     except Stop:
         status = "stopped"
         code = EXIT_OK
@@ -183,6 +120,85 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 os._exit(code)
             transport.close()
             session.close()
+
+
+def _make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:
+    """The scenario kind's robot or intruder node (picket/kinds.py; intercept: agents/robot.py,
+    agents/intruder.py)."""
+    from picket import kinds
+
+    kd = kinds.of(sc)
+    if kd is not None:
+        cls_path = kd.robot if kind == "robot" else kd.intruder
+        if cls_path is None:
+            raise ValueError(f"a {kd.name} scenario has no {kind} nodes")
+        return kinds.load_obj(cls_path)(sc, run_id, idx, node_tel)
+    if kind == "robot":
+        from agents.robot import RobotNode
+
+        return RobotNode(sc, run_id, idx, node_tel)
+    from agents.intruder import IntruderNode
+
+    return IntruderNode(sc, run_id, idx, node_tel)
+
+
+def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_key: str, n_nodes: int) -> bool:
+    """Heartbeat (ready once every neighbour is heard) until the world's START; False when it
+    does not come within ``runtime.startup_timeout`` s."""
+    peers = {nodes.robot(j) for j in getattr(node, "neighbours", [])}
+    heard: set[str] = set()
+    deadline = time.monotonic() + sc.runtime.startup_timeout
+    next_hb = 0.0
+    # every node heartbeats until the world starts; with many nodes on few cores a 50-ms beat
+    # from each swamps the world and the router (N = 100: 4,000 frames/s), so it slows with N
+    hb_period = 0.05 * max(1.0, n_nodes / 12)
+    while True:
+        now = time.monotonic()
+        if now > deadline:
+            print(f"{node_name}: no start from the world within {sc.runtime.startup_timeout} s", file=sys.stderr)
+            return False
+        if now >= next_hb:
+            ready = peers <= heard
+            link.send(cmd_key, [heartbeat(ready)], droppable=True)
+            if kind == "robot":
+                link.send(node.state_key(), [heartbeat(ready)], droppable=True)
+            next_hb = now + hb_period
+        arr = link.recv(max(0.0, next_hb - time.monotonic()))
+        if arr is None:
+            continue
+        if "/nbr/" in arr.key:
+            heard.add(arr.sender)
+        if dispatch(node, link, arr):
+            return True
+
+
+def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats: dict[str, Any]) -> int:
+    """Tick after tick: a robot waits for its neighbours (up to ``neighbour_deadline``), decides
+    and sends; every node then waits for the world's next observation. Ends by Stop / WorldLost
+    (raised from dispatch), or EXIT_WORLD_LOST when nothing comes from the world for long."""
+    idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0
+    while True:
+        if kind == "robot":
+            wait_until = time.monotonic() + sc.runtime.neighbour_deadline
+            while node.waiting_for():
+                left = wait_until - time.monotonic()
+                if left <= 0:
+                    stats["neighbour_timeouts"] += 1
+                    break
+                a = link.recv(left)
+                if a is not None:
+                    dispatch(node, link, a)
+            for key, msgs in node.decide():
+                link.send(key, msgs)
+        stats["ticks"] += 1
+        t_idle = time.monotonic() + idle  # wait for the next observation
+        while True:
+            a = link.recv(max(0.0, t_idle - time.monotonic()))
+            if a is None:
+                print(f"{node_name}: nothing from the world for {idle:.0f} s, stopping", file=sys.stderr)
+                return EXIT_WORLD_LOST
+            if dispatch(node, link, a):
+                break
 
 
 def _stop_queued(link: Link | None) -> bool:
