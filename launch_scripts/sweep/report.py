@@ -49,6 +49,13 @@ def fmt_mean(st: dict[str, Any], unit: str = "") -> str:
     return f"{v:+.3f}{ci}, n = {st['n']}" if unit else f"{v:.3f}{ci}, n = {st['n']}"
 
 
+def fmt_diff(c: dict[str, Any], spec: str) -> str:
+    """A − B with its interval: percentage points for a rate, else the means' difference in ``spec``."""
+    if c["kind"] == "rate":
+        return f"{100 * c['diff']:+.1f} pp ({100 * c['lo']:+.1f} to {100 * c['hi']:+.1f})"
+    return f"{c['diff']:+{spec}} ({c['lo']:+{spec}} to {c['hi']:+{spec}})"
+
+
 def _stat(line: dict[str, Any], m: T.Metric) -> dict[str, Any]:
     st = {"n": int(line.get(f"{m.name}_n") or 0), "value": line.get(m.name), "lo": line.get(f"{m.name}_lo"),
           "hi": line.get(f"{m.name}_hi")}
@@ -154,8 +161,7 @@ def _compare_section(data: A.SweepData) -> list[str]:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["at"]).items()) or "–"
         f = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
-        d = (f"{100 * c['diff']:+.1f} pp ({100 * c['lo']:+.1f} to {100 * c['hi']:+.1f})" if c["kind"] == "rate"
-             else f"{c['diff']:+.3f} ({c['lo']:+.3f} to {c['hi']:+.3f})")
+        d = fmt_diff(c, ".3f")
         n = f", {c['pairs']} pairs" if c["paired"] else ""
         lines.append(f"| {c['compare']} | {at} | {c['label']} | {f(c['a_value'])} | {f(c['b_value'])} | {d}{n} | "
                      f"{c['p']:.3g} ({c['test']}) | {A.verdict_word(c, 'A', 'B')} |")
@@ -268,10 +274,8 @@ def metrics_table(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str
         if c["metric"] not in SHOWN[kind]:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["point"]).items()) or "–"
-        rate = c["kind"] == "rate"
-        f = fmt_rate if rate else fmt_mean
-        d = (f"{100 * c['diff']:+.1f} pp ({100 * c['lo']:+.1f} to {100 * c['hi']:+.1f})" if rate
-             else f"{c['diff']:+.4g} ({c['lo']:+.4g} to {c['hi']:+.4g})")
+        f = fmt_rate if c["kind"] == "rate" else fmt_mean
+        d = fmt_diff(c, ".4g")
         p = f"{c['p']:.3g} ({c['test']})" if c["p"] == c["p"] else f"– ({c['test']})"
         lines.append(f"| {at} | {c['label']} | {f(c['a'])} | {f(c['b'])} | {d}, {c['pairs'] or 'unpaired'} | {p} | "
                      f"{'differs' if c['shown'] else 'no difference shown'} |")

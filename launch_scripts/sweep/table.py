@@ -219,8 +219,7 @@ METRICS: dict[str, list[Metric]] = {
         Metric("coop_share", "coop epochs", "mean", lambda r: _num(r["coop_share"])),
         Metric("noncoop_share", "non-coop epochs", "mean", lambda r: _num(r["noncoop_share"])),
         Metric("absent_share", "absent epochs", "mean", lambda r: _num(r["absent_share"])),
-        Metric("co_location_share", "epochs ending with two robots on one cell", "mean",
-               lambda r: _co_share(r), -1),
+        Metric("co_location_share", "epochs ending with two robots on one cell", "mean", _co_share, -1),
     ],
     "nav": [
         Metric("collision_rate", "runs with a collision", "rate", lambda r: (_num(r["collisions"]) or 0) > 0, -1,
