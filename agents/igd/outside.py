@@ -75,9 +75,7 @@ def kept_free(corridor: Corridor, records: Mapping[int, tuple[int, int]], rule: 
     out: set[int] = set()
     if rule == "ignore":
         return out
-    for j, (cell, age) in records.items():
-        if age >= absent_epochs:
-            continue
+    for j, cell in counted(records, absent_epochs).items():
         if rule == "reach" or (rule == "yield" and j < me):
             out |= {t for m in range(len(MOVES)) if (t := corridor.move_target(cell, m)) is not None}
         else:
