@@ -30,6 +30,7 @@ class IntruderNode:
         self.tel = telemetry
         self.tick = -1
         self.policy_errors = 0
+        self._last_target: np.ndarray | None = None
 
     def subscriptions(self) -> list[tuple[str, bool]]:
         return [(keys.obs(self.run_id, self.name), False), (keys.ctl(self.run_id), False)]
@@ -65,7 +66,22 @@ class IntruderNode:
 
                 traceback.print_exc()
             vx = vy = 0.0
+        self._log(pos, (vx, vy))
         return [(keys.cmd(self.run_id, self.name), [mav.MAVLink_velocity_cmd_message(self.tick, vx, vy)])]
+
+    def _log(self, pos: np.ndarray, vel: tuple[float, float]) -> None:
+        """Its decision into the recording: the velocity, the point its policy heads for (a
+        policy's ``target`` attribute, if it has one) and a line whenever that point moves."""
+        if self.tel is None:
+            return
+        self.tel.set_tick(self.tick, self.sc.dt)
+        tgt = getattr(self.policy, "target", None)
+        tgt = None if tgt is None else np.asarray(tgt, float).reshape(2)
+        note = None
+        if tgt is not None and (self._last_target is None or float(np.hypot(*(tgt - self._last_target))) > 0.25):
+            note = f"({self.spec.policy}) heads for ({tgt[0]:.2f}, {tgt[1]:.2f})"
+            self._last_target = tgt
+        self.tel.intruder_decision(pos, vel, tgt, note)
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "policy": self.spec.policy, "policy_errors": self.policy_errors,

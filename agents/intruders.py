@@ -142,12 +142,14 @@ class GreedyProber:
     def __init__(self, ctx: IntruderContext):
         self.ctx = ctx
         self.step = float(ctx.params.get("sup_step", 0.02))
+        self.target: np.ndarray | None = None
 
     def act(self, obs: IntruderObs) -> tuple[float, float]:
         if not obs.visible:
             return (0.0, 0.0)
         s = threat_point(self.ctx, obs, self.step).s
-        return _towards(obs.position, _past(self.ctx.curve, s, obs.position), self.ctx.v_i)
+        self.target = _past(self.ctx.curve, s, obs.position)
+        return _towards(obs.position, self.target, self.ctx.v_i)
 
 
 @POLICIES.register("random_walk")
@@ -186,6 +188,7 @@ class Waypoints:
         self.i = 0
         self.ctx = ctx
         self.last = (0.0, 0.0)
+        self.target: np.ndarray | None = None
 
     def act(self, obs: IntruderObs) -> tuple[float, float]:
         reach = self.speed * self.ctx.dt + 1e-9  # a waypoint within one step is reached
@@ -193,6 +196,7 @@ class Waypoints:
             self.i += 1
         if self.i >= len(self.points):
             return self.last
+        self.target = self.points[self.i]
         self.last = _towards(obs.position, self.points[self.i], self.speed)
         return self.last
 

@@ -32,12 +32,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, get_args
 
 from comms.link import DELIVER, Verdict
 from picket import rng
-from picket.faultspec import CUT_ORDER, FaultSpec  # noqa: F401  (re-exported)
+from picket.faultspec import CUT_ORDER, FaultKind, FaultSpec  # noqa: F401  (re-exported)
 from picket.registry import Registry
+
+#: the PICKET_FAULT_KIND code of each fault kind (the dialect's enum follows FaultKind's order)
+KIND_CODE = {k: i for i, k in enumerate(get_args(FaultKind))}
 
 FAULT_KINDS: Registry[str] = Registry("fault model")
 for _k in ("drop", "burst", "latency", "jam", "partition", "range", "kill"):
@@ -143,8 +146,7 @@ class FaultTimeline:
 
 def spec_from_event(m: Any, tick: int, dt: float, nodes_by_sysid: dict[int, str]) -> FaultSpec:
     """A FAULT_EVENT frame (runtime injection) as a timeline entry starting at ``tick``."""
-    kinds = {0: "drop", 1: "burst", 2: "latency", 3: "jam", 4: "partition", 5: "range", 6: "kill"}
-    kind = kinds.get(int(m.kind))
+    kind = {v: k for k, v in KIND_CODE.items()}.get(int(m.kind))
     if kind is None:
         raise ValueError(f"unknown fault kind {m.kind}")
     start = tick * dt
@@ -152,6 +154,8 @@ def spec_from_event(m: Any, tick: int, dt: float, nodes_by_sysid: dict[int, str]
     kw: dict[str, Any] = {"kind": kind, "start": start, "end": end, "source": "runtime"}
     if kind == "drop":
         kw["p"] = float(m.p)
+    elif kind == "burst":
+        kw.update(p_gb=float(m.p_gb), p_bg=float(m.p_bg), loss_good=float(m.loss_good), loss_bad=float(m.loss_bad))
     elif kind == "jam":
         kw.update(center=(float(m.x), float(m.y)), radius=float(m.radius))
     elif kind == "range":
@@ -181,11 +185,11 @@ def spec_to_dict(s: FaultSpec) -> dict[str, Any]:
     return {k: v for k, v in d.items() if k in ("kind", "start") or v != base.get(k)}
 
 
-def event_from_spec(spec: FaultSpec, tick: int, dt: float, sysid_of: dict[str, int]) -> Any:
-    """The FAULT_EVENT frame that carries a timeline entry (inverse of :func:`spec_from_event`)."""
+def event_from_spec(spec: FaultSpec, tick: int, dt: float, sysid_of: dict[str, int], request: int = 0) -> Any:
+    """The FAULT_EVENT frame that carries a timeline entry (inverse of :func:`spec_from_event`);
+    ``request``: the id its FAULT_ACK names (runtime injection)."""
     from comms.mavlink import mav
 
-    kinds = {"drop": 0, "burst": 1, "latency": 2, "jam": 3, "partition": 4, "range": 5, "kill": 6}
     groups = [0] * 64
     for k, g in enumerate(spec.groups):
         for n in g:
@@ -193,5 +197,6 @@ def event_from_spec(spec: FaultSpec, tick: int, dt: float, sysid_of: dict[str, i
                 groups[sysid_of[n]] = k + 1
     dur = 0 if spec.end is None else max(1, int(round((spec.end - spec.start) / dt)))
     return mav.MAVLink_fault_event_message(
-        tick, kinds[spec.kind], sysid_of.get(spec.node, 0), float(spec.center[0]), float(spec.center[1]),
-        float(spec.radius), float(spec.p), dur, int(spec.ticks), int(spec.jitter), groups)
+        tick, KIND_CODE[spec.kind], sysid_of.get(spec.node, 0), float(spec.center[0]), float(spec.center[1]),
+        float(spec.radius), float(spec.p), dur, int(spec.ticks), int(spec.jitter), groups, int(request),
+        float(spec.p_gb), float(spec.p_bg), float(spec.loss_good), float(spec.loss_bad))

@@ -9,6 +9,7 @@ key                                               what
 ``picket/<run>/nbr/cell/<cx>/<cy>/<node>``        robot -> spatial neighbours (IGD, Ch. 7, 10-11)
 ``picket/<run>/ctl``                              world/launcher -> all: run control
 ``picket/<run>/fault``                            CLI -> world: runtime fault injection
+``picket/<run>/fault_ack``                        world -> CLI: FAULT_ACK (applied at tick, or rejected)
 ``picket/<run>/alive/<node>``                     liveliness token of every process
 ================================================  ===========================================
 
@@ -17,7 +18,7 @@ or the ``nbr/cell/...`` keys of the cells around its own. Nobody subscribes to `
 messages per tick grow with the neighbourhood, not with the square of the swarm.
 Who may publish where (:func:`owner`, checked by every receiver in comms/link.py): ``obs/*`` and
 ``ctl`` only the world, ``cmd/<n>``, ``nbr/cell/.../<n>`` and ``alive/<n>`` only node n,
-``nbr/idx/<i>`` only robot i, ``fault`` only the operator (``picket fault``).
+``nbr/idx/<i>`` only robot i, ``fault`` only the operator (``picket fault``), ``fault_ack`` only the world.
 Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-based).
 """
 
@@ -70,6 +71,10 @@ def fault(run_id: str) -> str:
     return f"{root(run_id)}/fault"
 
 
+def fault_ack(run_id: str) -> str:
+    return f"{root(run_id)}/fault_ack"
+
+
 def alive(run_id: str, node: str) -> str:
     return f"{root(run_id)}/alive/{node}"
 
@@ -93,7 +98,7 @@ def owner(key: str) -> str | None:
     if len(p) < 3 or p[0] != "picket":
         return None
     kind, rest = p[2], p[3:]
-    if kind in ("obs", "ctl"):
+    if kind in ("obs", "ctl", "fault_ack"):
         return "world"
     if kind == "fault":
         return "operator"

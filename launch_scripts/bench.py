@@ -1,7 +1,7 @@
 """The benchmark suite (issue #9): every figure from one invocation on this machine.
 
     picket bench [--sizes 5,10,30,100] [--ticks 400] [--repeat 3] [--igd-seeds 100] [--no-igd]
-                 [--out bench.json]
+                 [--out DIR]
 
 1. **Comms floor** — the Zenoh round trip between two processes through a loopback router and
    MAVLink encode/decode µs per frame (``launch_scripts/bench_comms.py``).
@@ -22,7 +22,9 @@
 4. **IGD table** — the wall time of ``picket sweep experiments/igd_table71.toml --jobs 2``
    (Table 7.1: IGD against sweeping, 8 grid points × ``--igd-seeds`` seeds, in-process engine).
 
-Prints a table and writes JSON (``--out``). A benchmark, not a test: minutes.
+Prints a table and, with ``--out DIR``, writes the JSON as ``DIR/bench.json`` (``DIR`` created if
+missing; ``picket bench --out docs/results`` reproduces docs/results/bench.json). A benchmark, not a
+test: minutes.
 """
 
 from __future__ import annotations
@@ -40,7 +42,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from launch_scripts.outdir import help_text, out_file
+
 DT = 0.05
+#: the file ``--out DIR`` writes: DIR/bench.json
+OUT_NAME = "bench.json"
 SPACING = 4.0  # m of boundary per robot: fixed density
 
 SCENARIO = """
@@ -117,7 +123,7 @@ def run_scale(n: int, ticks: int, telemetry: bool, workdir: Path) -> dict[str, A
     d.mkdir(parents=True)
     sc = d / "scenario.toml"
     sc.write_text(scenario_text(n, ticks))
-    argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out", str(d / "runs"), "--headless"]
+    argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out", str(d / "runs")]
     if not telemetry:
         argv.append("--no-telemetry")
     t0 = time.monotonic()
@@ -363,8 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun on/off run")
     ap.add_argument("--pings", type=int, default=2000)
     ap.add_argument("--frames", type=int, default=20000)
-    ap.add_argument("--out", type=Path, default=None, help="write the JSON here")
+    ap.add_argument("--out", metavar="DIR", default=None, help=help_text(OUT_NAME))
     a = ap.parse_args(argv)
+    out = out_file(a.out, OUT_NAME)
     try:
         sizes = sorted({int(x) for x in a.sizes.split(",") if x.strip()})
     except ValueError:
@@ -375,8 +382,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     res = bench(sizes, a.ticks, a.igd_seeds, a.jobs, a.pings, a.frames, not a.no_igd, not a.no_rerun, a.repeat)
     print_table(res)
-    if a.out:
-        a.out.write_text(json.dumps(res, indent=1))
+    if out is not None:
+        out.write_text(json.dumps(res, indent=1))
     return 0
 
 

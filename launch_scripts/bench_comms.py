@@ -1,6 +1,6 @@
 """The comms floor (a benchmark, issue #9's first figure): what one hop and one frame cost.
 
-    picket bench-comms [--pings 2000] [--frames 20000] [--out FILE.json]
+    picket bench-comms [--pings 2000] [--frames 20000] [--out DIR]
 
 - Zenoh round trip between two processes: this process hosts a router on a free loopback port
   (as the launcher does), a second process (this module with ``--pong``) connects as a client,
@@ -8,6 +8,9 @@
   publish from their main thread (never inside a Zenoh callback). p50 / p90 / p99 / max, µs.
 - MAVLink encode and decode (our dialect, pymavlink): µs per frame for a NEIGHBOUR_STATE,
   unsigned and signed.
+
+Prints both; with ``--out DIR`` also writes them as JSON to ``DIR/bench_comms.json`` (``DIR``
+created if missing).
 """
 
 from __future__ import annotations
@@ -20,10 +23,13 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
+from launch_scripts.outdir import help_text, out_file
+
 PING, PONG = "picket/bench/ping", "picket/bench/pong"
+#: the file ``--out DIR`` writes: DIR/bench_comms.json
+OUT_NAME = "bench_comms.json"
 
 
 def _frame_costs(n: int) -> dict[str, float]:
@@ -123,11 +129,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="picket bench-comms", description=__doc__.split("\n\n")[0])
     ap.add_argument("--pings", type=int, default=2000)
     ap.add_argument("--frames", type=int, default=20000)
-    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--out", metavar="DIR", default=None, help=help_text(OUT_NAME))
     ap.add_argument("--pong", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.pong:
         return _pong(a.pong)
+    out = out_file(a.out, OUT_NAME)
     res = {"benchmark": "comms_floor", "cpus": os.cpu_count(), **_rtt(a.pings), **_frame_costs(a.frames)}
     print(f"Zenoh round trip, 2 processes via a loopback router, {res['payload_bytes']}-byte signed frame, "
           f"{res['pings']} pings: p50 {res['rtt_p50_us']:.0f} µs, p90 {res['rtt_p90_us']:.0f} µs, "
@@ -135,8 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     for k in ("unsigned", "signed"):
         print(f"MAVLink NEIGHBOUR_STATE {k} ({res[f'frame_{k}_bytes']} B): encode {res[f'encode_{k}_us']:.1f} µs, "
               f"decode {res[f'decode_{k}_us']:.1f} µs")
-    if a.out:
-        a.out.write_text(json.dumps(res, indent=1))
+    if out is not None:
+        out.write_text(json.dumps(res, indent=1))
     return 0
 
 

@@ -1,22 +1,27 @@
 """The ``picket`` command line.
 
-    picket run SCENARIO.toml [--seed N] [--out DIR] [--viewer | --headless]
-               [--listen tcp/IP:PORT] [--place 'r1,r2=ip netns exec A' ...]
+    picket run [SCENARIO] [--seed N] [--out DIR] [--viewer | --serve | --viewer-url URL] [--save FILE.rrd]
+               [--router ENDPOINT] [--listen tcp/IP:PORT] [--place 'r1,r2=ip netns exec A' ...]
     picket validate SCENARIO.toml ...
     picket scenarios                      list the shipped scenarios
+    picket fault RUN KIND [TARGET] [...]  inject a fault; prints the tick the world applies it from
+    picket review RUN [RUN ...] | SWEEP_DIR --run RUN_ID     open recordings side by side
     picket agent robot|intruder --run-dir DIR --node NAME     (started by the launcher)
     picket world --run-dir DIR                                (started by the launcher)
     picket router [--listen tcp/IP:PORT]  a Zenoh router for runs over several hosts
     picket bench-tick [SCENARIO] [--runs N]                   tick rate of a scenario
-    picket nav-tables [--out FILE]        the thesis's Tables 8.1, 9.1, 10.1 and the sensing count, measured
-    picket soak [--ticks 100000] [--robots 10] [--out FILE]   memory of a long run (benchmark)
-    picket bench-comms [--pings N] [--out FILE]                the comms floor (benchmark)
-    picket bench [--sizes 5,10,30,100] [--out FILE]            the benchmark suite (docs/performance.md)
+    picket nav-tables [--out DIR]         the thesis's Tables 8.1, 9.1, 10.1 and the sensing count, measured
+    picket soak [--ticks 100000] [--robots 10] [--out DIR]    memory of a long run (benchmark)
+    picket bench-comms [--pings N] [--out DIR]                 the comms floor (benchmark)
+    picket bench [--sizes 5,10,30,100] [--out DIR]             the benchmark suite (docs/performance.md)
     picket sweep EXPERIMENT.toml [--jobs N] [--set K=V] [--record | --record-when EXPR]
     picket report SWEEP_DIR               the sweep's statistics, comparisons and report.md
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]   re-run a row, check its digest
     picket falsify SCENARIO --over FIELD[,FIELD...] --budget N [--premise]   the worst case (CMA-ES)
+    picket completion bash|zsh            shell completion (eval "$(picket completion bash)")
+    picket --version
 
+``--out`` is always the parent directory of a command's outputs.
 Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
 """
 
@@ -64,10 +69,17 @@ def cmd_run(a: argparse.Namespace) -> int:
             launcher.replayed_faults(a.replay_faults)
         except ConfigError as e:
             return _err(str(e))
+    if a.connect_deprecated:
+        print("picket: warning: --connect is deprecated (Rerun's users read it as a viewer address); "
+              "use --router", file=sys.stderr)
+    connect = tuple(a.connect or ()) + tuple(a.connect_deprecated or ())
+    if a.save and (not a.save.endswith(".rrd") or a.no_telemetry):
+        return _err(f"--save: wants a FILE.rrd and a recording (not --no-telemetry), not {a.save!r}")
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
-                       run_id=a.run_id, connect=tuple(a.connect or ()), timeout=a.timeout,
+                       run_id=a.run_id, connect=connect, timeout=a.timeout,
                        viewer_url=a.viewer_url, replay_faults=a.replay_faults,
-                       listen=tuple(a.listen or ()), place=place or None)
+                       listen=tuple(a.listen or ()), place=place or None, serve=a.serve)
+    _save(out, a.save)
     s = out.summary
     cr = s.get("crossings") or []
     nv = s.get("nav")
@@ -81,7 +93,39 @@ def cmd_run(a: argparse.Namespace) -> int:
     print(line, file=sys.stderr)
     if out.code != 0:
         print(f"picket: {out.reason}", file=sys.stderr)
+    if out.live.web_url and out.live.proc is not None:
+        _serve_until_interrupted(out.live)
     return out.code
+
+
+def _save(out: Any, save: str | None) -> None:
+    """--save: a copy of the merged recording at FILE.rrd (the run directory keeps its own)."""
+    import shutil
+
+    rec = out.run_dir / "recording.rrd"
+    if save and rec.is_file():
+        Path(save).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(rec, save)
+        print(f"picket: recording saved to {save}", file=sys.stderr)
+    elif save:
+        print(f"picket: no recording to save to {save} (see {out.run_dir})", file=sys.stderr)
+
+
+def _serve_until_interrupted(live: Any) -> None:
+    """--serve: keep the web viewer up after the run until Ctrl-C (or SIGTERM), then stop it."""
+    import signal
+    import threading
+
+    done = threading.Event()
+    old = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    print(f"picket: serving the run at {live.web_url} until Ctrl-C", file=sys.stderr, flush=True)
+    try:
+        while not done.wait(0.2) and live.proc.poll() is None:
+            pass
+    finally:
+        live.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def cmd_validate(a: argparse.Namespace) -> int:
@@ -146,70 +190,6 @@ def cmd_bench_tick(a: argparse.Namespace) -> int:
            "cores": os.cpu_count(), "telemetry": not a.no_telemetry, "runs": a.runs,
            "ticks_per_s": rates, "median_ticks_per_s": sorted(rates)[len(rates) // 2]}
     print(json.dumps(res, indent=1))
-    return 0
-
-
-def cmd_fault(a: argparse.Namespace) -> int:
-    """Inject a fault into a running run: one FAULT_EVENT frame on picket/<run>/fault."""
-    from comms import keys
-    from comms.faults import event_from_spec
-    from comms.link import Link, ZenohTransport
-    from comms.session import ZenohEndpoints, open_session
-    from picket import nodes, runinfo
-    from picket.faultspec import FaultSpec
-    from picket.scenario import loads
-
-    run_dir = Path(a.out) / a.run_id
-    if not (run_dir / runinfo.RUNTIME).is_file():
-        return _err(f"no run {a.run_id!r} under {a.out} (looked for {run_dir / runinfo.RUNTIME})")
-    if (run_dir / runinfo.SUMMARY).exists():
-        return _err(f"run {a.run_id!r} has already ended")
-    info = runinfo.RunInfo.read(run_dir)
-    sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    table = nodes.sysid_table(sc.robots.n, len(sc.intruders))
-    kw: dict = {"kind": a.kind, "start": 0.0, "end": a.for_s, "source": "runtime"}
-    try:
-        if a.kind == "jam":
-            if a.at is None or a.radius is None:
-                return _err("jam needs --at X,Y and --radius R")
-            x, y = (float(v) for v in a.at.split(","))
-            kw.update(center=(x, y), radius=a.radius)
-        elif a.kind == "drop":
-            if a.p is None:
-                return _err("drop needs --p P")
-            kw["p"] = a.p
-        elif a.kind == "range":
-            kw["radius"] = a.radius if a.radius is not None else 0.0
-        elif a.kind == "latency":
-            kw.update(ticks=a.ticks, jitter=a.jitter)
-        elif a.kind == "partition":
-            if not a.groups:
-                return _err("partition needs --groups r1,r2:r3,r4,r5")
-            kw["groups"] = tuple(tuple(n.strip() for n in g.split(",") if n.strip()) for g in a.groups.split(":"))
-        elif a.kind == "kill":
-            if not a.target:
-                return _err("kill needs a robot, e.g. `kill robot-3` or `kill r3`")
-            kw["node"] = "r" + a.target.split("-")[-1].lstrip("r")
-            kw["end"] = None
-        spec = FaultSpec(**kw)
-    except (ConfigError, ValueError) as e:
-        return _err(f"bad fault: {e}")
-    robots = {nodes.robot(i) for i in range(1, sc.robots.n + 1)}
-    bad = [n for n in ([spec.node] if spec.node else []) + [n for g in spec.groups for n in g] if n not in robots]
-    if bad:
-        return _err(f"no robot {bad[0]!r} in run {a.run_id} (robots are r1..r{sc.robots.n})")
-    try:
-        run_key = info.key(run_dir)
-    except (OSError, ValueError) as e:
-        return _err(f"run {a.run_id} is signed but its key is not readable ({e}); has it ended?")
-    ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
-    sysid_of = {v: k for k, v in table.items()}
-    with open_session(ep) as session:
-        tr = ZenohTransport(session)
-        link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table, signing_key=run_key)
-        link.send(keys.fault(info.run_id), [event_from_spec(spec, 0, sc.dt, sysid_of)])
-        tr.close()
-    print(f"picket: injected {a.kind} into {a.run_id}", file=sys.stderr)
     return 0
 
 
@@ -312,39 +292,24 @@ def cmd_compare(a: argparse.Namespace) -> int:
     return 0 if res["common"] and not res["differ"] else 1
 
 
-def cmd_review(a: argparse.Namespace) -> int:
-    """Open a run's recording (its blueprint included) in the Rerun viewer."""
-    import os
-    import shutil
-
-    rec = Path(a.run_dir) / "recording.rrd"
-    if not rec.is_file():
-        return _err(f"no recording in {a.run_dir} (was it run with --no-telemetry?)")
-    exe = Path(sys.executable).with_name("rerun")
-    argv = [str(exe) if exe.exists() else (shutil.which("rerun") or "rerun"), str(rec)]
-    if a.web:
-        argv.insert(1, "--web-viewer")
-    if a.print_only:
-        print(" ".join(argv))
-        return 0
-    os.execv(argv[0], argv)
-    return 0  # pragma: no cover
-
-
 def _add_run_commands(sub: Any) -> None:
     """run, validate, scenarios, agent, world, router, fault."""
     r = sub.add_parser("run", help="run a scenario: world + one process per robot and intruder")
     r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
     r.add_argument("--seed", type=int, default=None)
-    r.add_argument("--out", default="runs")
+    r.add_argument("--out", default="runs", help="parent directory of the run's directory (default runs)")
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--viewer", action="store_true", help="stream live into a Rerun viewer")
-    g.add_argument("--headless", action="store_true", help="no viewer (the default)")
-    r.add_argument("--viewer-url", default=None,
+    g.add_argument("--viewer", action="store_true", help="stream live into a native Rerun viewer (needs a display)")
+    g.add_argument("--serve", action="store_true", help="stream live into a web viewer; its URL is printed, "
+                   "and it serves until Ctrl-C after the run")
+    g.add_argument("--viewer-url", default=None,
                    help="stream live to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    r.add_argument("--save", default=None, metavar="FILE.rrd", help="also write the run's recording here")
     r.add_argument("--no-telemetry", action="store_true", help="no Rerun recording")
-    r.add_argument("--run-id", default=None)
-    r.add_argument("--connect", action="append", help="Zenoh endpoint of an external router")
+    r.add_argument("--run-id", default=None, help="the run's id (its directory under --out; must be new)")
+    r.add_argument("--router", "--zenoh-connect", dest="connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint of an external router, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    r.add_argument("--connect", dest="connect_deprecated", action="append", help=argparse.SUPPRESS)
     r.add_argument("--listen", action="append", metavar="tcp/IP:PORT",
                    help="the run's router listens here (a routable address) instead of a free "
                    "loopback port; every node connects to it (several hosts: docs/multihost.md)")
@@ -377,19 +342,9 @@ def _add_run_commands(sub: Any) -> None:
                     help="clients that may be cut off at once without stalling the router (default 14)")
     ro.set_defaults(fn=cmd_router)
 
-    f = sub.add_parser("fault", help="inject a fault into a running run")
-    f.add_argument("run_id")
-    f.add_argument("kind", choices=["drop", "jam", "partition", "range", "latency", "kill"])
-    f.add_argument("target", nargs="?", default=None, help="kill: the robot (robot-3 or r3)")
-    f.add_argument("--out", default="runs", help="the run's output directory (default runs)")
-    f.add_argument("--at", default=None, help="jam centre X,Y (m)")
-    f.add_argument("--radius", type=float, default=None, help="jam or range radius (m)")
-    f.add_argument("--p", type=float, default=None, help="drop probability")
-    f.add_argument("--groups", default=None, help="partition groups, e.g. r1,r2:r3,r4,r5")
-    f.add_argument("--ticks", type=int, default=1, help="latency (ticks)")
-    f.add_argument("--jitter", type=int, default=0, help="latency jitter (ticks)")
-    f.add_argument("--for", dest="for_s", type=float, default=None, help="duration (s); default: to the end")
-    f.set_defaults(fn=cmd_fault)
+    from launch_scripts import fault_cli
+
+    fault_cli.add_parser(sub)
 
 
 def _add_study_commands(sub: Any) -> None:
@@ -432,11 +387,9 @@ def _add_study_commands(sub: Any) -> None:
                     help="the metrics point by point, A − B paired by seed (A, B: sweep dirs or results CSVs)")
     cp.set_defaults(fn=cmd_compare)
 
-    rv = sub.add_parser("review", help="open a run's recording in the Rerun viewer")
-    rv.add_argument("run_dir")
-    rv.add_argument("--web", action="store_true", help="use the web viewer")
-    rv.add_argument("--print", dest="print_only", action="store_true", help="print the command only")
-    rv.set_defaults(fn=cmd_review)
+    from launch_scripts import review
+
+    review.add_parser(sub)
 
 
 def _add_other_commands(sub: Any) -> None:
@@ -449,7 +402,8 @@ def _add_other_commands(sub: Any) -> None:
     b.set_defaults(fn=cmd_bench_tick)
 
     nt = sub.add_parser("nav-tables", help="measure the thesis's Tables 8.1, 9.1, 10.1 (obstacle navigation)")
-    nt.add_argument("--out", default=None)
+    nt.add_argument("--out", default=None, metavar="DIR",
+                    help="parent directory; writes DIR/obstacles_tables.md (default: stdout)")
     nt.add_argument("--dt-factors", default="5,25", help="also run each set-up at dt/F ('' for none)")
     nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
         (["--out", a.out] if a.out else []) + ["--dt-factors", a.dt_factors]))
@@ -462,6 +416,40 @@ def _add_other_commands(sub: Any) -> None:
                    "encode/decode; picket bench-comms --help")
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "
                    "picket soak --help")
+
+
+def version() -> str:
+    """picket's version and the versions of the libraries its wire and recordings depend on."""
+    from importlib import metadata
+
+    def v(d: str) -> str:
+        try:
+            return metadata.version(d)
+        except metadata.PackageNotFoundError:
+            return "?"
+
+    return (f"picket {v('picket')} (rerun-sdk {v('rerun-sdk')}, eclipse-zenoh {v('eclipse-zenoh')}, "
+            f"pymavlink {v('pymavlink')}, Python {sys.version.split()[0]})")
+
+
+def cmd_completion(a: argparse.Namespace) -> int:
+    import argcomplete
+
+    sys.stdout.write(argcomplete.shellcode(["picket"], shell=a.shell))
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
+                                 "intruder interception, one OS process per robot, over Zenoh.")
+    ap.add_argument("--version", action="version", version=version())
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for add in (_add_run_commands, _add_study_commands, _add_other_commands):
+        add(sub)
+    c = sub.add_parser("completion", help="print the shell completion script: eval \"$(picket completion bash)\"")
+    c.add_argument("shell", choices=["bash", "zsh", "fish", "tcsh"])
+    c.set_defaults(fn=cmd_completion)
+    return ap
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -485,12 +473,10 @@ def main(argv: list[str] | None = None) -> int:
         from launch_scripts import bench_comms
 
         return bench_comms.main(args[1:])
-    ap = argparse.ArgumentParser(prog="picket", description="picket: decentralised multi-robot "
-                                 "intruder interception, one OS process per robot, over Zenoh.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap = parser()
+    import argcomplete
 
-    for add in (_add_run_commands, _add_study_commands, _add_other_commands):
-        add(sub)
+    argcomplete.autocomplete(ap)  # a no-op unless the shell's completion hook called us
     a = ap.parse_args(args)
     if a.cmd == "router" and not a.listen:
         a.listen = ["tcp/127.0.0.1:7447"]

@@ -29,6 +29,7 @@ from typing import Any
 from picket import nodes, runinfo
 from picket.config import ConfigError
 from picket import kinds
+from launch_scripts.viewer import Live
 from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenario import Scenario, check, dumps, read, resolve
@@ -168,6 +169,7 @@ class RunOutcome:
     run_dir: Path
     reason: str
     summary: dict[str, Any] = field(default_factory=dict)
+    live: Live = field(default_factory=Live)  # the live viewer / web server of the run, if any
 
 
 class _Interrupted(Exception):
@@ -179,7 +181,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
         viewer_url: str | None = None, replay_faults: str | Path | None = None,
-        listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None) -> RunOutcome:
+        listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None,
+        serve: bool = False) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed.
 
     ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
@@ -206,14 +209,23 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     resolve_draws = rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
     rid = run_id or make_run_id(sc)
     run_dir = Path(out) / rid
+    if run_dir.exists():
+        raise ConfigError("--run-id", f"{rid!r} is taken: {run_dir} exists (choose another id, or remove it)")
     run_dir.mkdir(parents=True, exist_ok=False)
     for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
         (run_dir / d).mkdir()
     (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
-    grpc_url = viewer_url
-    viewer_proc = None
-    if viewer and not viewer_url:
-        viewer_proc, grpc_url = _start_viewer()
+    live = Live()
+    if telemetry and (viewer or serve or viewer_url):
+        from launch_scripts.viewer import open_live
+
+        live = open_live(viewer, serve, viewer_url, run_dir / runinfo.LOGS / "viewer.log")
+        if live.note and not quiet:
+            print(f"picket: live viewing off: {live.note}; recording to {run_dir / 'recording.rrd'}",
+                  file=sys.stderr)
+        if live.web_url and not quiet:
+            print(f"picket: web viewer at {live.web_url}", file=sys.stderr)
+    grpc_url = live.grpc_url
 
     from comms.session import ZenohEndpoints, open_session
 
@@ -321,7 +333,9 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # ---- supervise
         world = children[0]
         by_node = {ch.node: ch for ch in children}
+        progress = _Progress(run_dir, quiet)
         while True:
+            progress.poll()
             while not kills.empty():
                 ch = by_node.get(table.get(kills.get(), ""))
                 if ch is not None and ch.proc.poll() is None:
@@ -366,6 +380,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                 status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
                 break
             time.sleep(0.02)
+        progress.end()
         # After a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
         world_died = world.exit_code not in (None, 0)
@@ -386,9 +401,37 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         runinfo.remove_key(run_dir)
     wall = time.monotonic() - t0
     summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned, resolve_draws)
-    if viewer_proc is not None and not quiet:
+    if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
-    return RunOutcome(code, run_dir, reason, summary)
+    return RunOutcome(code, run_dir, reason, summary, live)
+
+
+class _Progress:
+    """``picket run``'s progress line on stderr, about once a second (the world's progress.json):
+    tick, simulated time and the real-time factor. Overwritten in place on a terminal."""
+
+    def __init__(self, run_dir: Path, quiet: bool):
+        self.run_dir, self.quiet = run_dir, quiet
+        self.tty = sys.stderr.isatty()
+        self.next = time.monotonic() + 1.0
+        self.last: dict[str, Any] | None = None
+
+    def poll(self) -> None:
+        if self.quiet or time.monotonic() < self.next:
+            return
+        self.next += 1.0
+        pr = runinfo.read_progress(self.run_dir)
+        if not pr or pr == self.last:
+            return
+        self.last = pr
+        of = f"/{pr['ticks']}" if pr.get("ticks") else ""
+        rtf = pr["sim_s"] / pr["wall_s"] if pr.get("wall_s") else float("nan")
+        line = f"picket: tick {pr['tick']}{of}, t = {pr['sim_s']:.1f} s simulated, {rtf:.2f}x real time"
+        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
+
+    def end(self) -> None:
+        if self.tty and self.last is not None and not self.quiet:
+            print(file=sys.stderr)
 
 
 def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
@@ -553,16 +596,3 @@ def _security(results: dict[str, Any], sc: Scenario) -> dict[str, Any]:
                 by_sender.setdefault(sender, {})[reason] = by_sender.setdefault(sender, {}).get(reason, 0) + n
     return {"signed": bool(sc.runtime.signing), "rejected_total": sum(by_receiver.values()),
             "by_sender": dict(sorted(by_sender.items())), "by_receiver": dict(sorted(by_receiver.items()))}
-
-
-def _start_viewer() -> tuple[subprocess.Popen | None, str | None]:
-    """Start a Rerun viewer on a free port for live streaming (needs a display)."""
-    exe = Path(sys.executable).with_name("rerun")
-    port = free_port()
-    try:
-        p = subprocess.Popen([str(exe) if exe.exists() else "rerun", "--port", str(port)],
-                             stdin=subprocess.DEVNULL, start_new_session=True)
-    except OSError as e:
-        print(f"picket: cannot start the viewer ({e}); running headless", file=sys.stderr)
-        return None, None
-    return p, f"rerun+http://127.0.0.1:{port}/proxy"

@@ -1,6 +1,6 @@
 """The soak benchmark (issue #8): a long multi-process run with its memory watched.
 
-    picket soak [--ticks 100000] [--robots 10] [--telemetry] [--out FILE.json]
+    picket soak [--ticks 100000] [--robots 10] [--telemetry] [--out DIR]
 
 It writes a 10-robot intercept scenario that lasts ``ticks`` ticks (dt = 0.05 s, one intruder
 walking waypoints inside the region, so the run never ends early), runs it with ``picket run`` as
@@ -8,8 +8,8 @@ real processes, and samples the resident set size (VmRSS, /proc/<pid>/status) of
 the run (launcher, world, robots, intruder) once a second. Growth per process =
 (mean RSS over the last 10 % of its samples) / (mean RSS over the samples from 10 % to 20 % of
 the run) − 1: the first 10 % are warm-up (imports, Zenoh routing tables, caches). The target is
-growth < 5 % for every process and for the sum. Prints a table and writes JSON. A benchmark, not
-a test: it takes minutes.
+growth < 5 % for every process and for the sum. Prints a table and, with ``--out DIR``, writes the
+JSON as ``DIR/soak.json`` (``DIR`` created if missing). A benchmark, not a test: it takes minutes.
 """
 
 from __future__ import annotations
@@ -24,6 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from launch_scripts.outdir import help_text, out_file
+
+#: the file ``--out DIR`` writes: DIR/soak.json
+OUT_NAME = "soak.json"
 
 SCENARIO = """
 name = "soak"
@@ -111,8 +116,8 @@ def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: flo
     with tempfile.TemporaryDirectory(prefix="picket-soak-") as td:
         sc = Path(td) / "soak.toml"
         sc.write_text(text)
-        argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out", str(Path(td) / "runs"),
-                "--headless"] + ([] if telemetry else ["--no-telemetry"])
+        argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out", str(Path(td) / "runs")] \
+            + ([] if telemetry else ["--no-telemetry"])
         t0 = time.monotonic()
         p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                              start_new_session=True)
@@ -168,9 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, default=10)
     ap.add_argument("--telemetry", action="store_true", help="record the run to Rerun too (large)")
     ap.add_argument("--period", type=float, default=1.0, help="RSS sampling period, s")
-    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--out", metavar="DIR", default=None, help=help_text(OUT_NAME))
     a = ap.parse_args(argv)
-    r = soak(a.ticks, a.robots, a.telemetry, a.out, a.period)
+    r = soak(a.ticks, a.robots, a.telemetry, out_file(a.out, OUT_NAME), a.period)
     print(f"soak: {r['ticks']} ticks of {r['robots']} robots ({r['status']}), {r['wall_s']} s, "
           f"{r['tick_rate_hz'] or 0:.0f} ticks/s, {r['samples']} RSS samples every {r['sample_period_s']} s")
     print(f"{'process':10s} {'RSS@10% MiB':>12s} {'RSS end MiB':>12s} {'peak MiB':>9s} {'growth':>8s}")

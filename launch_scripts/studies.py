@@ -1,7 +1,11 @@
 """Seeded studies of Theorems 3.1/4.1 with the in-process engine (same nodes, frames and laws as
 a multi-process run; see launch_scripts/engine.py).
 
-    python -m launch_scripts.studies intercept [--seeds N] [--out docs/results/intercept.json]
+    python -m launch_scripts.studies intercept [--seeds N] [--out DIR] [--markdown FILE]
+
+``--out DIR`` (default docs/results, created if missing) is the parent directory of the JSON: the
+study writes ``DIR/intercept.json``, ``DIR/dropout_inprocess.json`` or ``DIR/igd_inprocess.json``
+(``OUT_NAMES``); ``--from-json`` reads ``DIR/intercept.json`` back.
 
 A *random configuration* (seed) draws the robots uniformly (sorted) on S and the intruder uniformly
 in R at least 1 m from S, from (seed, ids) only. ``condition`` selects configurations where
@@ -21,11 +25,15 @@ from typing import Any
 
 import numpy as np
 
+from launch_scripts.outdir import out_file
 from picket import rng
 from picket.runinfo import write_text_atomic
 from picket.stats import CONF, wilson
 from picket.geometry import cell_condition, threat
 from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
+
+#: the file each study writes under ``--out DIR``
+OUT_NAMES = {"intercept": "intercept.json", "dropout": "dropout_inprocess.json", "igd": "igd_inprocess.json"}
 
 CURVES = {
     # The reference setting of issue #2: straight S of length 20.
@@ -368,15 +376,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--intruder", default="crosser")
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=Path("docs/results/intercept.json"))
-    ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here")
-    ap.add_argument("--from-json", action="store_true", help="only render --out into --markdown")
+    ap.add_argument("--out", metavar="DIR", default="docs/results",
+                    help="parent directory of the JSON, written as "
+                         + ", ".join(f"DIR/{n} ({k})" for k, n in OUT_NAMES.items())
+                         + " (created if missing; default: docs/results)")
+    ap.add_argument("--markdown", type=Path, default=None, help="also write the tables here (a file)")
+    ap.add_argument("--from-json", action="store_true", help="only render DIR/intercept.json into --markdown")
     ap.add_argument("--dt-factors", default="", help="also run every cell at dt/f, e.g. 5,25")
     ap.add_argument("--dt-seeds", type=int, default=30, help="configurations per cell re-run at dt/f")
     ap.add_argument("--only", default="", help="only the cells of these tags (comma-separated)")
     ap.add_argument("--plugin", action="append", default=[], metavar="FILE:CLASS[:PARAMS_JSON]",
                     help="a plug-in intruder's sufficiency cells too (docs/plugins.md)")
     a = ap.parse_args(argv)
+    out = out_file(a.out, OUT_NAMES[a.study])
     plugins = []
     for item in a.plugin:
         f, _, rest = item.partition(":")
@@ -385,21 +397,18 @@ def main(argv: list[str] | None = None) -> int:
     factors = tuple(int(x) for x in a.dt_factors.split(",") if x.strip())
     if a.study == "igd":
         res = igd_table(a.seeds, a.k, a.intruder)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(a.out, json.dumps(res, indent=1))
+        write_text_atomic(out, json.dumps(res, indent=1))
         return 0
     if a.study == "dropout":
         res = dropout_study(a.seeds)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(a.out, json.dumps(res, indent=1))
+        write_text_atomic(out, json.dumps(res, indent=1))
         return 0
     if a.from_json:
-        res = json.loads(a.out.read_text())
+        res = json.loads(out.read_text())
     else:
         res = intercept_study(a.seeds, a.jobs, factors, a.dt_seeds, tuple(plugins),
                               tuple(t for t in a.only.split(",") if t))
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(a.out, json.dumps(res, indent=1))
+        write_text_atomic(out, json.dumps(res, indent=1))
     if a.markdown is not None:
         t = render_tables(res)
         write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "COMPARE_TABLE",

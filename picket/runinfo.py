@@ -23,6 +23,7 @@ from typing import Any
 RUNTIME = "runtime.json"
 SCENARIO = "scenario.resolved.json"
 EVENTS = "events.jsonl"
+PROGRESS = "progress.json"  # the world's tick and clocks, about once a second (picket run prints it)
 SUMMARY = "summary.json"
 RECORDING = "recording.rrd"
 PARTS = "parts"
@@ -128,3 +129,18 @@ def _default(o: Any) -> Any:
     if isinstance(o, set):
         return sorted(o)
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def write_progress(run_dir: Path, tick: int, ticks: int | None, sim_s: float, wall_s: float) -> None:
+    """The world's progress (tick of ``ticks``, simulated and wall s since tick 0), renamed into
+    place (a reader sees a whole file) without an fsync: it is a display, not a result."""
+    tmp = Path(run_dir) / f".{PROGRESS}.tmp"
+    tmp.write_text(json.dumps({"tick": tick, "ticks": ticks, "sim_s": sim_s, "wall_s": wall_s}))
+    os.replace(tmp, Path(run_dir) / PROGRESS)
+
+
+def read_progress(run_dir: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((Path(run_dir) / PROGRESS).read_text())
+    except (OSError, ValueError):
+        return None

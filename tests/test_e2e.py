@@ -21,7 +21,7 @@ def events(run_dir: Path) -> list[dict]:
 
 def test_default_scenario_multiprocess(cli, tmp_path):
     out = tmp_path / "runs"
-    r = cli.run("run", "--out", str(out), "--headless", timeout=120)
+    r = cli.run("run", "--out", str(out), timeout=120)
     assert r.returncode == 0, r.stderr
     run_dir = only_run_dir(out)
     s = load_summary(run_dir)
@@ -257,9 +257,9 @@ def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
     real processes: a second process answers every ping, each N runs N robots + an intruder + the
     world, the frames per tick grow with N, Rerun on leaves the trajectory alone and writes a
     recording, and nothing is left behind."""
-    out = tmp_path / "bench.json"
+    out = tmp_path / "bench.json"  # --out is the parent directory: picket bench writes DIR/bench.json
     r = cli.run("bench", "--sizes", "3,6", "--ticks", "40", "--repeat", "1", "--no-igd", "--pings", "50", "--frames", "300",
-                "--out", str(out), timeout=240)
+                "--out", str(tmp_path), timeout=240)
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     c = res["comms"]

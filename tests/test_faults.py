@@ -216,17 +216,26 @@ def test_runtime_injection_reaches_the_running_swarm(cli, tmp_path):
     assert r.returncode == 0, r.stderr
     ev = _wait_event(run_dir, "fault_injected")
     assert ev["fault"]["kind"] == "jam" and ev["fault"]["radius"] == 3.0
+    # the world acknowledged it, naming the tick from which it acts (the event's tick)
+    assert f"applied to run {rid} from tick {ev['tick']} " in r.stderr, r.stderr
+    r = cli.run("fault", str(run_dir), "burst", "--p-gb", "0.2", "--for", "1", timeout=60)  # by directory
+    assert r.returncode == 0 and "burst applied" in r.stderr, r.stderr
     r = cli.run("fault", rid, "kill", "robot-3", "--out", str(out), timeout=60)
     assert r.returncode == 0, r.stderr
     kill = _wait_event(run_dir, "node_killed")
     assert kill["node"] == "r3"
+    again = cli.run("fault", rid, "kill", "r3", "--out", str(out), timeout=60)  # the world rejects it
+    assert again.returncode == 1 and "rejected the kill: kill: r3 is already dead" in again.stderr, again.stderr
     bad = cli.run("fault", rid, "kill", "robot-9", "--out", str(out), timeout=60)
     assert bad.returncode == 2 and "no robot 'r9'" in bad.stderr
+    bad = cli.run("fault", rid, "kill", "x1", "--out", str(out), timeout=60)
+    assert bad.returncode == 2 and "an intruder cannot be killed" in bad.stderr
     _, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
     s = load_summary(run_dir)
     assert s["killed"] == {"r3": kill["tick"]}
     assert any(f["source"] == "runtime" and f["kind"] == "jam" for f in s["faults"])
+    assert any(f["source"] == "runtime" and f["kind"] == "burst" and f["p_gb"] == pytest.approx(0.2) for f in s["faults"])
     jam_ticks = sum(v["dropped"].get("jam", 0) for v in s["links"].values())
     assert jam_ticks > 0
     # r2 and r4 stopped hearing r3 at the kill

@@ -49,7 +49,9 @@ class FaultApplier:
         self.link_view: dict[str, dict[str, int]] = {}  # "rj->ri" -> state -> ticks (recorded runs)
 
     def _init_faults(self) -> None:
-        self.pending: list[Any] = []  # runtime injections, applied at the next tick
+        self.pending: list[tuple[Any, int]] = []  # runtime injections (spec, request id), applied at the next tick
+        self.fault_acks: list[Any] = []  # FAULT_ACK frames for the process shell to send
+        self.answered: dict[int, Any] = {}  # request id -> its FAULT_ACK (a resent request gets it again)
         self.kill_requests: list[str] = []  # for the process shell: end these processes
         self.killed: dict[str, int] = {}
         self.lost: dict[str, int] = {}  # robots whose process died (liveliness token gone): tick
@@ -79,30 +81,50 @@ class FaultApplier:
         return True
 
     def on_fault_event(self, msgs: list[Any]) -> None:
-        """FAULT_EVENT frames from ``picket fault``: queued, applied at the start of the next tick."""
+        """FAULT_EVENT frames from ``picket fault``: queued, applied at the start of the next tick
+        (acknowledged then, naming that tick); a bad one is rejected and acknowledged at once. A
+        request id seen before (the CLI resends until it hears back) gets its answer again."""
         for m in msgs:
             if m.get_type() != "FAULT_EVENT":
                 continue
+            req = int(getattr(m, "request", 0) or 0)
+            if req and req in self.answered:
+                self.fault_acks.append(self.answered[req])
+                continue
+            if req and any(r == req for _, r in self.pending):
+                continue
             try:
                 spec = spec_from_event(m, 0, self.sc.dt, self.table)
+                if spec.kind == "kill" and spec.node not in self.robots:
+                    raise ValueError(f"kill: no robot {spec.node or '?'!r} (robots are {', '.join(self.robots)})")
+                if spec.kind == "kill" and (spec.node in self.killed or spec.node in self.lost
+                                            or any(p.kind == "kill" and p.node == spec.node for p, _ in self.pending)):
+                    raise ValueError(f"kill: {spec.node} is already dead")
             except Exception as e:  # a bad injection is an event, never a crash
-                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": str(e)})
+                reason = str(e)
+                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": reason, "request": req})
+                self._ack(req, self.core.tick, False, reason)
                 continue
-            if spec.kind == "kill" and spec.node not in self.robots:
-                self.emit({"type": "fault_rejected", "tick": self.core.tick, "reason": "kill: no such robot"})
-                continue
-            self.pending.append(spec)
+            self.pending.append((spec, req))
+
+    def _ack(self, req: int, tick: int, applied: bool, reason: str = "") -> None:
+        if not req:
+            return
+        msg = mav.MAVLink_fault_ack_message(req, int(tick), int(applied), reason.encode()[:80])
+        self.answered[req] = msg
+        self.fault_acks.append(msg)
 
     def _apply_faults(self, t: int, failed: np.ndarray) -> list[Any]:
         """Apply tick t's injections and kills (``failed`` marks killed robots); return the frames
         every robot must get this tick (FAULT_EVENT of new injections, NODE_STATUS of the killed)."""
         dt = self.sc.dt
         frames: list[Any] = []
-        for spec in self.pending:
+        for spec, req in self.pending:
             dur = None if spec.end is None else spec.end - spec.start
             spec = dataclasses.replace(spec, start=t * dt, end=None if dur is None else t * dt + dur)
             self.faults.add(spec)
             frames.append(event_from_spec(spec, t, dt, self.sysid_of))
+            self._ack(req, t, True)
             self.emit({"type": "fault_injected", "tick": t, "fault": spec_to_dict(spec)})
             self._text(f"tick {t}: runtime fault {spec.kind} {spec_to_dict(spec)}", "WARN")
         self.pending = []
@@ -178,8 +200,10 @@ class FaultApplier:
             d = self.link_view.setdefault(f"{a}->{b}", {})
             d[s] = d.get(s, 0) + 1
         if self.tel is not None:
-            up = sum(1 for v in state.values() if v in ("up", "delayed"))
-            self.tel.link_counts(up, sum(1 for v in state.values() if v not in ("up", "delayed", "dead")))
+            counts: dict[str, int] = {}
+            for v in state.values():
+                counts[v] = counts.get(v, 0) + 1
+            self.tel.link_states(counts)
             segs, states = [], []
             for (ia, ib), s in state.items():
                 if ia < ib:  # one segment per pair, coloured by the worse direction

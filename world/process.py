@@ -39,6 +39,9 @@ EXIT_OK, EXIT_ERROR, EXIT_STARTUP = 0, 1, 3
 REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
 
 
+#: s between the world's progress files (runinfo.write_progress)
+PROGRESS_EVERY = 1.0
+
 def run(run_dir: Path) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
@@ -109,6 +112,7 @@ def run(run_dir: Path) -> int:
             return False
         if a.key == fault_key:
             world.on_fault_event(a.delivered)
+            send_acks()
             return False
         return world.on_command(a.sender, a.delivered)
 
@@ -117,6 +121,11 @@ def run(run_dir: Path) -> int:
             link.send(keys.ctl(info.run_id), [mav.MAVLink_node_status_message(
                 world.core.tick, world.sysid_of[node], mav.PICKET_NODE_KILLED)])
         world.kill_requests.clear()
+
+    def send_acks() -> None:
+        if world.fault_acks:
+            link.send(keys.fault_ack(info.run_id), world.fault_acks)
+            world.fault_acks = []
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR
     timing = {"startup_s": None, "loop_s": None, "ticks": 0}
     try:
@@ -143,6 +152,9 @@ def run(run_dir: Path) -> int:
             if a is None:
                 continue
             note_alive(a)
+            if a.key == fault_key:  # an injection before tick 0: applied at tick 0
+                world.on_fault_event(a.delivered)
+                send_acks()
             for m in a.delivered:
                 if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
                     ready.add(a.sender)
@@ -154,7 +166,12 @@ def run(run_dir: Path) -> int:
         t_loop = time.monotonic()
         timing["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
         pace = sc.runtime.real_time
+        total = int(round(sc.duration / sc.dt)) if getattr(sc, "duration", None) else None
+        next_progress = t_loop + PROGRESS_EVERY
         while not world.done():
+            if (now := time.monotonic()) >= next_progress:
+                runinfo.write_progress(run_dir, world.core.tick, total, world.core.tick * sc.dt, now - t_loop)
+                next_progress = now + PROGRESS_EVERY
             if pace > 0:  # paced: tick t starts no earlier than t·dt·real_time after the first
                 due = t_loop + timing["ticks"] * sc.dt * pace
                 while (left := due - time.monotonic()) > 0:
@@ -166,6 +183,7 @@ def run(run_dir: Path) -> int:
             for key, msgs in world.observations():
                 link.send(key, msgs)
             send_kills()
+            send_acks()
             pending = world.expected() - set(world.lost)
             cmd_deadline = time.monotonic() + sc.runtime.command_deadline
             while pending:

@@ -54,6 +54,8 @@ class IgdIntruderNode:
         self.status = "waiting"
         self.wp = 1  # scripted: the next waypoint
         self.plugin = None
+        self.tel = telemetry
+        self._note: str | None = None  # a decision to log (its entry)
         if self.spec.policy == "plugin":
             from agents.intruders import load_plugin
 
@@ -101,6 +103,7 @@ class IgdIntruderNode:
             out.append(mav.MAVLink_intruder_entry_message(self.tick, float(entry[0]), float(entry[1])))
             self.placed = True
             pos = np.asarray(entry)
+            self._note = f"({spec.kind}, {spec.policy}) enters at ({entry[0]:.2f}, {entry[1]:.2f})"
         vx = vy = 0.0
         if self.placed and pos is not None and spec.policy == "plugin":
             v = self.plugin.act(IgdIntruderObs(t, pos.copy(), rxy.copy()))
@@ -122,6 +125,11 @@ class IgdIntruderNode:
                 if nrm > 1e-12:
                     vx, vy = d[0] / nrm * spec.v, d[1] / nrm * spec.v
         out.append(mav.MAVLink_velocity_cmd_message(self.tick, float(vx), float(vy)))
+        if self.tel is not None and pos is not None:
+            self.tel.set_tick(self.tick, self.sc.dt)
+            goal = None if spec.kind != "crosser" or spec.policy in ("plugin", "scripted") else (pos[0], self.c.height)
+            self.tel.intruder_decision(pos, (vx, vy), goal, self._note)
+            self._note = None
         return [(keys.cmd(self.run_id, self.name), out)]
 
     def result(self) -> dict[str, Any]:

@@ -441,7 +441,8 @@ class IgdRobotNode(TeamRecords, PeerInbox):
             self.epochs += 1
             if self.tel is not None:
                 self.tel.set_tick(self.tick, self.sc.dt)
-                self.tel.igd_agent(self.mode, self.last_payoffs, self.c.centre(self.target))
+                self.tel.igd_agent(self.mode, self.last_payoffs, self.c.centre(self.target),
+                                   {j: self.c.centre(tm.cell) for j, tm in self.team.items()})
         goal = self.c.centre(self.target)
         d = goal - np.asarray(self.xy)
         dist = float(np.hypot(*d))

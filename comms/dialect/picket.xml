@@ -126,6 +126,19 @@
       <field type="uint16_t" name="ticks">Latency in ticks.</field>
       <field type="uint16_t" name="jitter">Latency jitter in ticks.</field>
       <field type="uint8_t[64]" name="groups">Partition: group number + 1 of each system id (0: not listed).</field>
+      <extensions/>
+      <field type="uint32_t" name="request">Runtime injection: the request id its FAULT_ACK names (0: none).</field>
+      <field type="float" name="p_gb">Burst: probability of going from the good state to the bad per frame.</field>
+      <field type="float" name="p_bg">Burst: probability of going from the bad state to the good per frame.</field>
+      <field type="float" name="loss_good">Burst: loss probability in the good state.</field>
+      <field type="float" name="loss_bad">Burst: loss probability in the bad state.</field>
+    </message>
+    <message id="52012" name="FAULT_ACK">
+      <description>World to `picket fault`: a runtime injection was applied (at tick) or rejected (why).</description>
+      <field type="uint32_t" name="request">The request id of the FAULT_EVENT.</field>
+      <field type="uint32_t" name="tick">Applied: the tick from which it acts. Rejected: the tick of the rejection.</field>
+      <field type="uint8_t" name="applied">1 applied, 0 rejected.</field>
+      <field type="char[80]" name="reason">Rejected: why (empty when applied).</field>
     </message>
     <message id="52020" name="CELL_SCAN">
       <description>Robot to teammates: it scanned a cell (IGD, Ch. 7).</description>

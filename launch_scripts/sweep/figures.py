@@ -1,9 +1,25 @@
 """A sweep's figures: each kind's plotted metrics against the plot's x, one series per combination
-of the other grid keys, with the 95 % intervals of stats.csv and n in the legend."""
+of the other grid keys, with the 95 % intervals of stats.csv and n in the legend.
+
+Series at the same x are dodged (a small horizontal offset each) and each has its own colour and
+marker, so that no point or interval hides another; margin figures draw the line at 0 (intercepted
+at or above) and, where the sweep's scenarios give ε, the line at ε (a robot on the crossing).
+The legend sits below the axes, where it covers no data.
+
+    python -m launch_scripts.sweep.figures SWEEP_DIR...
+
+redraws a sweep directory's figures from its stats.csv (and its exact/ and cfg/ files where it has
+them) without running or recomputing anything.
+"""
 
 from __future__ import annotations
 
+import argparse
+import csv
 import json
+import math
+import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,26 +27,49 @@ from typing import Any
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import Experiment
 
-#: (metric, file, y label) per kind; a second metric after "+" is drawn dashed, without interval.
-FIGURES: dict[str, list[tuple[str, str, str]]] = {
-    "intercept": [("escape_rate", "escape_rate.png", "escape rate (95 % Wilson CI)"),
-                  ("min_margin", "margin.png", "mean minimum margin, m (95 % t CI)")],
-    "igd": [("detection_rate", "detection_rate.png", "detection rate (95 % Wilson CI)")],
-    "nav": [("collision_rate+reach_rate", "collisions.png", "share of runs (collision: 95 % Wilson CI)")],
+#: (metric, file, y label, title) per kind; a second metric after "+" is drawn dashed with open markers.
+FIGURES: dict[str, list[tuple[str, str, str, str]]] = {
+    "intercept": [("escape_rate", "escape_rate.png", "escape rate (fraction of runs)", "escape rate"),
+                  ("min_margin", "margin.png", "mean minimum margin ε − d_k (m)", "mean minimum margin ε − d_k")],
+    "igd": [("detection_rate", "detection_rate.png", "detection rate (fraction of runs)", "detection rate")],
+    "nav": [("collision_rate+reach_rate", "collisions.png", "fraction of runs", "collisions and goal reached")],
 }
 
 #: Words for the grid keys the shipped experiments use (axis labels are words with units).
 AXIS_WORDS = {
-    "faults[0].p": "dropout probability p", "faults[0].radius": "jammer radius (m)", "faults": "faults",
+    "faults[0].p": "dropout probability p", "faults[0].radius": "jammer radius (m)", "faults": "faults injected",
     "robots.policy": "method", "corridor.k": "corridor k (2k blocks)", "intruders[0].kind": "intruder kind",
     "intruders[0].v": "intruder speed v_I (m/s)", "intruders[0].policy": "intruder policy",
-    "intruders": "intruders", "robots.eta": "η of (6.9)", "robots.law": "law", "robots.safety": "safety extension",
+    "intruders": "intruders (policy × number)", "robots.eta": "η of (6.9)", "robots.law": "navigation law",
+    "robots.safety": "safety extension",
     "robots.mu4": "μ4", "robots.sojourn": "sojourn time (s)", "field.speed_fraction": "obstacle speed / robot speed",
+    "robots.n": "number of robots", "robots.eps": "ε (m)", "robots.k": "k", "robots.v_max": "robot speed V_R (m/s)",
+    "robots.v": "robot speed v (m/s)", "intruders[0].v_max": "intruder speed V_I (m/s)",
+    "dt": "time step dt (s)", "duration": "duration (s)", "corridor.R": "sensing radius R (m)",
+    "robots.lam": "intrusion rate λ (1/(m² s))",
 }
+
+#: One marker per series (with its own colour), so that series stay apart in print and in grey.
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+
+#: Symbols written as matplotlib mathtext in the figures (the report's tables keep them plain).
+_TEX = {"v_I": "$v_I$", "V_I": "$V_I$", "V_R": "$V_R$", "d_k": "$d_k$", "μ4": r"$\mu_4$"}
 
 
 def axis_words(key: str) -> str:
-    return AXIS_WORDS.get(key, key)
+    """A grid key in words: its entry in AXIS_WORDS, else the path's names without its syntax
+    (``robots.v_max`` -> ``robots v max``)."""
+    if key in AXIS_WORDS:
+        return AXIS_WORDS[key]
+    words = [p.split("[")[0].replace("_", " ") for p in key.split(".")]
+    return " ".join(w for w in words if w) or key
+
+
+def tex(text: str) -> str:
+    """The symbols of _TEX as mathtext where they stand as words (``igd_killed`` stays as it is)."""
+    for plain, math_ in _TEX.items():
+        text = re.sub(rf"(?<![\w$]){re.escape(plain)}(?![\w$])", lambda _: math_, text)
+    return text
 
 
 def short(v: Any) -> str:
@@ -61,15 +100,25 @@ class Series:
     def pos(self, v: Any) -> float:
         return float(v) if self.numeric else float(next(k for k, w in enumerate(self.xvals) if w == v))
 
+    def offsets(self, slots: int) -> list[float]:
+        """A horizontal offset per series slot: together they span at most 5 % of the x range and
+        a third of the smallest gap between two grid values, centred on the grid value."""
+        ps = sorted({self.pos(v) for v in self.xvals})
+        span = (ps[-1] - ps[0]) or 1.0
+        gap = min((b - a for a, b in zip(ps, ps[1:])), default=span)
+        width = min(0.05 * span, gap / 3) if slots > 1 else 0.0
+        return [(i - (slots - 1) / 2) * width / max(1, slots - 1) for i in range(slots)]
+
     def finish(self, ax: Any, ylabel: str) -> None:
-        if not self.numeric:
-            ax.set_xticks(range(len(self.xvals)))
-            ax.set_xticklabels([short(v) for v in self.xvals], fontsize=7)
-        else:  # ticks at the grid's own values
-            ax.set_xticks([float(v) for v in self.xvals])
-            ax.set_xticklabels([short(v) for v in self.xvals], fontsize=7)
-        ax.set_xlabel(axis_words(self.x))
-        ax.set_ylabel(ylabel)
+        """Ticks at the grid's own values (their words where not numbers), the axis labels, a grid."""
+        ax.set_xticks([self.pos(v) for v in self.xvals])
+        ax.set_xticklabels([short(v).replace("_", " ") for v in self.xvals], fontsize=8)
+        ax.tick_params(axis="y", labelsize=8)
+        ps = [self.pos(v) for v in self.xvals]
+        pad = 0.06 * ((max(ps) - min(ps)) or 1.0)
+        ax.set_xlim(min(ps) - pad, max(ps) + pad)
+        ax.set_xlabel(tex(axis_words(self.x)))
+        ax.set_ylabel(tex(ylabel))
         ax.grid(alpha=0.3)
 
 
@@ -84,16 +133,106 @@ def series(ex: Experiment, stats: list[dict[str, Any]]) -> Series | None:
     sr = Series(x, xvals, numeric, {})
     for st in stats:
         pt = json.loads(st["point"])
-        label = ", ".join(f"{axis_words(k)} = {short(pt[k])}" for k in others) or ex.name
+        label = ", ".join(f"{axis_words(k)} = {short(pt[k])}" for k in others) or "all runs"
         sr.groups.setdefault(label, []).append({**st, "_x": pt[x]})
     for g in sr.groups.values():
         g.sort(key=lambda r: sr.pos(r["_x"]))
     return sr
 
 
+def _ntxt(g: list[dict[str, Any]], name: str) -> str:
+    ns = sorted({int(r[f"{name}_n"]) for r in g if r[f"{name}_n"] == r[f"{name}_n"]})
+    if not ns:
+        return "n = 0"
+    return f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}–{ns[-1]}"
+
+
+def _err(g: list[dict[str, Any]], name: str) -> list[list[float]]:
+    """The interval as error-bar lengths below and above (0 where the metric has no value)."""
+    def ok(r: dict[str, Any]) -> bool:
+        return all(isinstance(r.get(c), (int, float)) and r[c] == r[c] for c in (name, f"{name}_lo", f"{name}_hi"))
+    return [[max(0.0, r[name] - r[f"{name}_lo"]) if ok(r) else 0.0 for r in g],
+            [max(0.0, r[f"{name}_hi"] - r[name]) if ok(r) else 0.0 for r in g]]
+
+
+def _draw(ax: Any, sr: Series, kind: str, names: list[str], exact: dict[str, float] | None) -> None:
+    """Every (metric, series) pair at its own dodge slot; series by colour and marker, metrics by
+    line style (the second dashed, open markers); the exact headline as a cross at its series' x."""
+    offs = sr.offsets(len(names) * len(sr.groups))
+    one = len(names) == 1
+    for j, name in enumerate(names):
+        m = T.metric(kind, name)
+        for gi, (label, g) in enumerate(sr.groups.items()):
+            xs = [sr.pos(r["_x"]) + offs[j * len(sr.groups) + gi] for r in g]
+            color, marker = f"C{gi % 10}", MARKERS[gi % len(MARKERS)]
+            what = label if one else (m.label if label == "all runs" else f"{m.label}, {label}")
+            ax.errorbar(xs, [r[name] for r in g], yerr=_err(g, name), color=color, marker=marker, capsize=3,
+                        markersize=6, linestyle="-" if j == 0 else "--", mfc=color if j == 0 else "white",
+                        label=tex(f"{what} ({_ntxt(g, name)})"))
+            pts = [(x, exact[r["point"]]) for x, r in zip(xs, g) if exact and m.headline and r["point"] in exact]
+            if pts:
+                ax.plot(*zip(*pts), marker="x", linestyle="none", markersize=10, mew=1.6, color=color,
+                        label="_nolegend_", zorder=4)
+    if exact and any(T.metric(kind, n).headline for n in names):
+        ax.plot([], [], marker="x", linestyle="none", markersize=10, mew=1.6, color="0.2",
+                label="exact expectation over the appearance time (in its series' colour)")
+
+
+def _reference_lines(ax: Any, eps: list[float]) -> None:
+    """The margin's two lines: 0 (intercepted at or above, escaped below) and ε, its ceiling."""
+    ax.axhline(0.0, color="k", linewidth=1.0, label="margin 0: intercepted at or above, escaped below", zorder=1)
+    for e in eps:
+        ax.axhline(e, color="0.35", linestyle=":", linewidth=1.2, zorder=1,
+                   label=f"margin ε = {e:g} m: a robot on the crossing point (the most it can be)")
+
+
+def _legend(fig: Any, ax: Any, title: str) -> None:
+    """Below the axes (outside the data), one column, the interval named in its title."""
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(handles)), key=lambda i: labels[i].startswith("margin"))  # the data first
+    handles, labels = [handles[i] for i in order], [labels[i] for i in order]
+    fig.legend(handles, labels, loc="outside lower center", fontsize=8, title=title, title_fontsize=8,
+               frameon=False)
+
+
+def interval_words(kind: str, names: list[str]) -> str:
+    ms = [T.metric(kind, n) for n in names]
+    what = {"rate": "95 % Wilson interval", "mean": "95 % Student t interval of the mean"}
+    ws = sorted({what[m.kind] for m in ms})
+    return f"bars: {' / '.join(ws)}; n: runs where the metric is defined, per point"
+
+
+def metric_figure(sr: Series, ex: Experiment, kind: str, spec: str, ylabel: str, title: str,
+                  exact: dict[str, float] | None = None, eps: list[float] | None = None,
+                  tag: str | None = None) -> Any:
+    """One figure of a kind's metric (``a+b``: two metrics) against the plot's x; the figure is
+    returned open (the caller saves and closes it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = spec.split("+")
+    entries = len(names) * len(sr.groups) + (1 if exact else 0) + (1 + len(eps or []) if "min_margin" in names else 0)
+    fig, ax = plt.subplots(figsize=(6.4, 3.9 + 0.2 * entries), layout="constrained")
+    _draw(ax, sr, kind, names, exact)
+    if "min_margin" in names:
+        _reference_lines(ax, eps or [])
+    if all(T.metric(kind, n).kind == "rate" for n in names):
+        ax.set_ylim(-0.04, 1.04)
+    sr.finish(ax, ylabel)
+    fig.suptitle(tex(f"{title} against {axis_words(sr.x).split(' (')[0]}"), fontsize=10)
+    ax.set_title(f"sweep {tag or ex.name}", fontsize=8, color="0.35")
+    _legend(fig, ax, interval_words(kind, names))
+    return fig
+
+
 def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any]],
-                  exact: dict[str, float] | None = None) -> list[Path]:
-    """The kind's figures. ``exact``: point (JSON) -> the headline's exact value, drawn as a cross."""
+                  exact: dict[str, float] | None = None, eps: list[float] | None = None,
+                  tag: str | None = None) -> list[Path]:
+    """The kind's figures. ``exact``: point (JSON) -> the headline's exact value, drawn as a cross;
+    ``eps``: the ε of the margin figure (default: read from the sweep's cfg/ files); ``tag``: the
+    sweep's name in the figures (default: the experiment's)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -102,63 +241,131 @@ def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any
     sr = series(ex, stats)
     if sr is None:
         return []
+    if eps is None:
+        eps = sorted(set(eps_by_point(Path(sd)).values()))
     made = []
-    n_groups = max(1, len(sr.groups))
-    span = (max(sr.pos(v) for v in sr.xvals) - min(sr.pos(v) for v in sr.xvals)) or 1.0
-    for spec, fname, ylabel in FIGURES[kind]:
-        name, _, second = spec.partition("+")
-        m = T.metric(kind, name)
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for gi, (label, g) in enumerate(sr.groups.items()):
-            # series at the same x are offset a little so that none hides another
-            off = (gi - (n_groups - 1) / 2) * 0.012 * span
-            xs = [sr.pos(r["_x"]) + off for r in g]
-            ys = [r[name] for r in g]
-            err = [[max(0.0, r[name] - r[f"{name}_lo"]) if r[name] == r[name] else 0.0 for r in g],
-                   [max(0.0, r[f"{name}_hi"] - r[name]) if r[name] == r[name] else 0.0 for r in g]]
-            ns = sorted({int(r[f"{name}_n"]) for r in g})
-            ntxt = f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}–{ns[-1]}"
-            line = ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=f"{m.label}, {label} ({ntxt})")
-            ex_pts = [(x, exact[r["point"]]) for x, r in zip(xs, g) if exact and r["point"] in exact and m.headline]
-            if ex_pts:
-                ax.plot([p[0] for p in ex_pts], [p[1] for p in ex_pts], marker="x", linestyle="none", markersize=9,
-                        color=line[0].get_color(), label="× exact over the appearance time" if gi == 0 else "_nolegend_")
-            if second:
-                m2 = T.metric(kind, second)
-                ax.plot(xs, [r[second] for r in g], marker="s", linestyle="--", color=line[0].get_color(),
-                        label=f"{m2.label}, {label}")
-        if name == "min_margin":
-            ax.axhline(0.0, color="k", linewidth=0.8)
-        if m.kind == "rate":
-            ax.set_ylim(-0.03, 1.03)
-        sr.finish(ax, ylabel)
-        ax.set_title(ex.name)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(sd / fname, dpi=110)
+    for spec, fname, ylabel, title in FIGURES[kind]:
+        fig = metric_figure(sr, ex, kind, spec, ylabel, title, exact, eps, tag)
+        fig.savefig(Path(sd) / fname, dpi=110)
         plt.close(fig)
-        made.append(sd / fname)
+        made.append(Path(sd) / fname)
     if kind == "igd":
-        made += _modes_figure(sd, sr, plt)
+        made += _modes_figure(Path(sd), sr, plt, tag or ex.name)
     return made
 
 
-def _modes_figure(sd: Path, sr: Series, plt: Any) -> list[Path]:
+MODES = (("coop_share", "coop"), ("noncoop_share", "non-coop"), ("absent_share", "absent"))
+
+
+def _modes_figure(sd: Path, sr: Series, plt: Any, tag: str) -> list[Path]:
     """The share of epochs in each game mode, for the series that play IGD."""
-    playing = {lb: g for lb, g in sr.groups.items()
-               if any((r["coop_share"] or 0) + (r["noncoop_share"] or 0) > 0 for r in g if r["coop_share"] == r["coop_share"])}
+    playing = {lb: g for lb, g in sr.groups.items() if any((r["coop_share"] or 0) + (r["noncoop_share"] or 0) > 0
+                                                         for r in g if r["coop_share"] == r["coop_share"])}
     if not playing:
         return []
-    fig, axs = plt.subplots(1, len(playing), figsize=(4.2 * len(playing), 3.6), squeeze=False)
+    fig, axs = plt.subplots(1, len(playing), figsize=(max(5.4, 4.4 * len(playing)), 4.4), squeeze=False, sharey=True,
+                            layout="constrained")
+    offs = sr.offsets(len(MODES))
     for ax, (label, g) in zip(axs[0], playing.items()):
-        xs = [sr.pos(r["_x"]) for r in g]
-        for col, name in (("coop_share", "coop"), ("noncoop_share", "non-coop"), ("absent_share", "absent")):
-            ax.plot(xs, [r[col] for r in g], marker="o", label=name)
+        for i, (col, name) in enumerate(MODES):
+            xs = [sr.pos(r["_x"]) + offs[i] for r in g]
+            ax.errorbar(xs, [r[col] for r in g], yerr=_err(g, col), marker=MARKERS[i], color=f"C{i}", capsize=3,
+                        markersize=5, label=name)
         sr.finish(ax, "share of epochs")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_title(label, fontsize=8)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title(tex(f"{label} ({_ntxt(g, 'coop_share')} runs)"), fontsize=8)
+    for ax in axs[0][1:]:
+        ax.set_ylabel("")
+    fig.suptitle(tex(f"game mode of the epochs against {axis_words(sr.x).split(' (')[0]}") + f"\nsweep {tag}",
+                 fontsize=10)
+    handles, labels = axs[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8, frameon=False,
+               title="mean share of a run's epochs; bars: 95 % Student t interval", title_fontsize=8)
     fig.savefig(sd / "modes.png", dpi=110)
     plt.close(fig)
     return [sd / "modes.png"]
+
+
+# --------------------------------------------------------------------------- redrawing a sweep directory
+
+
+def read_stats(path: Path, grid: list[str]) -> list[dict[str, Any]]:
+    """stats.csv with its numbers as floats (nan where empty); the grid values and point as written."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        line: dict[str, Any] = {}
+        for k, v in r.items():
+            if k in grid or k == "point":
+                line[k] = v
+                continue
+            try:
+                line[k] = float(v) if v != "" else math.nan
+            except ValueError:
+                line[k] = v
+        out.append(line)
+    return out
+
+
+def eps_by_point(sd: Path) -> dict[str, float]:
+    """Point (JSON) -> the robots' ε of its scenario, from the sweep's manifest and cfg/ files
+    (empty where the sweep has none)."""
+    try:
+        man = json.loads((Path(sd) / "manifest.json").read_text())
+        out = {}
+        for p in man.get("points") or []:
+            cfg = json.loads((Path(sd) / p["cfg"]).read_text())
+            e = (cfg.get("robots") or {}).get("eps")
+            if isinstance(e, (int, float)):
+                out[json.dumps(p["point"], sort_keys=True)] = float(e)
+        return out
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def exact_by_point(sd: Path) -> dict[str, float]:
+    """Point (JSON) -> its cached exact headline (exact/<cfg key>.json, written by the report)."""
+    try:
+        man = json.loads((Path(sd) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    for p in man.get("points") or []:
+        try:
+            e = json.loads((Path(sd) / "exact" / f"{p['cfg_key']}.json").read_text())
+        except (OSError, ValueError, KeyError):
+            continue
+        if e.get("exact"):
+            out[json.dumps(p["point"], sort_keys=True)] = float(e["p_detect"])
+    return out
+
+
+def redraw(sd: Path) -> list[Path]:
+    """A sweep directory's figures again, from its manifest.json, stats.csv, exact/ and cfg/ (no
+    run, no statistic recomputed); the figures name the sweep by its directory."""
+    from picket.config import load
+
+    sd = Path(sd)
+    man = json.loads((sd / "manifest.json").read_text())
+    ex = load(Experiment, man["effective"])
+    stats = read_stats(sd / "stats.csv", list(ex.grid))
+    return write_figures(sd, ex, man["kind"], stats, exact_by_point(sd) or None, tag=sd.name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.sweep.figures",
+                                 description="redraw sweep directories' figures from their stats.csv")
+    ap.add_argument("sweep_dir", nargs="+")
+    a = ap.parse_args(argv)
+    for d in a.sweep_dir:
+        if not (Path(d) / "stats.csv").is_file() or not (Path(d) / "manifest.json").is_file():
+            print(f"picket: error: {d} has no stats.csv and manifest.json (run picket report first)", file=sys.stderr)
+            return 2
+        for p in redraw(Path(d)):
+            print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -43,7 +43,7 @@ def _argv(cfg: Path, seed: int, out: Path, run_id: str, engine: str, record: boo
             "--run-id", run_id]
     if viewer:
         return argv + ["--viewer"]
-    return argv + (["--headless"] if record else ["--headless", "--no-telemetry"])
+    return argv + ([] if record else ["--no-telemetry"])
 
 
 def _digest_of(run_dir: Path) -> str | None:

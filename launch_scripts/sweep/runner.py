@@ -75,7 +75,7 @@ def _argv(ld: Loaded, task: Task, cfg: Path, runs: Path, record: bool) -> list[s
         return [sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", str(task.seed),
                 "--out", str(runs), "--run-id", task.run_id]
     argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
-            "--out", str(runs), "--run-id", task.run_id, "--headless"]
+            "--out", str(runs), "--run-id", task.run_id]
     return argv if record else argv + ["--no-telemetry"]
 
 

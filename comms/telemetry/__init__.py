@@ -1,0 +1,25 @@
+"""All of picket's Rerun code, one package, so the next rerun-sdk API change touches it alone.
+
+Every process logs into the same recording: application id ``picket`` and the run id as the
+recording id. Each process writes its own part file (``parts/<node>.rrd``); the launcher merges
+them into ``recording.rrd`` when the run ends. Live viewing (``picket run --viewer/--serve``) adds a
+gRPC sink. Logging is batched: one ``Points2D`` for the whole swarm per tick, one ``Scalars`` per
+agent per tick. The kind-independent part is core.py; each kind's entities and blueprint are in
+its own module (intercept.py, igd.py, nav.py), and blueprint.py has the layout as data."""
+
+from __future__ import annotations
+
+from comms.telemetry.core import APP_ID, LINK_COLOURS, ORPHAN_GRACE, TelemetryCore, install_exit_handlers
+from comms.telemetry.files import merge, recording_ids, read_entities, rerun_exe, timeline_max, verify
+from comms.telemetry.igd import IgdLog
+from comms.telemetry.intercept import InterceptLog
+from comms.telemetry.nav import NavLog
+
+
+class Telemetry(InterceptLog, IgdLog, NavLog, TelemetryCore):
+    """A process's Rerun stream: the core (sinks, time, batching, comms, intruders, blueprint) and
+    each kind's logging calls."""
+
+
+__all__ = ["APP_ID", "LINK_COLOURS", "ORPHAN_GRACE", "Telemetry", "install_exit_handlers", "merge",
+           "recording_ids", "read_entities", "rerun_exe", "timeline_max", "verify"]

@@ -1,0 +1,256 @@
+"""The kind-independent part of picket's Rerun stream: sinks, time, batching, the comms graph,
+the events, the intruders' decisions and the blueprint. Every Rerun call of picket is in this
+package (comms/telemetry/), so the next rerun-sdk API change touches it alone."""
+
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from comms.telemetry import blueprint as bp
+
+APP_ID = "picket"
+
+GREEN = (40, 200, 80)
+RED = (230, 50, 50)
+BLUE = (60, 120, 230)
+ORANGE = (250, 150, 30)
+GREY = (150, 150, 150)
+
+#: the state of a directed link in a tick (comms/faults.py verdict reasons, plus up/delayed/dead)
+#: and its colour on the map; metrics/links/<state> counts the links in each state every tick
+LINK_COLOURS = {"up": (40, 200, 80), "delayed": (230, 210, 40), "drop": (230, 50, 50),
+                "burst": (200, 30, 120), "jam": (160, 60, 230), "partition": (250, 150, 30),
+                "range": (110, 110, 110), "dead": (60, 60, 60)}
+
+#: s an orphaned child (its launcher gone) gets to finish its ``finally`` blocks before it exits hard
+ORPHAN_GRACE = 1.0
+
+
+def install_exit_handlers() -> None:
+    """SIGTERM/SIGINT -> SystemExit, so ``finally`` blocks run and file sinks get their footer.
+
+    A child of the launcher ($PICKET_PARENT_PID) also gets a watchdog thread: once its parent is gone
+    (the kernel's PR_SET_PDEATHSIG SIGTERM may find the main thread blocked, and closing the Zenoh
+    session can block for good — the router lived in the launcher), it ends the process
+    ORPHAN_GRACE s later whatever it is doing. Measured without it: children of a SIGKILLed
+    launcher still alive 15 s later."""
+    from picket.proc import PARENT_ENV
+
+    want = os.environ.get(PARENT_ENV)
+    if want and want.isdigit():
+        import threading
+        import time
+
+        def _watch() -> None:
+            while os.getppid() == int(want):
+                time.sleep(0.1)
+            time.sleep(ORPHAN_GRACE)
+            os._exit(128 + signal.SIGTERM)
+
+        threading.Thread(target=_watch, name="orphan-watchdog", daemon=True).start()
+
+    def _h(signum: int, _frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _h)
+    signal.signal(signal.SIGINT, _h)
+
+
+class Columns:
+    """Rows of one entity buffered for ``send_columns`` (0.4 µs a row instead of tens of µs a
+    ``log`` call): per row a tick and a list of values (scalars), or points (and per-row colours)."""
+
+    def __init__(self, entity: str, kind: str):
+        self.entity, self.kind = entity, kind
+        self.ticks: list[int] = []
+        self.rows: list[np.ndarray] = []
+        self.colors: list[Any] = []
+
+    def add(self, tick: int, row: Any, colors: Any = None) -> None:
+        self.ticks.append(int(tick))
+        self.rows.append(np.asarray(row, float))
+        if colors is not None:
+            self.colors.append(colors)
+
+    def flush(self, rr: Any, rec: Any, dt: float) -> None:
+        if not self.ticks:
+            return
+        t = np.asarray(self.ticks)
+        idx = [rr.TimeColumn("tick", sequence=t), rr.TimeColumn("sim_time", duration=t * dt)]
+        if self.kind == "scalars":
+            lens = [len(r) for r in self.rows]
+            cols = rr.Scalars.columns(scalars=np.concatenate(self.rows)).partition(lens)
+            rec.send_columns(self.entity, indexes=idx, columns=cols)
+        else:
+            pts = [r.reshape(-1, 2) for r in self.rows]
+            lens = [len(p) for p in pts]
+            cols = list(rr.Points2D.columns(positions=np.concatenate(pts)).partition(lens))
+            if self.colors:
+                cols += list(rr.Points2D.columns(colors=np.concatenate(self.colors)).partition(lens))
+            rec.send_columns(self.entity, indexes=idx, columns=cols)
+        self.ticks, self.rows, self.colors = [], [], []
+
+
+class TelemetryCore:
+    """A process's Rerun recording stream, or a no-op when disabled.
+
+    Per-tick data (positions, scalars) is buffered and sent as columns every ``flush_every``
+    ticks and at ``close()``; styles and labels that do not change are logged once, static.
+    ``grpc_url``: also stream live to a viewer; ``close`` waits at most ``flush_timeout`` s for it.
+    """
+
+    def __init__(self, run_id: str, node: str, path: str | Path | None, grpc_url: str | None = None,
+                 enabled: bool = True, flush_every: int = 100, flush_timeout: float = 5.0):
+        self.node = node
+        self.enabled = enabled and (path is not None or grpc_url is not None) \
+            and os.environ.get("RERUN", "").lower() != "off"
+        self.rec: Any = None
+        self.dt = 1.0
+        self.tick = 0
+        self.flush_every = flush_every
+        self.flush_timeout = flush_timeout
+        self._cols: dict[str, Columns] = {}
+        self._static_done: set[str] = set()
+        if not self.enabled:
+            return
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+        sinks = []
+        if path is not None:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(path)))
+        if grpc_url:
+            sinks.append(rr.GrpcSink(grpc_url))
+        self.rec.set_sinks(*sinks)
+
+    # ---- time
+    def set_tick(self, tick: int, dt: float) -> None:
+        if self.rec is None:
+            return
+        if tick // self.flush_every != self.tick // self.flush_every:
+            self.flush_columns()
+        self.tick, self.dt = int(tick), float(dt)
+        self.rec.set_time("tick", sequence=int(tick))
+        self.rec.set_time("sim_time", duration=float(tick) * dt)
+
+    def _col(self, entity: str, kind: str) -> Columns:
+        c = self._cols.get(entity)
+        if c is None:
+            c = self._cols[entity] = Columns(entity, kind)
+        return c
+
+    def flush_columns(self) -> None:
+        if self.rec is None:
+            return
+        for c in self._cols.values():
+            c.flush(self.rr, self.rec, self.dt)
+
+    def _style(self, entity: str, **fields: Any) -> None:
+        """Log unchanging styles (colours, radii, labels) of an entity once, static."""
+        if entity in self._static_done:
+            return
+        self._static_done.add(entity)
+        self.rec.log(entity, self.rr.Points2D.from_fields(**fields), static=True)
+
+    def _flip(self, *roots: str) -> None:
+        """2-D views draw y downwards and ignore ViewCoordinates (rerun#1387): flip the map so
+        that y points up; logged values stay in world coordinates."""
+        flip = self.rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]])
+        for r in roots:
+            self.rec.log(r, flip, static=True)
+
+    # ---- generic helpers
+    def text(self, entity: str, msg: str, level: str = "INFO") -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.TextLog(msg, level=level))
+
+    def points(self, entity: str, xy: np.ndarray, labels: Sequence[str] | None = None,
+               colors: Any = None, radii: float | Sequence[float] = 0.15,
+               class_ids: Sequence[int] | None = None, static: bool = False) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.Points2D(np.asarray(xy, float).reshape(-1, 2), labels=labels,
+                                              colors=colors, radii=radii, class_ids=class_ids),
+                     static=static)
+
+    def strips(self, entity: str, strips: list[np.ndarray], colors: Any = None, radii: float = 0.03,
+               static: bool = False) -> None:
+        if self.rec is None:
+            return
+        self.rec.log(entity, self.rr.LineStrips2D([np.asarray(s, float) for s in strips],
+                                                  colors=colors, radii=radii), static=static)
+
+    # ---- the comms graph (every kind's world)
+    def comms(self, segments: list[np.ndarray], states: list[str],
+              jams: list[tuple[tuple[float, float], float]]) -> None:
+        """The comms graph of this tick (one LineStrips2D, coloured by link state) and the jam zones."""
+        if self.rec is None:
+            return
+        rr = self.rr
+        cols = [LINK_COLOURS.get(s, (255, 255, 255)) for s in states]
+        self.rec.log("world/comms", rr.LineStrips2D(segments, colors=cols, radii=0.05,
+                                                      labels=states if len(states) <= 12 else None))
+        if jams or "world/jams" in self._static_done:
+            self._static_done.add("world/jams")
+            self.rec.log("world/jams", rr.Ellipses2D(centers=[c for c, _ in jams],
+                                                     half_sizes=[[r, r] for _, r in jams],
+                                                     colors=[(160, 60, 230)]))
+
+    def link_states(self, counts: dict[str, int]) -> None:
+        """Per tick: how many directed neighbour links are in each state of LINK_COLOURS
+        (metrics/links/<state>; zero included, so every series is continuous)."""
+        if self.rec is None:
+            return
+        if "metrics/links" not in self._static_done:
+            self._static_done.add("metrics/links")
+            for s, c in LINK_COLOURS.items():
+                self.rec.log(f"metrics/links/{s}", self.rr.SeriesLines(names=s, colors=[c]), static=True)
+        for s in LINK_COLOURS:
+            self._col(f"metrics/links/{s}", "scalars").add(self.tick, [counts.get(s, 0)])
+
+    # ---- intruders (every kind that has them)
+    def intruder_decision(self, xy: Any, vel: tuple[float, float], target: Any = None,
+                          note: str | None = None) -> None:
+        """An intruder's decision this tick, under agents/x<j>: its commanded velocity (an arrow
+        from its position, m/s drawn 1 s long), the point it heads for (``target``, m) and, when
+        it decides something new, one line of text (``note``)."""
+        if self.rec is None or xy is None:
+            return
+        rr, base = self.rr, f"agents/{self.node}"
+        o = np.asarray(xy, float).reshape(2)
+        self.rec.log(f"{base}/velocity", rr.Arrows2D(origins=[o], vectors=[np.asarray(vel, float)],
+                                                     colors=[ORANGE], radii=0.02))
+        self._col(f"{base}/speed", "scalars").add(self.tick, [float(np.hypot(*vel))])
+        if target is not None:
+            self.rec.log(f"{base}/target", rr.Points2D([np.asarray(target, float)], radii=0.12, colors=[RED],
+                                                       labels=[f"{self.node}'s target"]))
+        if note:
+            self.text(f"{base}/decisions", f"tick {self.tick}: {self.node} {note}")
+
+    # ---- blueprint
+    def send_views(self, layout: "bp.Layout") -> None:
+        """Send the run's blueprint (the world process does, once)."""
+        if self.rec is None:
+            return
+        self.rec.send_blueprint(bp.build(layout))
+
+    def close(self) -> None:
+        if self.rec is None:
+            return
+        try:
+            self.flush_columns()
+            self.rec.flush(timeout_sec=self.flush_timeout)
+        finally:
+            try:
+                self.rec.disconnect()
+            except Exception:
+                pass
+            self.rec = None
