@@ -61,7 +61,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         launcher.validate_file(path)
     except ConfigError as e:
         return _err(f"{path}: {e}")
-    # launcher.run checks the placement and --listen against --connect before it starts anything;
+    # launcher.run checks the placement and --listen against --router before it starts anything;
     # its ConfigError is one line and exit 2 (main)
     place = launcher.parse_place(a.place or [])
     if a.replay_faults:

@@ -29,6 +29,7 @@ from typing import Any
 from picket import nodes, runinfo
 from picket.config import ConfigError
 from picket import kinds
+from launch_scripts.progress import RunProgress
 from launch_scripts.viewer import Live
 from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo, write_json_atomic
@@ -196,7 +197,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
     sc0 = validate_file(scenario_path)
     if listen and connect:
-        raise ConfigError("", "--listen cannot be used with --connect (the run either hosts its "
+        raise ConfigError("", "--listen cannot be used with --router (the run either hosts its "
                           "router or uses an external one)")
     check_place(place, sc0)
     place = place or {}
@@ -215,16 +216,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
         (run_dir / d).mkdir()
     (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
-    live = Live()
-    if telemetry and (viewer or serve or viewer_url):
-        from launch_scripts.viewer import open_live
-
-        live = open_live(viewer, serve, viewer_url, run_dir / runinfo.LOGS / "viewer.log")
-        if live.note and not quiet:
-            print(f"picket: live viewing off: {live.note}; recording to {run_dir / 'recording.rrd'}",
-                  file=sys.stderr)
-        if live.web_url and not quiet:
-            print(f"picket: web viewer at {live.web_url}", file=sys.stderr)
+    live = _live(run_dir, telemetry, viewer, serve, viewer_url, quiet)
     grpc_url = live.grpc_url
 
     from comms.session import ZenohEndpoints, open_session
@@ -333,7 +325,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # ---- supervise
         world = children[0]
         by_node = {ch.node: ch for ch in children}
-        progress = _Progress(run_dir, quiet)
+        progress = RunProgress(run_dir, quiet)
         while True:
             progress.poll()
             while not kills.empty():
@@ -406,32 +398,18 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     return RunOutcome(code, run_dir, reason, summary, live)
 
 
-class _Progress:
-    """``picket run``'s progress line on stderr, about once a second (the world's progress.json):
-    tick, simulated time and the real-time factor. Overwritten in place on a terminal."""
+def _live(run_dir: Path, telemetry: bool, viewer: bool, serve: bool, viewer_url: str | None, quiet: bool) -> Live:
+    """The run's live sink (launch_scripts/viewer.py), and one line when it cannot be had."""
+    if not telemetry or not (viewer or serve or viewer_url):
+        return Live()
+    from launch_scripts.viewer import open_live
 
-    def __init__(self, run_dir: Path, quiet: bool):
-        self.run_dir, self.quiet = run_dir, quiet
-        self.tty = sys.stderr.isatty()
-        self.next = time.monotonic() + 1.0
-        self.last: dict[str, Any] | None = None
-
-    def poll(self) -> None:
-        if self.quiet or time.monotonic() < self.next:
-            return
-        self.next += 1.0
-        pr = runinfo.read_progress(self.run_dir)
-        if not pr or pr == self.last:
-            return
-        self.last = pr
-        of = f"/{pr['ticks']}" if pr.get("ticks") else ""
-        rtf = pr["sim_s"] / pr["wall_s"] if pr.get("wall_s") else float("nan")
-        line = f"picket: tick {pr['tick']}{of}, t = {pr['sim_s']:.1f} s simulated, {rtf:.2f}x real time"
-        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
-
-    def end(self) -> None:
-        if self.tty and self.last is not None and not self.quiet:
-            print(file=sys.stderr)
+    live = open_live(viewer, serve, viewer_url, run_dir / runinfo.LOGS / "viewer.log")
+    if live.note and not quiet:
+        print(f"picket: live viewing off: {live.note}; recording to {run_dir / 'recording.rrd'}", file=sys.stderr)
+    if live.web_url and not quiet:
+        print(f"picket: web viewer at {live.web_url}", file=sys.stderr)
+    return live
 
 
 def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:

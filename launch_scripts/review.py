@@ -30,17 +30,17 @@ def add_parser(sub: Any) -> None:
 
 def sweep_recording(sd: Path, run_id: str) -> Path:
     """The recording of a sweep row: the one the row names, one recorded earlier, or a new one."""
-    from launch_scripts import sweep
+    from launch_scripts.sweep.rerun import find_row, rerun
 
     if not (sd / "manifest.json").is_file():
         raise ConfigError("SWEEP_DIR", f"{sd} is not a sweep directory (no manifest.json)")
-    row = sweep.find_row(sd, run_id)
+    row = find_row(sd, run_id)
     for p in ([sd / row["recording"]] if row.get("recording") else []) + \
             [sd / "recorded" / run_id / REC, *sorted((sd / "reruns").glob(f"{run_id}-processes-rec/{run_id}/{REC}"))]:
         if p.is_file():
             return p
     print(f"picket: row {run_id} kept no recording; re-running it with recording on", file=sys.stderr)
-    r = sweep.rerun(sd, run_id, "processes", record=True)
+    r = rerun(sd, run_id, "processes", record=True)
     if not (r.run_dir / REC).is_file():
         raise ConfigError("--run", f"the recorded re-run of {run_id} failed (see {r.run_dir})")
     if not r.same:

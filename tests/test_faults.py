@@ -269,3 +269,11 @@ def test_a_run_with_runtime_faults_replays_exactly(cli, tmp_path):
     assert s2["trajectory_digest"] == s1["trajectory_digest"]
     assert s2["killed"] == s1["killed"]
     assert {k: v["dropped"] for k, v in s2["links"].items()} == {k: v["dropped"] for k, v in s1["links"].items()}
+
+
+def test_fault_kind_codes_are_the_dialects():
+    """FaultKind's order is the dialect's PICKET_FAULT_KIND enum (comms/faults.py KIND_CODE)."""
+    from comms.faults import KIND_CODE
+    from comms.mavlink import mav
+
+    assert {k: getattr(mav, f"PICKET_FAULT_{k.upper()}") for k in KIND_CODE} == KIND_CODE

@@ -248,7 +248,7 @@ def single_host(netns_ok, tmp_path_factory):
     (["--place", "r1,r2=env", "--place", "r2=nice"], "--place: node 'r2' placed twice"),
     (["--place", "r1"], "--place: wants NODES=PREFIX"),
     (["--place", "r1= "], "--place: 'r1= ': empty command prefix"),
-    (["--listen", "tcp/127.0.0.1:7447", "--connect", "tcp/127.0.0.1:7448"], "--listen cannot be used with --connect"),
+    (["--listen", "tcp/127.0.0.1:7447", "--router", "tcp/127.0.0.1:7448"], "--listen cannot be used with --router"),
     (["--listen", "tcp/10.213.99.99:7447"], "--listen: cannot listen on tcp/10.213.99.99:7447"),  # not ours
 ])
 def test_bad_placement_is_one_line_and_exit_2_before_anything_starts(tmp_path, args, msg):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from comms.telemetry import blueprint as bp
@@ -18,15 +19,15 @@ IGD_JAM = '''
 kind = "jam"
 center = [1.5, 3.0]
 radius = 1.5
-start = 2.0
-end = 8.0
+start = 1.0
+end = 5.0
 '''
 
 #: (scenario, duration override s, extra TOML): one short recording per kind and law family
 VARIANTS = {
     "intercept": ("eps_faults", None, ""),
-    "siege": ("siege_pair", 4.0, ""),
-    "igd": ("igd_k1", 12.0, IGD_JAM),
+    "siege": ("siege_pair", 2.5, ""),
+    "igd": ("igd_k1", 8.0, IGD_JAM),
     "nav": ("nav_counterexample_pesa", 8.0, ""),
     "vff": ("vff_thesis", 3.0, ""),
 }
@@ -63,6 +64,8 @@ def test_every_view_shows_data(cli, tmp_path, variant):
         assert shown, f"{variant}: view {v.name!r} ({v.origin}, {v.contents}) shows no data"
         if v.name.startswith("r1: belief"):  # the truth beside what r1 believes and decides
             assert "/world/robots" in shown and any(e.startswith("/agents/r1/") for e in shown), shown
+            if variant in ("intercept", "siege", "igd"):
+                assert "/agents/r1/belief" in shown, shown
     names = " | ".join(v.name for v in views)
     for want in {"intercept": ["Laws", "Belief age", "W and margin", "Links by state", "Events"],
                  "siege": ["Laws", "W and margin"], "igd": ["IGD mode", "Payoff", "Links by state"],
@@ -90,3 +93,32 @@ def test_every_view_shows_data(cli, tmp_path, variant):
 ])
 def test_filter_rules(rules, origin, path, want):
     assert bp.matches(rules, origin, path) is want
+
+
+def test_framed_bounds_exact():
+    maps = (bp.View("map", "m"),)
+    (v,) = bp.framed(maps, np.asarray([[0.0, -1.0], [10.0, 4.0], [np.nan, 0.0]]), margin=0.1)
+    assert v.bounds == (-1.0, 11.0, -2.0, 5.0)  # 10 % of the larger side (10 m) on every side
+
+
+def test_blueprint_round_trip(tmp_path):
+    """What build() sends is what read_views() reads back out of a file (RrdReader)."""
+    import rerun as rr
+
+    lay = bp.Layout((bp.View("map", "A", "/", ("+ /world/**", "- /world/comms"),
+                             hide_labels=(("world/comms", "LineStrips2D"),), bounds=(0, 1, 0, 2)),
+                     bp.View("map", "B", "/", ("+ /agents/r1/**",))),
+                    (bp.View("series", "C", "/metrics", ("+ $origin/W/**",)), bp.View("text", "D", "/events")))
+    rec = rr.RecordingStream("picket", recording_id="rt")
+    path = tmp_path / "bp.rrd"
+    rec.save(str(path))
+    rec.send_blueprint(bp.build(lay))
+    rec.log("world/robots", rr.Points2D([[0, 0]]))
+    rec.flush()
+    rec.disconnect()
+    got = {v.name: v for v in bp.read_views(path)}
+    assert set(got) == {"A", "B", "C", "D"}
+    for v in lay.views():
+        g = got[v.name]
+        assert (g.cls, g.origin, [c.lstrip("+ ") for c in g.contents]) == \
+            (v.cls, v.origin, [c.lstrip("+ ") for c in v.contents]), (g, v)

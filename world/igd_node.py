@@ -33,7 +33,7 @@ class IgdWorldNode(FaultApplier):
         self.trajectory: list[Any] = []
         if self.tel is not None:
             self.tel.set_tick(0, sc.dt)
-            self.tel.igd_static(self.core.c, self.n)
+            self.tel.igd_static(self.core.c, self.n, len(sc.intruders))
 
     def observations(self) -> list[tuple[str, list[Any]]]:
         core = self.core

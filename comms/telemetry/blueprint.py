@@ -10,8 +10,10 @@ rule matches is left out. There is no other wildcard: ``/agents/*/law`` matches 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 #: what each view class draws (archetype names as the .rrd columns spell them)
 DRAWS = {"map": ("Points2D", "LineStrips2D", "Boxes2D", "Ellipses2D", "Arrows2D"),
@@ -28,6 +30,10 @@ class View:
     name: str
     origin: str = "/"
     contents: tuple[str, ...] = ("+ $origin/**",)
+    #: maps: (entity, archetype) whose labels this view hides (they would cover each other)
+    hide_labels: tuple[tuple[str, str], ...] = ()
+    #: maps: the world rectangle shown at first, (x_min, x_max, y_min, y_max) in m; None: fit
+    bounds: tuple[float, float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -43,14 +49,35 @@ class Layout:
         return self.maps + self.side
 
 
+def framed(maps: tuple[View, ...], pts: np.ndarray, margin: float = 0.1) -> tuple[View, ...]:
+    """The maps with their first frame set to the bounding box of ``pts`` ((k, 2) m), widened by
+    ``margin`` of its size on every side."""
+    p = np.asarray(pts, float).reshape(-1, 2)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if not len(p):
+        return maps
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    pad = margin * max(float((hi - lo).max()), 1.0)
+    b = (float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad))
+    return tuple(replace(v, bounds=b) for v in maps)
+
+
 def build(layout: Layout):
     """The rerun blueprint of a layout."""
     import rerun.blueprint as rrb
 
+    import rerun as rr
+
     make = {"map": rrb.Spatial2DView, "series": rrb.TimeSeriesView, "text": rrb.TextLogView}
 
     def one(v: View):
-        return make[v.cls](origin=v.origin, contents=list(v.contents), name=v.name)
+        kw: dict = {}
+        if v.hide_labels:
+            kw["overrides"] = {e: getattr(rr, arch).from_fields(show_labels=False) for e, arch in v.hide_labels}
+        if v.bounds is not None:  # the maps are drawn with y flipped (y up): flip the range too
+            x0, x1, y0, y1 = v.bounds
+            kw["visual_bounds"] = rrb.VisualBounds2D(x_range=[x0, x1], y_range=[-y1, -y0])
+        return make[v.cls](origin=v.origin, contents=list(v.contents), name=v.name, **kw)
 
     left = one(layout.maps[0]) if len(layout.maps) == 1 else rrb.Tabs(*[one(v) for v in layout.maps])
     right = rrb.Vertical(*[one(v) for v in layout.side],

@@ -20,19 +20,23 @@ from typing import Any
 
 import numpy as np
 
-from comms.telemetry.blueprint import Layout, View
+from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import BLUE, GREY, ORANGE, RED
-from comms.telemetry.intercept import events_view, links_view, per_robot, robot_tabs
+from comms.telemetry.intercept import events_view, intruder_targets, links_view, per_robot, robot_tabs, swarm_map
 
 #: the value of agents/r<i>/mode per game (agents/igd/robot.py MODE_*)
 MODE_LEGEND = "0 coop, 1 non-coop, 2 absent, 3 sweep, 4 deploy"
 
 
-def layout(n: int) -> Layout:
-    maps = (View("map", "Map: cells by scan age, robots, intruders", "/", ("+ /world/**", "+ /agents/**")),) \
+def layout(n: int, width: float = 0.0, height: float = 0.0, m: int = 0) -> Layout:
+    """The blueprint of a run with ``n`` robots and ``m`` intruders in a ``width`` × ``height``
+    corridor (m)."""
+    maps = (swarm_map("Map: cells by scan age, robots, intruders", n, intruder_targets(m)),) \
         + robot_tabs(n, ("/world/cells_grid", "/world/cells"))
+    if width > 0 and height > 0:
+        maps = framed(maps, np.asarray([[0.0, 0.0], [width, height]]))
     side = (View("series", f"IGD mode ({MODE_LEGEND})", "/agents", per_robot(n, "mode")),
-            View("series", "Payoff per move of the last decision", "/agents", per_robot(n, "payoff")),
+            View("series", "r1: payoff per move of its last decision", "/agents", ("+ $origin/r1/payoff",)),
             links_view(), events_view())
     return Layout(maps, side)
 
@@ -40,7 +44,7 @@ def layout(n: int) -> Layout:
 class IgdLog:
     """Mixin of comms.telemetry.Telemetry: what the IGD world and robots log."""
 
-    def igd_static(self, corridor: Any, n_robots: int) -> None:
+    def igd_static(self, corridor: Any, n_robots: int, n_intruders: int = 0) -> None:
         if self.rec is None:
             return
         rr = self.rr
@@ -49,7 +53,7 @@ class IgdLog:
                                                     colors=[GREY]), static=True)
         self._style("world/robots", labels=[f"r{i + 1}" for i in range(n_robots)], colors=[BLUE],
                     radii=[0.15], class_ids=list(range(1, n_robots + 1)))
-        self.send_views(layout(n_robots))
+        self.send_views(layout(n_robots, corridor.width, corridor.height, n_intruders))
 
     def igd_world(self, core: Any, intruders_xy: np.ndarray) -> None:
         """Robots, sensing disks, intruders, and every cell coloured by the time since its last scan."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from comms.telemetry.blueprint import Layout, View
+from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED
 
 #: robots that get a "belief against truth" tab of their own (the map shows them all)
@@ -36,8 +36,16 @@ def robot_tabs(n: int, geometry: tuple[str, ...]) -> tuple[View, ...]:
                  for i in range(1, min(n, ROBOT_TABS) + 1))
 
 
-def per_robot(n: int, leaf: str) -> tuple[str, ...]:
-    return tuple(f"+ /agents/r{i}/{leaf}" for i in range(1, n + 1))
+def per_robot(n: int, leaf: str, sign: str = "+") -> tuple[str, ...]:
+    return tuple(f"{sign} /agents/r{i}/{leaf}" for i in range(1, n + 1))
+
+
+def swarm_map(name: str, n: int, quiet: tuple[tuple[str, str], ...] = ()) -> View:
+    """The whole swarm: truth, comms, every robot's and intruder's decisions; the beliefs are in
+    the robot tabs (n·(n−1) labelled belief points would bury the truth), and the labels of the
+    comms graph and of ``quiet`` entities (entity, archetype) are hidden."""
+    return View("map", name, "/", ("+ /world/**", "+ /agents/**", *per_robot(n, "belief", "-")),
+                hide_labels=(("world/comms", "LineStrips2D"), *quiet))
 
 
 def events_view() -> View:
@@ -48,10 +56,19 @@ def links_view() -> View:
     return View("series", "Links by state (up, dropped, jammed, …)", "/metrics/links")
 
 
-def layout(n: int) -> Layout:
-    """The blueprint of a run with ``n`` robots."""
-    maps = (View("map", "Map: truth, beliefs, comms", "/", ("+ /world/**", "+ /agents/**")),) \
+def intruder_targets(m: int) -> tuple[tuple[str, str], ...]:
+    """The intruders' target labels (the swarm maps hide them: they sit on the crossings' labels)."""
+    return tuple((f"agents/x{j}/target", "Points2D") for j in range(1, m + 1))
+
+
+def layout(n: int, frame: np.ndarray | None = None, m: int = 0) -> Layout:
+    """The blueprint of a run with ``n`` robots and ``m`` intruders; ``frame``: points ((k, 2) m)
+    the maps show at first."""
+    threats = (("world/threat", "Points2D"), ("world/intruders", "Points2D"),  # the crossings name them
+               *((f"agents/r{i}/threat", "Points2D") for i in range(1, n + 1)), *intruder_targets(m))
+    maps = (swarm_map("Map: truth, threats, comms", n, threats),) \
         + robot_tabs(n, ("/world/S", "/world/region"))
+    maps = framed(maps, frame) if frame is not None else maps
     side = (View("series", "W and margin ε − W", "/metrics", ("+ $origin/W/**", "+ $origin/margin/**", "+ $origin/eps")),
             View("series", "Laws: M-, M+, u", "/agents", per_robot(n, "law")),
             View("series", "Belief age of neighbour values (ticks)", "/agents", per_robot(n, "staleness")),
@@ -81,7 +98,7 @@ class InterceptLog:
             self.rec.log("world/ends", rr.Points2D([m[1] for m in marks], labels=[m[0] for m in marks],
                                                    colors=[GREY], radii=0.3), static=True)
         self._style("world/intruders", labels=[f"x{j + 1}" for j in range(n_intruders)], radii=[0.25])
-        self.send_views(layout(n_robots))
+        self.send_views(layout(n_robots, np.vstack([region_outline, curve_pts]), n_intruders))
 
     def world_tick(self, robots_xy: np.ndarray, intruders_xy: np.ndarray, active: np.ndarray,
                    w: list[float], eps: float, trails: list[np.ndarray] | None,

@@ -20,16 +20,21 @@ from typing import Any
 
 import numpy as np
 
-from comms.telemetry.blueprint import Layout, View
+from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED
 from comms.telemetry.intercept import events_view, links_view, per_robot, robot_tabs
 
 
-def layout(n: int, law: str) -> Layout:
+def layout(n: int, law: str, frame: np.ndarray | None = None) -> Layout:
     """The blueprint of a run with ``n`` robots under ``law`` (vff draws ψ and d_min; the switching
-    laws their step lengths)."""
-    maps = (View("map", "Map: obstacles, scans, plans", "/", ("+ /world/**", "+ /agents/**")),) \
+    laws their step lengths); ``frame``: points ((k, 2) m) the maps show at first."""
+    quiet = tuple((f"agents/r{i}/{e}", a) for i in range(1, n + 1)
+                  for e, a in (("chain", "Points2D"), ("plan", "Arrows2D"), ("construction", "Points2D"),
+                               ("forces", "Arrows2D")))
+    maps = (View("map", "Map: obstacles, scans, plans", "/", ("+ /world/**", "+ /agents/**"),
+                 hide_labels=(("world/comms", "LineStrips2D"), *quiet)),) \
         + robot_tabs(n, ("/world/obstacles", "/world/goals"))
+    maps = framed(maps, frame) if frame is not None else maps
     inner = ((View("series", "Force field: ψ (rad) per robot", "/agents", per_robot(n, "psi")),
               View("series", "Force field: nearest visible point d_min (m)", "/agents", per_robot(n, "d_min")))
              if law == "vff" else
@@ -48,6 +53,7 @@ class NavLog:
         if self.rec is None:
             return
         rr = self.rr
+        self._flip("world", "agents")
         outl = [np.vstack([o.outline(96), o.outline(96)[:1]]) for o in core.obstacles]
         if outl and not core.moving:
             self.rec.log("world/obstacles", rr.LineStrips2D(outl, colors=[GREY], radii=0.03,
@@ -58,7 +64,8 @@ class NavLog:
         self.rec.log("world/eps", rr.TextDocument(f"ε = {core.sc.robots.eps} m, μ0 = {core.sc.mu0} m, "
                                                   f"law {core.sc.robots.law}, safety {core.sc.robots.safety}"),
                      static=True)
-        self.send_views(layout(core.n, core.sc.robots.law))
+        frame = np.vstack([core.goals, core.xy, *[o.outline(24) for o in core.obstacles]])
+        self.send_views(layout(core.n, core.sc.robots.law, frame))
 
     def nav_world(self, core: Any) -> None:
         """Every tick: the swarm (one Points2D), and the running clearance of every robot against
@@ -74,6 +81,11 @@ class NavLog:
                 [np.vstack([o.outline(48), o.outline(48)[:1]]) for o in core.obstacles], radii=0.03,
                 colors=[pal[g % len(pal)] for g in groups], labels=[f"o{j} (group {g})" for j, g in enumerate(groups)]))
         if core.m:
+            if "clearance names" not in self._static_done:
+                self._static_done.add("clearance names")
+                for i in range(core.n):
+                    self.rec.log(f"metrics/clearance/r{i + 1}", self.rr.SeriesLines(
+                        names=[f"r{i + 1} to o{j}" for j in range(core.m)]), static=True)
             for i in range(core.n):
                 self._col(f"metrics/clearance/r{i + 1}", "scalars").add(t, core.now_clear[i])
             self._col("metrics/min_clearance", "scalars").add(t, [float(core.now_clear.min())])

@@ -113,12 +113,81 @@ def run_task(task: Task, ld: Loaded, sd: Path, procs: dict[int, Any], stopping: 
     return T.row_from_summary(task, ld.kind, s, "failed", str(reason)), wall
 
 
-def _progress(name: str, quiet: bool) -> Any:
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+#: s between progress lines of a sweep off a terminal (CI, nohup, a log file)
+LINE_EVERY = float(os.environ.get("PICKET_PROGRESS_EVERY", "5"))
 
-    return Progress(TextColumn(f"[bold]{name}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), disable=quiet, transient=False)
+
+class _Lines:
+    """A sweep's progress off a terminal: one line every LINE_EVERY s (done, failed, ETA) on
+    stderr, from a timer thread, so a log shows the sweep alive even while every run is long."""
+
+    def __init__(self, name: str, total: int):
+        self.name, self.total = name, total
+        self.done = self.failed = 0
+        self.t0 = time.monotonic()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name="sweep-progress", daemon=True)
+
+    def update(self, done: int, failed: int) -> None:
+        self.done, self.failed = done, failed
+
+    def line(self) -> str:
+        el = time.monotonic() - self.t0
+        eta = f"{el / self.done * (self.total - self.done):.0f} s" if self.done else "?"
+        return (f"picket: sweep {self.name}: {self.done}/{self.total} runs done, {self.failed} failed, "
+                f"{el:.0f} s elapsed, ETA {eta}")
+
+    def _run(self) -> None:
+        while not self.stop.wait(LINE_EVERY):
+            print(self.line(), file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "_Lines":
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop.set()
+        self.thread.join(1.0)
+        print(self.line(), file=sys.stderr, flush=True)
+
+
+class _Bar:
+    """A sweep's progress on a terminal: rich's bar (done of total, failed, elapsed, ETA)."""
+
+    def __init__(self, name: str, total: int):
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                                   TimeRemainingColumn)
+
+        self.p = Progress(TextColumn(f"[bold]{name}"), BarColumn(), MofNCompleteColumn(),
+                          TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                          TimeRemainingColumn(), transient=False)
+        self.task = self.p.add_task("runs", total=total, info="")
+
+    def update(self, done: int, failed: int) -> None:
+        self.p.update(self.task, completed=done, info=f"{failed} failed")
+
+    def __enter__(self) -> "_Bar":
+        self.p.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.p.__exit__(*exc)
+
+
+class _Silent:
+    def update(self, done: int, failed: int) -> None:
+        pass
+
+    def __enter__(self) -> "_Silent":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        pass
+
+
+def _progress(name: str, total: int, quiet: bool) -> Any:
+    """The sweep's progress display: none (quiet), a bar (a terminal) or timed lines (otherwise)."""
+    return _Silent() if quiet else _Bar(name, total) if sys.stderr.isatty() else _Lines(name, total)
 
 
 def run_tasks(ld: Loaded, sd: Path, tasks: list[Task], jobs: int, quiet: bool, record: bool,
@@ -131,9 +200,8 @@ def run_tasks(ld: Loaded, sd: Path, tasks: list[Task], jobs: int, quiet: bool, r
     procs: dict[int, Any] = {}
     stopping = threading.Event()
     interrupted = False
-    prog = _progress(ld.ex.name, quiet)
+    prog = _progress(ld.ex.name, len(tasks), quiet)
     with prog:
-        bar = prog.add_task("runs", total=len(tasks), info="")
         pool = ThreadPoolExecutor(max_workers=max(1, jobs))
         zygotes = Zygotes(sd) if ld.ex.engine == "inprocess" else None
         futs = {pool.submit(run_task, t, ld, sd, procs, stopping, zygotes, record): t for t in tasks}
@@ -148,8 +216,7 @@ def run_tasks(ld: Loaded, sd: Path, tasks: list[Task], jobs: int, quiet: bool, r
                 rows[t.index] = row
                 if wall >= 0:
                     walls[t.index] = wall
-                failed = sum(1 for r in rows.values() if r["status"] != "finished")
-                prog.update(bar, advance=1, info=f"{failed} failed")
+                prog.update(len(rows), sum(1 for r in rows.values() if r["status"] != "finished"))
                 if on_row is not None:
                     on_row(rows)
         except KeyboardInterrupt:

@@ -1,0 +1,145 @@
+"""The picket CLI as Rerun's and a shell's users expect it: --version, completion, --save,
+--router (and the deprecated --connect), a reused --run-id, progress lines, and live viewing
+that never hangs: no display, a viewer address nobody listens on, and --serve's web viewer."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+from comms import telemetry
+from conftest import PICKET, ROOT, SCENARIOS, load_summary, only_run_dir, wait_gone
+
+#: a run of at least 3 s of wall time (paced at real time): long enough for progress lines
+PACED = (SCENARIOS / "eps_straight.toml").read_text() + "\n[runtime]\nreal_time = 1.0\n"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_version_and_completion(cli):
+    r = cli.run("--version", timeout=30)
+    assert r.returncode == 0 and re.match(r"picket \S+ \(rerun-sdk 0\.41\.0, eclipse-zenoh ", r.stdout), r.stdout
+    r = cli.run("completion", "bash", timeout=30)
+    assert r.returncode == 0 and "complete" in r.stdout and "picket" in r.stdout
+    out = cli.out / "comp.txt"
+    env = {**os.environ, "_ARGCOMPLETE": "1", "COMP_LINE": "picket fault x ", "COMP_POINT": "15",
+           "_ARGCOMPLETE_STDOUT_FILENAME": str(out)}
+    p = subprocess.run(PICKET, cwd=ROOT, env=env, capture_output=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    words = set(re.split(r"[\x0b\s]+", out.read_text()))
+    assert {"burst", "kill", "--wait", "--p-gb"} <= words, words
+
+
+def test_save_router_progress_and_run_id_reuse(cli, tmp_path):
+    sc = tmp_path / "paced.toml"
+    sc.write_text(PACED)
+    port = _free_port()
+    router = cli.start("router", "--listen", f"tcp/127.0.0.1:{port}")
+    out, save = tmp_path / "runs", tmp_path / "saved" / "copy.rrd"
+    r = cli.run("run", str(sc), "--out", str(out), "--run-id", "one", "--save", str(save),
+                "--router", f"tcp/127.0.0.1:{port}", timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert telemetry.recording_ids(save) == ["one"] and telemetry.verify(save)[0]
+    assert load_summary(out / "one")["status"] == "finished"
+    ticks = [int(m) for m in re.findall(r"picket: tick (\d+)/400, t = [\d.]+ s simulated, [\d.]+x real time",
+                                         r.stderr)]
+    assert ticks and ticks == sorted(ticks), r.stderr  # about once a second, increasing
+    again = cli.run("run", str(sc), "--out", str(out), "--run-id", "one", timeout=60)
+    assert again.returncode == 2 and "Traceback" not in again.stderr, again.stderr
+    assert again.stderr.strip().splitlines() == [
+        f"picket: error: --run-id: 'one' is taken: {out / 'one'} exists (choose another id, or remove it)"]
+    old = cli.run("run", str(SCENARIOS / "eps_straight.toml"), "--out", str(out), "--run-id", "two",
+                  "--no-telemetry", "--connect", f"tcp/127.0.0.1:{port}", timeout=120)
+    assert old.returncode == 0 and "--connect is deprecated" in old.stderr and "use --router" in old.stderr
+    bad = cli.run("run", str(sc), "--out", str(out), "--save", str(tmp_path / "x.txt"), timeout=60)
+    assert bad.returncode == 2 and "--save" in bad.stderr
+    router.send_signal(signal.SIGTERM)
+    router.wait(10)
+
+
+def test_live_viewing_never_hangs(cli, tmp_path):
+    """No display, or a viewer address nobody listens on: one line, and the run records to its
+    file and ends in the time it takes without a viewer."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")}
+    for extra, said in ((["--viewer"], "live viewing off: no display"),
+                        (["--viewer-url", f"rerun+http://127.0.0.1:{_free_port()}/proxy"], "no viewer listens at")):
+        out = tmp_path / extra[0].strip("-")
+        t0 = time.monotonic()
+        p = subprocess.run([*PICKET, "run", "eps_straight", "--out", str(out), *extra], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=90, start_new_session=True)
+        assert p.returncode == 0, p.stderr
+        assert said in p.stderr and "the viewer stays open" not in p.stderr, p.stderr
+        assert time.monotonic() - t0 < 60
+        rec = only_run_dir(out) / "recording.rrd"
+        assert telemetry.verify(rec)[0]
+    assert wait_gone(str(tmp_path), 10) == []
+
+
+def test_serve_prints_a_web_viewer_that_answers(cli, tmp_path):
+    sc = tmp_path / "paced.toml"
+    sc.write_text(PACED)
+    p = cli.start("run", str(sc), "--out", str(tmp_path / "runs"), "--serve")
+    url, deadline, lines = None, time.monotonic() + 90, []
+    while time.monotonic() < deadline:  # stderr line by line, to the "serving" line
+        ln = p.stderr.readline()
+        if not ln:
+            break
+        lines.append(ln)
+        if "serving the run at" in ln:
+            url = ln.split(" at ", 1)[1].split(" until")[0]
+            break
+    assert url and url.startswith("http://127.0.0.1:"), lines
+    assert any("web viewer at http://127.0.0.1:" in ln for ln in lines), lines
+    with urllib.request.urlopen(url, timeout=10) as resp:
+        assert resp.status == 200
+    p.send_signal(signal.SIGINT)
+    assert p.wait(30) == 0
+    assert wait_gone(str(tmp_path), 10) == []
+    assert telemetry.verify(only_run_dir(tmp_path / "runs") / "recording.rrd")[0]
+
+
+def test_review_opens_runs_side_by_side(cli, tmp_path):
+    out = tmp_path / "runs"
+    for rid, extra in (("clean", ""), ("faulted", '\n[[faults]]\nkind = "drop"\np = 0.5\n')):
+        sc = tmp_path / f"{rid}.toml"
+        sc.write_text((SCENARIOS / "eps_straight.toml").read_text() + extra)
+        assert cli.run("run", str(sc), "--out", str(out), "--run-id", rid, timeout=120).returncode == 0
+    r = cli.run("review", "clean", str(out / "faulted"), "--out", str(out), "--print", timeout=30)
+    assert r.returncode == 0, r.stderr
+    cmd = r.stdout.split()
+    assert cmd[-2:] == [str(out / "clean" / "recording.rrd"), str(out / "faulted" / "recording.rrd")]
+    assert Path(cmd[0]).name == "rerun"
+    r = cli.run("review", "nope", "--out", str(out), "--print", timeout=30)
+    assert r.returncode == 2 and "no run 'nope'" in r.stderr
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = subprocess.run([*PICKET, "review", str(out / "clean")], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=30)
+    assert p.returncode == 2 and "no display" in p.stderr and "--web" in p.stderr
+
+
+def test_review_a_sweep_row_records_it_first(cli, tmp_path):
+    exp = ROOT / "experiments" / "smoke.toml"
+    r = cli.run("sweep", str(exp), "--out", str(tmp_path / "sw"), "--seeds", "1", "--engine", "inprocess",
+                timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"picket: sweep smoke: \d+/\d+ runs done, 0 failed", r.stderr), r.stderr  # off a terminal
+    sd = only_run_dir(tmp_path / "sw")
+    rid = next(ln.split(",")[0] for ln in (sd / "results.csv").read_text().splitlines()[1:])
+    r = cli.run("review", str(sd), "--run", rid, "--print", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "kept no recording; re-running it with recording on" in r.stderr
+    rec = Path(r.stdout.split()[-1])
+    assert rec.is_file() and telemetry.recording_ids(rec) == [rid]
+    r2 = cli.run("review", str(sd), "--run", rid, "--print", timeout=60)  # the second time: no re-run
+    assert r2.returncode == 0 and "re-running" not in r2.stderr and r2.stdout == r.stdout
