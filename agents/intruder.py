@@ -28,6 +28,8 @@ class IntruderNode:
                                    m1=sc.m1 if sc.siege else 0, eta=sc.robots.eta, d_r=sc.robots.d_r)
         self.policy = make_policy(spec.policy, self.ctx, spec.plugin, spec.plugin_class)
         self.tel = telemetry
+        if telemetry is not None:
+            telemetry.intruder_static()
         self.tick = -1
         self.policy_errors = 0
         self._last_target: np.ndarray | None = None

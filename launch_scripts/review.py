@@ -57,6 +57,9 @@ def recordings(a: argparse.Namespace) -> list[Path]:
         if len(a.runs) != 1:
             raise ConfigError("--run", "takes one sweep directory: picket review SWEEP_DIR --run RUN_ID")
         return [sweep_recording(Path(a.runs[0]), a.run)]
+    for r in a.runs:
+        if Path(r).is_dir() and not (Path(r) / REC).is_file():
+            raise ConfigError("run", f"no recording in {r} (was it run with --no-telemetry?)")
     recs = [runref.resolve(r, a.out, need=REC) / REC for r in a.runs]
     seen: dict[str, Path] = {}
     for p in recs:

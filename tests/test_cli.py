@@ -122,6 +122,8 @@ def test_review_opens_runs_side_by_side(cli, tmp_path):
     assert Path(cmd[0]).name == "rerun"
     r = cli.run("review", "nope", "--out", str(out), "--print", timeout=30)
     assert r.returncode == 2 and "no run 'nope'" in r.stderr
+    r = cli.run("review", str(tmp_path), timeout=30)
+    assert r.returncode == 2 and f"no recording in {tmp_path}" in r.stderr
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     p = subprocess.run([*PICKET, "review", str(out / "clean")], cwd=ROOT, env=env, capture_output=True,
                        text=True, timeout=30)

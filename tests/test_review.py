@@ -68,7 +68,7 @@ def test_every_view_shows_data(cli, tmp_path, variant):
                 assert "/agents/r1/belief" in shown, shown
     names = " | ".join(v.name for v in views)
     for want in {"intercept": ["Laws", "Belief age", "W and margin", "Links by state", "Events"],
-                 "siege": ["Laws", "W and margin"], "igd": ["IGD mode", "Payoff", "Links by state"],
+                 "siege": ["Laws", "W and margin"], "igd": ["IGD mode", "payoff", "Links by state"],
                  "nav": ["Clearance", "Minimum clearance", "step length"],
                  "vff": ["ψ", "d_min", "Clearance"]}[variant]:
         assert want in names, (want, names)

@@ -118,16 +118,6 @@ def test_bad_experiment_files_exit_2(cli, tmp_path):
         assert len(lines) == 1 and expect in lines[0], (what, r.stderr)
 
 
-def test_review_opens_the_recording(cli, tmp_path):
-    out = tmp_path / "runs"
-    assert cli.run("run", "--out", str(out), timeout=120).returncode == 0
-    run_dir = next(out.iterdir())
-    r = cli.run("review", str(run_dir), "--print", timeout=30)
-    assert r.returncode == 0 and r.stdout.strip().endswith(str(run_dir / "recording.rrd"))
-    r = cli.run("review", str(tmp_path), timeout=30)
-    assert r.returncode == 2 and "no recording" in r.stderr
-
-
 def test_nav_experiment_file_runs_at_reduced_size(cli, tmp_path):
     """Issue #6's random-field experiment, 1 seed a point, 20-s missions, in-process: every run
     finishes, the rows are nav rows, the report has the collision table and figure."""

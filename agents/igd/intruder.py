@@ -56,6 +56,8 @@ class IgdIntruderNode:
         self.plugin = None
         self.tel = telemetry
         self._note: str | None = None  # a decision to log (its entry)
+        if telemetry is not None:
+            telemetry.intruder_static()
         if self.spec.policy == "plugin":
             from agents.intruders import load_plugin
 

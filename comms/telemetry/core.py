@@ -86,6 +86,10 @@ class Columns:
             lens = [len(r) for r in self.rows]
             cols = rr.Scalars.columns(scalars=np.concatenate(self.rows)).partition(lens)
             rec.send_columns(self.entity, indexes=idx, columns=cols)
+        elif self.kind == "arrows":  # rows of [origin x, y, vector x, y]
+            a = np.asarray(self.rows).reshape(-1, 4)
+            cols = list(rr.Arrows2D.columns(origins=a[:, :2], vectors=a[:, 2:]).partition([1] * len(a)))
+            rec.send_columns(self.entity, indexes=idx, columns=cols)
         else:
             pts = [r.reshape(-1, 2) for r in self.rows]
             lens = [len(p) for p in pts]
@@ -217,21 +221,28 @@ class TelemetryCore:
             self._col(f"metrics/links/{s}", "scalars").add(self.tick, [counts.get(s, 0)])
 
     # ---- intruders (every kind that has them)
+    def intruder_static(self) -> None:
+        """An intruder's styles, logged at start-up: the first conversion of a process imports
+        pandas (through pyarrow, ~0.5 s), which must happen before the lock-step, not in tick 0."""
+        if self.rec is None:
+            return
+        base = f"agents/{self.node}"
+        self.rec.log(f"{base}/velocity", self.rr.Arrows2D.from_fields(colors=[ORANGE], radii=[0.02]), static=True)
+        self._style(f"{base}/target", radii=[0.12], colors=[RED], labels=[f"{self.node}'s target"])
+
     def intruder_decision(self, xy: Any, vel: tuple[float, float], target: Any = None,
                           note: str | None = None) -> None:
         """An intruder's decision this tick, under agents/x<j>: its commanded velocity (an arrow
         from its position, m/s drawn 1 s long), the point it heads for (``target``, m) and, when
-        it decides something new, one line of text (``note``)."""
+        it decides something new, one line of text (``note``); batched as columns."""
         if self.rec is None or xy is None:
             return
-        rr, base = self.rr, f"agents/{self.node}"
+        base = f"agents/{self.node}"
         o = np.asarray(xy, float).reshape(2)
-        self.rec.log(f"{base}/velocity", rr.Arrows2D(origins=[o], vectors=[np.asarray(vel, float)],
-                                                     colors=[ORANGE], radii=0.02))
+        self._col(f"{base}/velocity", "arrows").add(self.tick, [o[0], o[1], float(vel[0]), float(vel[1])])
         self._col(f"{base}/speed", "scalars").add(self.tick, [float(np.hypot(*vel))])
         if target is not None:
-            self.rec.log(f"{base}/target", rr.Points2D([np.asarray(target, float)], radii=0.12, colors=[RED],
-                                                       labels=[f"{self.node}'s target"]))
+            self._col(f"{base}/target", "points").add(self.tick, np.asarray(target, float).reshape(1, 2))
         if note:
             self.text(f"{base}/decisions", f"tick {self.tick}: {self.node} {note}")
 
