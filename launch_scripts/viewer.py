@@ -56,16 +56,27 @@ def display() -> str | None:
     return None
 
 
+#: the HTTP/2 connection preface; a gRPC server (a Rerun viewer) answers it with a SETTINGS frame
+_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n"
+
+
 def probe(url: str, timeout: float = PROBE_TIMEOUT) -> str | None:
-    """Why nothing accepts connections at a rerun+http:// url, or None when something does."""
+    """Why no viewer answers at a rerun+http:// url, or None when one does: something must accept
+    the connection and answer the HTTP/2 preface with a SETTINGS frame (a port that accepts and
+    stays silent would make every node's gRPC sink wait for ever)."""
     u = urlparse(url)
     if not u.hostname or not u.port:
         return f"{url!r} is not a viewer address like rerun+http://127.0.0.1:9876/proxy"
     try:
-        with socket.create_connection((u.hostname, u.port), timeout=timeout):
-            return None
+        with socket.create_connection((u.hostname, u.port), timeout=timeout) as s:
+            s.settimeout(timeout)
+            s.sendall(_PREFACE)
+            head = s.recv(9)
     except OSError as e:
         return f"no viewer listens at {url} ({e.strerror or e})"
+    if len(head) < 4 or head[3] != 0x04:
+        return f"what listens at {url} is not a Rerun viewer (no HTTP/2 answer)"
+    return None
 
 
 def _wait_port(proc: subprocess.Popen, port: int, timeout: float) -> str | None:

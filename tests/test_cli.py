@@ -68,13 +68,23 @@ def test_save_router_progress_and_run_id_reuse(cli, tmp_path):
     router.wait(10)
 
 
+def _mute_listener() -> tuple[socket.socket, int]:
+    """A port that accepts connections and never answers (a frozen viewer, or not a viewer)."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(16)
+    return s, s.getsockname()[1]
+
+
 def test_live_viewing_never_hangs(cli, tmp_path):
-    """No display, or a viewer address nobody listens on: one line, and the run records to its
-    file and ends in the time it takes without a viewer."""
+    """No display, a viewer address nobody listens on, or one that accepts and stays silent: one
+    line, and the run records to its file and ends in the time it takes without a viewer."""
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")}
+    mute, mport = _mute_listener()
     for extra, said in ((["--viewer"], "live viewing off: no display"),
-                        (["--viewer-url", f"rerun+http://127.0.0.1:{_free_port()}/proxy"], "no viewer listens at")):
-        out = tmp_path / extra[0].strip("-")
+                        (["--viewer-url", f"rerun+http://127.0.0.1:{_free_port()}/proxy"], "no viewer listens at"),
+                        (["--viewer-url", f"rerun+http://127.0.0.1:{mport}/proxy"], "live viewing off: ")):
+        out = tmp_path / f"{extra[0].strip('-')}{extra[-1][-12:-6].strip(':')}"
         t0 = time.monotonic()
         p = subprocess.run([*PICKET, "run", "eps_straight", "--out", str(out), *extra], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=90, start_new_session=True)
@@ -83,7 +93,35 @@ def test_live_viewing_never_hangs(cli, tmp_path):
         assert time.monotonic() - t0 < 60
         rec = only_run_dir(out) / "recording.rrd"
         assert telemetry.verify(rec)[0]
+    mute.close()
     assert wait_gone(str(tmp_path), 10) == []
+
+
+STUCK = """
+import socket, sys, time
+from comms.telemetry import Telemetry, exit_if_stuck
+s = socket.socket(); s.bind(("127.0.0.1", 0)); s.listen(4)
+url = f"rerun+http://127.0.0.1:{s.getsockname()[1]}/proxy"
+t = Telemetry("stuck", "world", sys.argv[1], grpc_url=url, flush_timeout=1.0)
+for k in range(300):
+    t.set_tick(k, 0.1)
+    t.text("events", "x" * 2000)
+t0 = time.monotonic()
+t.close()
+print(f"closed in {time.monotonic() - t0:.1f} s, stuck {type(t).exit_now}", flush=True)
+sys.exit(exit_if_stuck(3))
+"""
+
+
+def test_a_viewer_that_stops_reading_costs_seconds_not_the_run(tmp_path):
+    """A viewer that accepts and never reads (past the start-up check: it froze mid-run): closing
+    the stream waits at most its timeout, the file sink is complete, and the process ends."""
+    part = tmp_path / "world.rrd"
+    p = subprocess.run([sys.executable, "-c", STUCK, str(part)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60, start_new_session=True)
+    assert p.returncode == 3, p.stderr
+    assert re.search(r"closed in \d\.\d s, stuck True", p.stdout), p.stdout
+    assert telemetry.verify(part)[0]
 
 
 def test_serve_prints_a_web_viewer_that_answers(cli, tmp_path):

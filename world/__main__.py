@@ -4,6 +4,7 @@ from picket.proc import die_with_parent
 
 die_with_parent()
 
+from comms.telemetry import exit_if_stuck  # noqa: E402
 from world.process import main  # noqa: E402
 
-sys.exit(main())
+sys.exit(exit_if_stuck(main()))

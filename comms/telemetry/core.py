@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -254,14 +255,47 @@ class TelemetryCore:
         self.rec.send_blueprint(bp.build(layout))
 
     def close(self) -> None:
+        """Flush and finalise the sinks, waiting at most ``flush_timeout`` s for a live viewer:
+        a viewer that accepts the connection but stops reading (a frozen window) makes rerun's
+        disconnect, and the interpreter's exit, wait for ever. The disconnect runs in a thread;
+        when it does not end in time, the file sink is already finalised (measured: the part
+        verifies) and ``exit_now`` tells the process shell to end with os._exit."""
         if self.rec is None:
             return
+        import threading
+
+        rec, self.rec = self.rec, None
         try:
-            self.flush_columns()
-            self.rec.flush(timeout_sec=self.flush_timeout)
-        finally:
-            try:
-                self.rec.disconnect()
-            except Exception:
-                pass
-            self.rec = None
+            self.flush_columns_of(rec)
+            rec.flush(timeout_sec=self.flush_timeout)
+        except RuntimeError:  # "Flush timed out": the viewer's part is lost, the file's is not
+            pass
+        th = threading.Thread(target=_disconnect, args=(rec,), name="rerun-disconnect", daemon=True)
+        th.start()
+        th.join(self.flush_timeout)
+        if th.is_alive():
+            TelemetryCore.exit_now = True
+
+    def flush_columns_of(self, rec: Any) -> None:
+        for c in self._cols.values():
+            c.flush(self.rr, rec, self.dt)
+
+    #: set when a sink could not be closed in time: the process must end with os._exit (exit_if_stuck)
+    exit_now = False
+
+
+def _disconnect(rec: Any) -> None:
+    try:
+        rec.disconnect()
+    except Exception:
+        pass
+
+
+def exit_if_stuck(code: int) -> int:
+    """End the process at once when a telemetry sink could not be closed (TelemetryCore.close);
+    else return ``code``. Every file and result is written before this is called."""
+    if TelemetryCore.exit_now:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
