@@ -90,12 +90,6 @@ def _wait_port(proc: subprocess.Popen, port: int, timeout: float) -> str | None:
     return f"the viewer did not listen on port {port} within {timeout:g} s"
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _start(args: list[str], port: int, log: Path | None) -> tuple[subprocess.Popen | None, str | None]:
     from comms.telemetry import rerun_exe
 
@@ -120,8 +114,10 @@ def open_live(viewer: bool, serve: bool, viewer_url: str | None, log: Path | Non
     if viewer_url:
         why = probe(viewer_url)
         return Live(note=why) if why else Live(grpc_url=viewer_url)
+    from launch_scripts.launcher import free_port  # launcher imports this module at its top
+
     if serve:
-        port, web = _free_port(), _free_port()
+        port, web = free_port(), free_port()
         p, why = _start(["--serve-web", "--web-viewer-port", str(web)], port, log)
         if p is None:
             return Live(note=why)
@@ -131,7 +127,7 @@ def open_live(viewer: bool, serve: bool, viewer_url: str | None, log: Path | Non
         why = display()
         if why:
             return Live(note=why)
-        port = _free_port()
+        port = free_port()
         p, why = _start([], port, log)
         return Live(note=why) if p is None else Live(f"rerun+http://127.0.0.1:{port}/proxy", p)
     return Live()

@@ -10,7 +10,7 @@ rule matches is left out. There is no other wildcard: ``/agents/*/law`` matches 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,6 @@ class Layout:
     maps: tuple[View, ...]
     side: tuple[View, ...]
     shares: tuple[int, int] = (3, 2)
-    side_shares: tuple[float, ...] = field(default=())
 
     def views(self) -> tuple[View, ...]:
         return self.maps + self.side
@@ -80,8 +79,7 @@ def build(layout: Layout):
         return make[v.cls](origin=v.origin, contents=list(v.contents), name=v.name, **kw)
 
     left = one(layout.maps[0]) if len(layout.maps) == 1 else rrb.Tabs(*[one(v) for v in layout.maps])
-    right = rrb.Vertical(*[one(v) for v in layout.side],
-                         **({"row_shares": list(layout.side_shares)} if layout.side_shares else {}))
+    right = rrb.Vertical(*[one(v) for v in layout.side])
     return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=list(layout.shares)),
                          collapse_panels=True)
 

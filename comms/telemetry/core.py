@@ -264,9 +264,9 @@ class TelemetryCore:
             return
         import threading
 
+        self.flush_columns()
         rec, self.rec = self.rec, None
         try:
-            self.flush_columns_of(rec)
             rec.flush(timeout_sec=self.flush_timeout)
         except RuntimeError:  # "Flush timed out": the viewer's part is lost, the file's is not
             pass
@@ -275,10 +275,6 @@ class TelemetryCore:
         th.join(self.flush_timeout)
         if th.is_alive():
             TelemetryCore.exit_now = True
-
-    def flush_columns_of(self, rec: Any) -> None:
-        for c in self._cols.values():
-            c.flush(self.rr, rec, self.dt)
 
     #: set when a sink could not be closed in time: the process must end with os._exit (exit_if_stuck)
     exit_now = False
