@@ -219,63 +219,14 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     live = _live(run_dir, telemetry, viewer, serve, viewer_url, quiet)
     grpc_url = live.grpc_url
 
-    from comms.session import ZenohEndpoints, open_session
-
-    router = None
-    widened = False
     lease_ms = int(round(sc.runtime.lease * 1000))
-    if connect:
-        endpoints = {"connect": list(connect), "listen": [], "mode": "client", "lease_ms": lease_ms}
-        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
-    elif listen:
-        from comms.session import RUNTIME_ENV, widen_runtime
-
-        # placed nodes reach the router over a network that can be cut: see widen_runtime
-        widened = widen_runtime(len(place)) if place else False
-        try:
-            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
-        except Exception as e:  # e.g. an address not on this host: bad input, nothing started
-            import shutil
-
-            shutil.rmtree(run_dir, ignore_errors=True)
-            raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
-                              f"{str(e).split(' at /')[0]}") from None
-        endpoints = {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms}
-    else:
-        for _attempt in range(5):
-            port = free_port()
-            try:
-                router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
-                                                     lease_ms=lease_ms))
-                break
-            except Exception:
-                router = None
-        if router is None:
-            raise RuntimeError("could not open the run's Zenoh router on loopback")
-        endpoints = {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client", "lease_ms": lease_ms}
+    router, endpoints, widened = _open_router(connect, listen, place, lease_ms, run_dir)
     signed = bool(sc.runtime.signing)
     run_key = runinfo.create_key(run_dir) if signed else None
     RunInfo(rid, endpoints, telemetry, grpc_url, signed).write(run_dir)
 
     # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
-    import queue as _queue
-
-    from comms import keys
-    from comms.mavlink import Decoder, mav
-
-    kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
-    dec = Decoder(run_key)
-
-    def _on_ctl(sample: Any) -> None:
-        try:
-            for m in dec.decode(sample.payload.to_bytes()):
-                if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
-                        and m.get_srcSystem() == nodes.WORLD_SYSID:
-                    kills.put(int(m.node))
-        except Exception:
-            pass
-
-    ctl_sub = router.declare_subscriber(keys.ctl(rid), _on_ctl)
+    kills, ctl_sub = _watch_kills(router, rid, run_key)
     table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
 
     children: list[Child] = []
@@ -296,17 +247,12 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     try:
         env = dict(os.environ)
         if widened:
+            from comms.session import RUNTIME_ENV
+
             env.pop(RUNTIME_ENV, None)  # the router's setting, not the children's
         env[PARENT_ENV] = str(os.getpid())
         env.setdefault("PYTHONUNBUFFERED", "1")
-        specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
-        for i in range(1, kinds.n_robots(sc) + 1):
-            specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
-                                           str(run_dir), "--node", nodes.robot(i)]))
-        for j in range(1, len(sc.intruders) + 1):
-            specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
-                                              str(run_dir), "--node", nodes.intruder(j)]))
-        specs = [(name, place.get(name, []) + argv) for name, argv in specs]
+        specs = _specs(sc, run_dir, place)
         def spawn(argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
             with open(log, mode) as lf:
                 return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
@@ -342,29 +288,9 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                     status, code = "failed", EXIT_FAILED
                     reason = f"world exited with code {world.exit_code} (see {world.log})"
                 break
-            bad = []
-            for c in children[1:]:
-                if c.exit_code in (None, 0) or c.killed or c.handled:
-                    continue
-                if not c.node.startswith("r") or policy == "fail":
-                    bad.append(c)
-                    continue
-                c.crashes.append(c.exit_code)
-                c.handled = True
-                if policy == "restart" and c.restarts < sc.runtime.max_restarts:
-                    c.restarts += 1
-                    if not quiet:
-                        print(f"picket: {c.node} died (exit {c.exit_code}); restarting it "
-                              f"({c.restarts}/{sc.runtime.max_restarts})", file=sys.stderr)
-                    with open(c.log, "ab") as lf:
-                        lf.write(f"\n--- picket: restart {c.restarts} after exit {c.exit_code} ---\n".encode())
-                    c.proc = spawn(c.argv, c.log, "ab")
-                    c.exit_code, c.t_exit, c.handled = None, None, False
-                elif not quiet:
-                    print(f"picket: {c.node} died (exit {c.exit_code}); the run goes on without it",
-                          file=sys.stderr)
-            if bad:
-                c = bad[0]
+            bad = _crashed(children[1:], policy, sc.runtime.max_restarts, spawn, quiet)
+            if bad is not None:
+                c = bad
                 status, code = "failed", EXIT_FAILED
                 reason = f"{c.node} exited with code {c.exit_code} (see {c.log})"
                 break
@@ -396,6 +322,106 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(code, run_dir, reason, summary, live)
+
+
+def _specs(sc: Scenario, run_dir: Path, place: dict[str, list[str]]) -> list[tuple[str, list[str]]]:
+    """(node, argv) of every process of the run, world first, each under its --place prefix."""
+    specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
+    for i in range(1, kinds.n_robots(sc) + 1):
+        specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
+                                       str(run_dir), "--node", nodes.robot(i)]))
+    for j in range(1, len(sc.intruders) + 1):
+        specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
+                                          str(run_dir), "--node", nodes.intruder(j)]))
+    return [(name, place.get(name, []) + argv) for name, argv in specs]
+
+
+def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, quiet: bool) -> Child | None:
+    """Apply ``runtime.on_robot_crash`` to the agents that died since the last look (not killed by
+    a fault, not handled yet): a robot is restarted (``restart``, up to ``max_restarts``) or left
+    out (``continue``); returns the first death that fails the run (an intruder's, or any under
+    ``fail``), or None."""
+    bad = None
+    for c in agents:
+        if c.exit_code in (None, 0) or c.killed or c.handled:
+            continue
+        if not c.node.startswith("r") or policy == "fail":
+            bad = bad or c
+            continue
+        c.crashes.append(c.exit_code)
+        c.handled = True
+        if policy == "restart" and c.restarts < max_restarts:
+            c.restarts += 1
+            if not quiet:
+                print(f"picket: {c.node} died (exit {c.exit_code}); restarting it "
+                      f"({c.restarts}/{max_restarts})", file=sys.stderr)
+            with open(c.log, "ab") as lf:
+                lf.write(f"\n--- picket: restart {c.restarts} after exit {c.exit_code} ---\n".encode())
+            c.proc = spawn(c.argv, c.log, "ab")
+            c.exit_code, c.t_exit, c.handled = None, None, False
+        elif not quiet:
+            print(f"picket: {c.node} died (exit {c.exit_code}); the run goes on without it", file=sys.stderr)
+    return bad
+
+
+def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],
+                 lease_ms: int, run_dir: Path) -> tuple[Any, dict[str, Any], bool]:
+    """The run's Zenoh session: a client of an external router (``connect``), a router on the
+    ``listen`` endpoints, or a router on a free loopback port. Returns (session, the endpoints
+    the children connect to, whether the runtime was widened for placed nodes). A ``listen``
+    address this host cannot bind is bad input: ConfigError, and the run directory is removed."""
+    from comms.session import ZenohEndpoints, open_session
+
+    if connect:
+        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
+        return router, {"connect": list(connect), "listen": [], "mode": "client", "lease_ms": lease_ms}, False
+    if listen:
+        from comms.session import widen_runtime
+
+        # placed nodes reach the router over a network that can be cut: see widen_runtime
+        widened = widen_runtime(len(place)) if place else False
+        try:
+            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
+        except Exception as e:  # e.g. an address not on this host: bad input, nothing started
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)
+            raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
+                              f"{str(e).split(' at /')[0]}") from None
+        return router, {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms}, widened
+    for _attempt in range(5):
+        port = free_port()
+        try:
+            router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
+                                                 lease_ms=lease_ms))
+        except Exception:
+            continue
+        return router, {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client",
+                        "lease_ms": lease_ms}, False
+    raise RuntimeError("could not open the run's Zenoh router on loopback")
+
+
+def _watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
+    """A queue of the node numbers the world asks the launcher to end (NODE_STATUS KILLED on the
+    ctl key, from the world's system id only), and its subscriber."""
+    import queue as _queue
+
+    from comms import keys
+    from comms.mavlink import Decoder, mav
+
+    kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
+    dec = Decoder(run_key)
+
+    def _on_ctl(sample: Any) -> None:
+        try:
+            for m in dec.decode(sample.payload.to_bytes()):
+                if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
+                        and m.get_srcSystem() == nodes.WORLD_SYSID:
+                    kills.put(int(m.node))
+        except Exception:
+            pass
+
+    return kills, router.declare_subscriber(keys.ctl(rid), _on_ctl)
 
 
 def _live(run_dir: Path, telemetry: bool, viewer: bool, serve: bool, viewer_url: str | None, quiet: bool) -> Live:

@@ -42,6 +42,37 @@ REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
 #: s between the world's progress files (runinfo.write_progress)
 PROGRESS_EVERY = 1.0
 
+def _await_ready(want: set[str], link: Any, transport: Any, run_id: str, timeout: float, fault_key: str,
+                 world: Any, send_acks: Any, note_alive: Any) -> bool:
+    """Start-up: wait until every node in ``want`` is on standby (HEARTBEAT) and its observation
+    key is matched by the world's publisher (tick 0 is the first frame on it, and must not go out
+    before the route to its subscriber is known). An injection that comes meanwhile is queued for
+    tick 0 and acknowledged. False (and one line on stderr) after ``timeout`` s."""
+    ready: set[str] = set()
+    unmatched = {keys.obs(run_id, n): n for n in want}
+    deadline = time.monotonic() + timeout
+    while ready != want or unmatched:
+        unmatched = {k: n for k, n in unmatched.items() if not transport.matched(k)}
+        if ready == want and not unmatched:
+            break
+        left = deadline - time.monotonic()
+        if left <= 0:
+            print(f"world: nodes not ready after {timeout} s: {sorted(want - ready)}; not reachable on "
+                  f"their observation key: {sorted(unmatched.values())}", file=sys.stderr)
+            return False
+        a = link.recv(min(left, 0.5 if ready != want else 0.005))
+        if a is None:
+            continue
+        note_alive(a)
+        if a.key == fault_key:  # an injection before tick 0: applied at tick 0
+            world.on_fault_event(a.delivered)
+            send_acks()
+        for m in a.delivered:
+            if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
+                ready.add(a.sender)
+    return True
+
+
 def run(run_dir: Path) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
@@ -132,32 +163,10 @@ def run(run_dir: Path) -> int:
         # ---- start-up: every node on standby
         t_start = time.monotonic()
         want = set(world.robots) | set(world.intruders)
-        ready: set[str] = set()
-        # and every node's observation key matched by the world's publisher: tick 0 is the first
-        # frame on it, and must not go out before the route to its subscriber is known
-        unmatched = {keys.obs(info.run_id, n): n for n in want}
-        deadline = t_start + sc.runtime.startup_timeout
-        while ready != want or unmatched:
-            unmatched = {k: n for k, n in unmatched.items() if not transport.matched(k)}
-            if ready == want and not unmatched:
-                break
-            left = deadline - time.monotonic()
-            if left <= 0:
-                print(f"world: nodes not ready after {sc.runtime.startup_timeout} s: "
-                      f"{sorted(want - ready)}; not reachable on their observation key: "
-                      f"{sorted(unmatched.values())}", file=sys.stderr)
-                status, code = "startup_failed", EXIT_STARTUP
-                return code
-            a = link.recv(min(left, 0.5 if ready != want else 0.005))
-            if a is None:
-                continue
-            note_alive(a)
-            if a.key == fault_key:  # an injection before tick 0: applied at tick 0
-                world.on_fault_event(a.delivered)
-                send_acks()
-            for m in a.delivered:
-                if m.get_type() == "HEARTBEAT" and m.system_status == mav.MAV_STATE_STANDBY:
-                    ready.add(a.sender)
+        if not _await_ready(want, link, transport, info.run_id, sc.runtime.startup_timeout, fault_key,
+                            world, send_acks, note_alive):
+            status, code = "startup_failed", EXIT_STARTUP
+            return code
         timing["startup_s"] = time.monotonic() - t_start
         started = True
         emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed,
