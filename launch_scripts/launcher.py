@@ -243,7 +243,6 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         signal.signal(s, _sig)
     pgid = 0
     cpu_spawned: float | None = None
-    policy = sc.runtime.on_robot_crash
     try:
         env = dict(os.environ)
         if widened:
@@ -270,35 +269,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                   f"(world + {kinds.n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         # ---- supervise
         world = children[0]
-        by_node = {ch.node: ch for ch in children}
-        progress = RunProgress(run_dir, quiet)
-        while True:
-            progress.poll()
-            while not kills.empty():
-                ch = by_node.get(table.get(kills.get(), ""))
-                if ch is not None and ch.proc.poll() is None:
-                    ch.killed = True
-                    ch.proc.kill()
-            for ch in children:
-                if ch.exit_code is None and ch.proc.poll() is not None:
-                    ch.exit_code = ch.proc.returncode
-                    ch.t_exit = time.monotonic()
-            if world.exit_code is not None:
-                if world.exit_code != 0:
-                    status, code = "failed", EXIT_FAILED
-                    reason = f"world exited with code {world.exit_code} (see {world.log})"
-                break
-            bad = _crashed(children[1:], policy, sc.runtime.max_restarts, spawn, quiet)
-            if bad is not None:
-                c = bad
-                status, code = "failed", EXIT_FAILED
-                reason = f"{c.node} exited with code {c.exit_code} (see {c.log})"
-                break
-            if timeout is not None and time.monotonic() - t0 > timeout:
-                status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
-                break
-            time.sleep(0.02)
-        progress.end()
+        status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
         # After a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
         world_died = world.exit_code not in (None, 0)
@@ -322,6 +293,44 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(code, run_dir, reason, summary, live)
+
+
+def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Scenario, spawn: Any,
+               run_dir: Path, quiet: bool, timeout: float | None, t0: float) -> tuple[str, int, str]:
+    """Watch the run's processes every 20 ms until the world ends, a death fails the run or
+    ``timeout`` passes: end the ones the world asks to kill, apply the crash policy, print the
+    progress. Returns (status, exit code, reason)."""
+    world = children[0]
+    by_node = {ch.node: ch for ch in children}
+    progress = RunProgress(run_dir, quiet)
+    status, code, reason = "finished", EXIT_OK, "finished"
+    while True:
+        progress.poll()
+        while not kills.empty():
+            ch = by_node.get(table.get(kills.get(), ""))
+            if ch is not None and ch.proc.poll() is None:
+                ch.killed = True
+                ch.proc.kill()
+        for ch in children:
+            if ch.exit_code is None and ch.proc.poll() is not None:
+                ch.exit_code = ch.proc.returncode
+                ch.t_exit = time.monotonic()
+        if world.exit_code is not None:
+            if world.exit_code != 0:
+                status, code = "failed", EXIT_FAILED
+                reason = f"world exited with code {world.exit_code} (see {world.log})"
+            break
+        bad = _crashed(children[1:], sc.runtime.on_robot_crash, sc.runtime.max_restarts, spawn, quiet)
+        if bad is not None:
+            status, code = "failed", EXIT_FAILED
+            reason = f"{bad.node} exited with code {bad.exit_code} (see {bad.log})"
+            break
+        if timeout is not None and time.monotonic() - t0 > timeout:
+            status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
+            break
+        time.sleep(0.02)
+    progress.end()
+    return status, code, reason
 
 
 def _specs(sc: Scenario, run_dir: Path, place: dict[str, list[str]]) -> list[tuple[str, list[str]]]:
