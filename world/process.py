@@ -42,6 +42,46 @@ REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
 #: s between the world's progress files (runinfo.write_progress)
 PROGRESS_EVERY = 1.0
 
+def _lock_step(world: Any, link: Any, sc: Any, run_dir: Path, timing: dict[str, Any], take: Any,
+               after_obs: Any) -> None:
+    """The lock-step until ``world.done()``: per tick the arrivals between ticks (paced by
+    ``runtime.real_time`` when it is > 0), the observations out, ``after_obs()`` (kills, fault
+    acknowledgements), the commands in until ``runtime.command_deadline``, one integration.
+    Counts ``timing["ticks"]``, sets ``timing["loop_s"]``, writes progress.json about once a second."""
+    t_loop = time.monotonic()
+    pace = sc.runtime.real_time
+    total = int(round(sc.duration / sc.dt)) if getattr(sc, "duration", None) else None
+    next_progress = t_loop + PROGRESS_EVERY
+    while not world.done():
+        if (now := time.monotonic()) >= next_progress:
+            runinfo.write_progress(run_dir, world.core.tick, total, world.core.tick * sc.dt, now - t_loop)
+            next_progress = now + PROGRESS_EVERY
+        if pace > 0:  # paced: tick t starts no earlier than t·dt·real_time after the first
+            due = t_loop + timing["ticks"] * sc.dt * pace
+            while (left := due - time.monotonic()) > 0:
+                a = link.recv(left)
+                if a is not None:
+                    take(a)
+        while (a := link.recv(0.0)) is not None:  # injections that came between ticks
+            take(a)
+        for key, msgs in world.observations():
+            link.send(key, msgs)
+        after_obs()
+        pending = world.expected() - set(world.lost)
+        cmd_deadline = time.monotonic() + sc.runtime.command_deadline
+        while pending:
+            left = cmd_deadline - time.monotonic()
+            if left <= 0:
+                break
+            a = link.recv(left)
+            if a is not None:
+                take(a)
+                pending = world.expected() - set(world.lost)
+        world.integrate(pending)
+        timing["ticks"] += 1
+    timing["loop_s"] = time.monotonic() - t_loop
+
+
 def _await_ready(want: set[str], link: Any, transport: Any, run_id: str, timeout: float, fault_key: str,
                  world: Any, send_acks: Any, note_alive: Any) -> bool:
     """Start-up: wait until every node in ``want`` is on standby (HEARTBEAT) and its observation
@@ -157,6 +197,10 @@ def run(run_dir: Path) -> int:
         if world.fault_acks:
             link.send(keys.fault_ack(info.run_id), world.fault_acks)
             world.fault_acks = []
+
+    def after_obs() -> None:
+        send_kills()
+        send_acks()
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR
     timing = {"startup_s": None, "loop_s": None, "ticks": 0}
     try:
@@ -172,40 +216,8 @@ def run(run_dir: Path) -> int:
         emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed,
               "nodes": sorted(want)})
         # ---- lock-step
-        t_loop = time.monotonic()
         timing["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
-        pace = sc.runtime.real_time
-        total = int(round(sc.duration / sc.dt)) if getattr(sc, "duration", None) else None
-        next_progress = t_loop + PROGRESS_EVERY
-        while not world.done():
-            if (now := time.monotonic()) >= next_progress:
-                runinfo.write_progress(run_dir, world.core.tick, total, world.core.tick * sc.dt, now - t_loop)
-                next_progress = now + PROGRESS_EVERY
-            if pace > 0:  # paced: tick t starts no earlier than t·dt·real_time after the first
-                due = t_loop + timing["ticks"] * sc.dt * pace
-                while (left := due - time.monotonic()) > 0:
-                    a = link.recv(left)
-                    if a is not None:
-                        take(a)
-            while (a := link.recv(0.0)) is not None:  # injections that came between ticks
-                take(a)
-            for key, msgs in world.observations():
-                link.send(key, msgs)
-            send_kills()
-            send_acks()
-            pending = world.expected() - set(world.lost)
-            cmd_deadline = time.monotonic() + sc.runtime.command_deadline
-            while pending:
-                left = cmd_deadline - time.monotonic()
-                if left <= 0:
-                    break
-                a = link.recv(left)
-                if a is not None:
-                    take(a)
-                    pending = world.expected() - set(world.lost)
-            world.integrate(pending)
-            timing["ticks"] += 1
-        timing["loop_s"] = time.monotonic() - t_loop
+        _lock_step(world, link, sc, run_dir, timing, take, after_obs)
         status, reason, code = "finished", REASON_FINISHED, EXIT_OK
         return code
     except SystemExit as e:
