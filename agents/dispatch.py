@@ -30,6 +30,13 @@ def zero_command(node: Any) -> list[Any]:
     return [mav.MAVLink_curve_cmd_message(t, 0.0, 0)]
 
 
+def _addressed_to(name: str, msgs: list[Any]) -> bool:
+    """Whether an observation batch is robot ``name``'s own: every ROBOT_OBS in it names that robot
+    (an intruder's observation names no robot). Pure."""
+    i = int(name[1:]) if name.startswith("r") and name[1:].isdigit() else None
+    return all(m.index == i for m in msgs if m.get_type() == "ROBOT_OBS")
+
+
 def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
     """Feed ``arr`` to ``node``; send what it answers. Returns True when it was the node's
     observation (a new tick began). Raises :class:`Stop` on RUN_CONTROL STOP and
@@ -40,6 +47,9 @@ def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
         return False
     key = arr.key
     if key.endswith(f"/obs/{node.name}"):
+        if not _addressed_to(node.name, arr.delivered):
+            link.refuse(arr.sender)
+            return False
         add = getattr(link.fault_model, "add", None)
         for m in arr.delivered:  # runtime fault injections, effective from this tick
             if m.get_type() == "FAULT_EVENT" and add is not None:

@@ -123,3 +123,26 @@ def stream_id(key: str) -> int | None:
         except ValueError:
             return None
     return None
+
+
+def origins(key: str, sender: str, nodes: "list[str] | tuple[str, ...]", reach: int = 2) -> list[str]:
+    """Keys of the run of ``key`` that ``sender`` publishes on, among ``nodes`` (the run's node
+    names): where a frame of ``sender`` refused on ``key`` could have come from (a relay). The
+    world's are every node's ``obs`` plus ``ctl`` and ``fault_ack``; a node's are its ``cmd``, its
+    ``nbr/idx`` (robots) and its ``nbr/cell`` keys within ``reach`` cells of ``key``'s cell. Pure."""
+    p = key.split("/")
+    if len(p) < 3 or p[0] != "picket":
+        return []
+    run = p[1]
+    if sender == "world":
+        return [obs(run, n) for n in nodes if n not in ("world", "operator")] + [ctl(run), fault_ack(run)]
+    if sender == "operator":
+        return [fault(run)]
+    out = [cmd(run, sender)]
+    if sender.startswith("r") and sender[1:].isdigit():
+        out.append(nbr_idx(run, int(sender[1:])))
+    if len(p) == 7 and p[2] == "nbr" and p[3] == "cell" and p[4].lstrip("-").isdigit() and p[5].lstrip("-").isdigit():
+        cx, cy = int(p[4]), int(p[5])
+        out += [nbr_cell(run, cx + dx, cy + dy, sender)
+                for dx in range(-reach, reach + 1) for dy in range(-reach, reach + 1)]
+    return out

@@ -239,8 +239,10 @@ class Link:
 
     ``sysids`` maps MAVLink system ids to node names; frames from an unknown system id are
     counted (``unknown_sender``) and dropped. With ``signing_key`` (32 bytes, the run's key) every
-    frame sent is signed (MAVLink 2, one stream per node) and every frame received must be:
-    unsigned, forged and replayed frames are counted per claimed sender and dropped.
+    frame sent is signed (MAVLink 2, one stream per key) with the secret of the key it is published
+    on (:func:`comms.mavlink.key_secret`), and every frame received must be signed with the secret
+    of the key it arrived on: unsigned, forged, replayed and relayed (``wrong_key``: genuine, but
+    signed for another key) frames are counted per claimed sender and dropped.
 
     Publisher check (ours; Zenoh's ACL would need per-node credentials on the router): a batch is
     accepted only on a key its sender owns (:func:`comms.keys.owner`): the world's observations
@@ -261,7 +263,10 @@ class Link:
         self._signing_key = signing_key
         self._clock = M.SigningClock()
         self._encoders: dict[str, M.Encoder] = {}
-        self._decoder = M.Decoder(signing_key, decode_memo)  # decode_memo: see M.Decoder
+        names = tuple(self.sysids.values())
+        self._decoder = M.Decoder(  # decode_memo: see M.Decoder; signed frames are bound to their key
+            signing_key, decode_memo, bound=True,
+            origins=lambda key, sysid: keys.origins(key, self.sysids.get(sysid, ""), names))
         self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
         self._lock = threading.Lock()
         self.links: dict[str, LinkCounters] = {}  # sender -> counters (this node receiving)
@@ -286,7 +291,8 @@ class Link:
             signing = None
             if self._signing_key is not None:
                 sid = keys.stream_id(key)
-                signing = M.new_signing(self._signing_key, len(self._encoders) if sid is None else sid)
+                signing = M.new_signing(M.key_secret(self._signing_key, key),
+                                        len(self._encoders) if sid is None else sid)
             enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=signing, clock=self._clock)
         payload = enc.batch(msgs)
         self.published[key] = self.published.get(key, 0) + len(msgs)
@@ -350,7 +356,7 @@ class Link:
             if node not in self.sysids.values():
                 return None
             return Arrival(key, node, -1, [], 0, 0, alive=bool(faulty))
-        msgs = self._decoder.decode(payload)
+        msgs = self._decoder.decode(payload, key)
         if not msgs:
             return None
         sysid = msgs[0].get_srcSystem()
@@ -360,7 +366,7 @@ class Link:
             return None
         owner = keys.owner(key)
         if owner is not None and owner != sender:
-            self.wrong_key[sender] = self.wrong_key.get(sender, 0) + 1
+            self.refuse(sender)
             return None
         c = self.counters(sender)
         sk = (sysid, msgs[0].get_srcComponent(), key)
@@ -442,6 +448,11 @@ class Link:
             "security": self.security(),
         }
 
+    def refuse(self, sender: str) -> None:
+        """Count a batch of ``sender`` refused as ``wrong_key``: on a key ``sender`` does not own, or
+        naming another destination (an observation of another robot)."""
+        self.wrong_key[sender] = self.wrong_key.get(sender, 0) + 1
+
     def security(self) -> dict[str, Any]:
         """Frames refused for authenticity, by claimed sender (node name, or ``sysid:<n>`` for a
         system outside the run) and reason: unsigned, bad_signature, replay, wrong_key."""
@@ -452,6 +463,7 @@ class Link:
             for r, n in d.items():
                 out.setdefault(name, {})[r] = out.setdefault(name, {}).get(r, 0) + n
         for name, n in self.wrong_key.items():
-            out.setdefault(name, {})["wrong_key"] = n
+            d = out.setdefault(name, {})
+            d[M.AUTH_WRONG_KEY] = d.get(M.AUTH_WRONG_KEY, 0) + n
         return {"signed": self._decoder.signed, "rejected": dict(sorted(out.items())),
                 "rejected_total": sum(sum(d.values()) for d in out.values())}

@@ -11,7 +11,9 @@ One Zenoh sample carries a *batch*: one or more whole MAVLink v2 frames, concate
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import hmac
 import math
 import importlib.util
 import os
@@ -21,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, Callable, Iterable
 
 _DIALECT_DIR = Path(__file__).with_name("dialect")
 _XML = _DIALECT_DIR / "picket.xml"
@@ -126,6 +128,43 @@ class SigningClock:
         self.t = int((time.time() - _SIGNING_EPOCH) * 1e5)
 
 
+def hkdf_sha256(ikm: bytes, salt: bytes, info: bytes, length: int = 32) -> bytes:
+    """HKDF (RFC 5869) with SHA-256: extract a pseudorandom key from ``ikm`` with ``salt``, expand
+    it to ``length`` bytes (<= 8160) bound to ``info``. Exact (stdlib ``hmac``); tested against the
+    RFC's test vectors."""
+    if not 0 < length <= 255 * 32:
+        raise ValueError(f"HKDF-SHA256 length must be 1..8160, not {length}")
+    prk = hmac.new(salt or bytes(32), ikm, hashlib.sha256).digest()
+    out, block = b"", b""
+    for i in range(1, -(-length // 32) + 1):
+        block = hmac.new(prk, block + info + bytes([i]), hashlib.sha256).digest()
+        out += block
+    return out[:length]
+
+
+#: HKDF salt of the per-key signing secrets (a version label: change it to change every secret).
+_KEY_SALT = b"picket/mavlink-key/v1"
+
+
+@functools.lru_cache(maxsize=4096)
+def key_secret(run_key: bytes, keyexpr: str) -> bytes:
+    """The 32-byte MAVLink 2 signing secret of frames published on the Zenoh key ``keyexpr``:
+    HKDF-SHA256 of the run's key with the key expression as ``info``. A frame signed for one key
+    fails the signature check on every other key, so a genuine frame relayed onto another key is
+    refused (issue #19). Cached: a node uses a handful of keys (bounded LRU, hostile keys included)."""
+    if len(run_key) != 32:
+        raise ValueError(f"the run key must be 32 bytes, not {len(run_key)}")
+    return hkdf_sha256(run_key, _KEY_SALT, keyexpr.encode())
+
+
+def signed_with(frame: bytes | bytearray, secret: bytes) -> bool:
+    """Whether the MAVLink 2 signature of the whole signed ``frame`` was made with ``secret``:
+    the first 6 bytes of SHA-256(secret + the frame up to its signature), the MAVLink 2 signing
+    definition. No timestamp check (that is the stream's business)."""
+    return len(frame) > 13 and hmac.compare_digest(
+        hashlib.sha256(bytes(secret) + bytes(frame[:-6])).digest()[:6], bytes(frame[-6:]))
+
+
 def new_signing(key: bytes, link_id: int = 0) -> Any:
     """The signing state of one stream (``link_id`` 0..255) with a 32-byte ``key``.
 
@@ -195,6 +234,8 @@ class Encoder:
 
 #: Why a frame failed authentication (MAVLink 2 signing).
 AUTH_UNSIGNED, AUTH_BAD_SIGNATURE, AUTH_REPLAY = "unsigned", "bad_signature", "replay"
+#: A genuine frame on a key it was not signed for (relayed from another key).
+AUTH_WRONG_KEY = "wrong_key"
 
 
 @dataclass
@@ -202,7 +243,7 @@ class DecodeStats:
     """Counters of what a decoder saw. Every input byte string ends in exactly one bucket per frame.
 
     ``auth_rejected[sysid][reason]``: frames refused by signing, by the system id their header
-    claims (not proven: that is the point) and reason (unsigned, bad_signature, replay)."""
+    claims (not proven: that is the point) and reason (unsigned, bad_signature, replay, wrong_key)."""
 
     frames_ok: int = 0
     bad_frames: int = 0  # bad CRC, bad magic, truncated, garbage
@@ -252,14 +293,22 @@ class Decoder:
     message with a NaN or infinite float field is counted (``bad_values``) and dropped.
     """
 
-    def __init__(self, signing_key: bytes | None = None, memo: dict[bytes, list[tuple[Any, bool]]] | None = None):
+    def __init__(self, signing_key: bytes | None = None, memo: dict[bytes, list[tuple[Any, bool]]] | None = None,
+                 bound: bool = False, origins: Callable[[str, int], Iterable[str]] | None = None):
         """``memo``: a dict shared by the unsigned decoders of one process that all receive the same
         batches (the in-process engine's bus), so each batch is unpacked once; every decoder still
-        counts it in its own ``stats``. Ignored when signing (replay state is per receiver)."""
+        counts it in its own ``stats``. Ignored when signing (replay state is per receiver).
+
+        ``bound``: ``signing_key`` is the run's key, and each batch must be signed with the secret
+        of the Zenoh key it arrived on (:func:`key_secret`; pass it to ``decode``). ``origins(key,
+        sysid)``: other keys a frame of that system on ``key`` could have been signed for; a frame
+        refused here whose signature holds for one of them is counted ``wrong_key`` (a relay)."""
         self._memo = memo if signing_key is None else None
         self._m = mav.MAVLink(_NullFile(), srcSystem=255, srcComponent=0)
         self._m.robust_parsing = True
         self._sig_reasons: list[str] = []  # why each failed signature check failed, in order
+        self._run_key, self._bound, self._origins = signing_key, bound and signing_key is not None, origins
+        self._key = ""  # the key of the batch being decoded (bound decoders)
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError(f"MAVLink 2 signing key must be 32 bytes, not {len(signing_key)}")
@@ -283,10 +332,19 @@ class Decoder:
             else:
                 sg.stream_timestamps.pop(key, None)
             sg.timestamp = ts0
-            tlow, thigh = self._m.mav_sign_unpacker.unpack(msgbuf[-12:-6])
-            ts = tlow + (thigh << 32)
-            self._sig_reasons.append(AUTH_REPLAY if had and ts <= last else AUTH_BAD_SIGNATURE)
+            self._sig_reasons.append(self._why_refused(msgbuf, src_system))
         return ok
+
+    def _why_refused(self, msgbuf: bytearray, src_system: int) -> str:
+        """A refused signed frame: signed with this key's secret (so its timestamp failed: a
+        replay), signed for another key of its sender (a relay), or neither (forged)."""
+        if signed_with(msgbuf, self._m.signing.secret_key):
+            return AUTH_REPLAY
+        if self._bound and self._origins is not None:
+            for k in self._origins(self._key, src_system):
+                if k != self._key and signed_with(msgbuf, key_secret(self._run_key, k)):
+                    return AUTH_WRONG_KEY
+        return AUTH_BAD_SIGNATURE
 
     def _reset(self) -> None:
         m = self._m
@@ -357,9 +415,15 @@ class Decoder:
         self.stats.frames_ok += 1
         return True
 
-    def decode(self, payload: bytes) -> list[Any]:
-        """Parse one batch; return the good messages. Bad input is counted in ``stats``."""
+    def decode(self, payload: bytes, key: str | None = None) -> list[Any]:
+        """Parse one batch that arrived on the Zenoh ``key``; return the good messages. Bad input
+        is counted in ``stats``. A bound decoder needs ``key``."""
         st = self.stats
+        if self._bound:
+            if key is None:
+                raise ValueError("a key-bound decoder needs the key each batch arrived on")
+            self._key = key
+            self._m.signing.secret_key = key_secret(self._run_key, key)
         if len(payload) > MAX_BATCH:
             st.oversize += 1
             st.count("oversize")

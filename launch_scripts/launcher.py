@@ -419,11 +419,11 @@ def _watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any
     from comms.mavlink import Decoder, mav
 
     kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
-    dec = Decoder(run_key)
+    dec = Decoder(run_key, bound=True)
 
     def _on_ctl(sample: Any) -> None:
         try:
-            for m in dec.decode(sample.payload.to_bytes()):
+            for m in dec.decode(sample.payload.to_bytes(), str(sample.key_expr)):
                 if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
                         and m.get_srcSystem() == nodes.WORLD_SYSID:
                     kills.put(int(m.node))

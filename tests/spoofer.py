@@ -10,7 +10,10 @@ observations to learn the current tick, and for SECONDS sends, every time it lea
   key, with each robot's system id and no signature, plus a fake observation to every robot;
 - ``forged``: the same signed with a key of its own;
 - ``replay``: every genuine (signed) batch it overheard on the command and observation keys,
-  published again.
+  published again;
+- ``relay``: every genuine batch it overheard, published on the same kind of key of the next node
+  (``obs/r1`` -> ``obs/r2``, ``cmd/r2`` -> ``cmd/r3``, ``nbr/idx/3`` -> ``nbr/idx/4``): the attack
+  that turned an interception into an escape before frames were bound to their keys (issue #19).
 
 It writes how many batches it sent of each kind to OUT.json. It goes through comms/ like every
 picket process (so Zenoh stays behind one module).
@@ -33,6 +36,14 @@ from comms.session import ZenohEndpoints, open_session
 from picket import runinfo
 
 
+def _next_node_key(key: str, n: int) -> str:
+    """The same kind of key for the next robot (r_n -> r1; an intruder's -> r1)."""
+    head, last = key.rsplit("/", 1)
+    i = int(last.lstrip("rx")) if last.lstrip("rx").isdigit() else 0
+    nxt = i % n + 1 if last.startswith("r") or last.isdigit() else 1
+    return f"{head}/{'' if last.isdigit() else 'r'}{nxt}"
+
+
 def main(run_dir: Path, seconds: float, out: Path) -> int:
     info = runinfo.RunInfo.read(run_dir)
     sc = json.loads((run_dir / runinfo.SCENARIO).read_text())
@@ -40,11 +51,11 @@ def main(run_dir: Path, seconds: float, out: Path) -> int:
     ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
     heard: "queue.SimpleQueue[tuple[str, bytes]]" = queue.SimpleQueue()
     reader = M.Decoder()  # no key: it can read signed frames, it cannot make them
-    sent = {"unsigned": 0, "forged": 0, "replay": 0}
+    sent = {"unsigned": 0, "forged": 0, "replay": 0, "relay": 0}
     with open_session(ep) as session:
         s = ZenohTransport(session)
-        for k in ("obs", "cmd"):
-            s.subscribe(f"{keys.root(info.run_id)}/{k}/*", lambda key, payload: heard.put((key, payload)))
+        for k in ("obs/*", "cmd/*", "nbr/idx/*"):
+            s.subscribe(f"{keys.root(info.run_id)}/{k}", lambda key, payload: heard.put((key, payload)))
         own_key = M.new_signing(os.urandom(32))
         unsigned = {i: M.Encoder(1 + i) for i in range(1, n + 1)}
         forged = {i: M.Encoder(1 + i, signing=own_key) for i in range(1, n + 1)}
@@ -62,6 +73,8 @@ def main(run_dir: Path, seconds: float, out: Path) -> int:
             seen.add(payload)
             s.publish(key, payload)  # the replay of a genuine batch
             sent["replay"] += 1
+            s.publish(_next_node_key(key, n), payload)  # the relay onto another node's key
+            sent["relay"] += 1
             msgs = reader.decode(payload)
             tick = next((int(m.tick) for m in msgs if m.get_type() == "PICKET_TICK"), None)
             if tick is None or tick <= last_tick:

@@ -191,6 +191,64 @@ def test_a_frame_on_a_key_its_sender_does_not_own_is_dropped_and_counted():
     assert rx.security()["rejected"] == {"r2": {"wrong_key": 2}}
 
 
+def test_a_genuine_frame_relayed_onto_another_key_is_refused_as_wrong_key():
+    """Issue #19: the world's signed observation of r2, republished on r1's key by someone without
+    the run key, fails there (each key has its own HKDF secret) and is counted ``wrong_key``; the
+    same for a relay of a robot's neighbour state from one of its cells to another, and for a
+    frame signed with the run key itself (the old scheme)."""
+    from comms import mavlink as M
+
+    cap = _Capture()
+    world = Link(cap, "world", 1, TABLE, signing_key=KEY)
+    world.send("picket/t/obs/r2", [mav.MAVLink_picket_tick_message(1, 0, 0, 0)])
+    r1 = Link(cap, "r1", 2, TABLE, signing_key=KEY)
+    r1.send("picket/t/nbr/cell/0/0/r1", [st(1, 1)])
+    old = M.Encoder(1, signing=M.new_signing(KEY, 9)).pack(mav.MAVLink_picket_tick_message(1, 0, 0, 0))
+    bus = MemoryBus()
+    rx = Link(MemoryTransport(bus), "r2", 3, TABLE, signing_key=KEY)
+    rx.subscribe("picket/t/obs/r1")
+    rx.subscribe("picket/t/nbr/cell/*/*/*")
+    bus.publish("picket/t/obs/r1", cap.sent[0][1])  # r2's observation on r1's key
+    bus.publish("picket/t/nbr/cell/1/0/r1", cap.sent[1][1])  # r1's cell 0,0 state on cell 1,0
+    bus.publish("picket/t/obs/r1", old)
+    assert drain(rx) == []
+    assert rx.security()["rejected"] == {"r1": {"wrong_key": 1}, "world": {"bad_signature": 1, "wrong_key": 1}}
+    bus.publish(*cap.sent[1])  # the genuine frame on its own key still gets through
+    assert [a.key for a in drain(rx)] == ["picket/t/nbr/cell/0/0/r1"]
+
+
+def test_hkdf_sha256_matches_rfc_5869_and_each_key_has_its_own_secret():
+    from comms import mavlink as M
+
+    okm = M.hkdf_sha256(bytes([0x0B] * 22), bytes(range(13)), bytes(range(0xF0, 0xFA)), 42)
+    assert okm.hex() == ("3cb25f25faacd57a90434f64d0362f2a2d2d0a90cf1a5a4c5db02d56ecc4c5bf"
+                         "34007208d5b887185865")  # RFC 5869 A.1
+    okm3 = M.hkdf_sha256(bytes([0x0B] * 22), b"", b"", 42)
+    assert okm3.hex() == ("8da4e775a563c18f715f802a063c5a31b8a11f5c5ee1879ec3454e5f3c738d2d"
+                          "9d201395faa4b61a96c8")  # RFC 5869 A.3
+    a, b = M.key_secret(KEY, "picket/t/obs/r1"), M.key_secret(KEY, "picket/t/obs/r2")
+    assert len(a) == 32 and a != b and a == M.key_secret(KEY, "picket/t/obs/r1")
+
+
+def test_a_robot_refuses_an_observation_naming_another_robot():
+    from agents.dispatch import _addressed_to
+
+    obs = [mav.MAVLink_picket_tick_message(1, 0, 0, 0), mav.MAVLink_robot_obs_message(1, 2, 0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+    assert _addressed_to("r2", obs) and not _addressed_to("r1", obs)
+    assert _addressed_to("x1", obs[:1]) and not _addressed_to("x1", obs)
+
+
+def test_origins_of_a_refused_frame():
+    from comms import keys
+
+    names = ("world", "r1", "r2", "x1", "operator")
+    assert keys.origins("picket/t/obs/r1", "world", names) == [
+        "picket/t/obs/r1", "picket/t/obs/r2", "picket/t/obs/x1", "picket/t/ctl", "picket/t/fault_ack"]
+    assert keys.origins("picket/t/cmd/r2", "r1", names) == ["picket/t/cmd/r1", "picket/t/nbr/idx/1"]
+    assert len(keys.origins("picket/t/nbr/cell/-3/4/r1", "r1", names, reach=1)) == 2 + 9
+    assert keys.origins("elsewhere", "r1", names) == []
+
+
 def test_owner_of_every_key_of_the_scheme():
     from comms import keys
 

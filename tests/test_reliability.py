@@ -133,7 +133,7 @@ def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
     _, err = p.communicate(timeout=90)
     assert p.returncode == 0, err
     sent = json.loads(spy_out.read_text())
-    assert sent["unsigned"] > 0 and sent["forged"] > 0 and sent["replay"] > 0, sent
+    assert sent["unsigned"] > 0 and sent["forged"] > 0 and sent["replay"] > 0 and sent["relay"] > 0, sent
     s = load_summary(run_dir)
     ref = run_inprocess(loads((run_dir / "scenario.resolved.json").read_text()))
     assert s["trajectory_digest"] == ref["digest"]  # nobody moved: the clean run, bit for bit
@@ -143,6 +143,8 @@ def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
     for r in ("r1", "r2", "r3", "r4", "r5"):  # the world refused the commands sent in their names
         assert by[r]["unsigned"] > 0 and by[r]["bad_signature"] > 0 and by[r]["replay"] > 0, (r, by.get(r))
     assert by["world"]["unsigned"] > 0 and by["world"]["bad_signature"] > 0 and by["world"]["replay"] > 0
+    assert by["world"]["wrong_key"] > 0  # the world's observations relayed to another robot
+    assert sum(by[r].get("wrong_key", 0) for r in ("r1", "r2", "r3", "r4", "r5")) > 0  # cmd and nbr relays
     # every forged or unsigned batch that reached a receiver was refused: none was accepted, since
     # the digest is the clean one; and each robot refused the fake observations in its own name
     for r in ("r1", "r2", "r3", "r4", "r5"):
