@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.intruders import IntruderContext, IntruderObs, make_policy
+from agents.intruders import IntruderContext, IntruderObs, PolicyGuard, make_policy
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
@@ -31,7 +31,7 @@ class IntruderNode:
         if telemetry is not None:
             telemetry.intruder_static()
         self.tick = -1
-        self.policy_errors = 0
+        self.guard = PolicyGuard(spec.v_max)
         self._last_target: np.ndarray | None = None
 
     def subscriptions(self) -> list[tuple[str, bool]]:
@@ -56,18 +56,7 @@ class IntruderNode:
                 rc[m.index - 1] = m.c
                 rxy[m.index - 1] = (m.x, m.y)
         obs = IntruderObs(self.tick, t, pos, rc, rxy, visible)
-        try:
-            vx, vy = self.policy.act(obs)
-            vx, vy = float(vx), float(vy)
-            if not (math.isfinite(vx) and math.isfinite(vy)):
-                raise ValueError("non-finite velocity")
-        except Exception:  # a broken plug-in must not stall the lock-step: it stands still
-            self.policy_errors += 1
-            if self.policy_errors == 1:
-                import traceback
-
-                traceback.print_exc()
-            vx = vy = 0.0
+        vx, vy = self.guard.velocity(lambda: self.policy.act(obs))
         self._log(pos, (vx, vy))
         return [(keys.cmd(self.run_id, self.name), [mav.MAVLink_velocity_cmd_message(self.tick, vx, vy)])]
 
@@ -86,5 +75,4 @@ class IntruderNode:
         self.tel.intruder_decision(pos, vel, tgt, note)
 
     def result(self) -> dict[str, Any]:
-        return {"node": self.name, "policy": self.spec.policy, "policy_errors": self.policy_errors,
-                "last_tick": self.tick}
+        return {"node": self.name, "policy": self.spec.policy, **self.guard.report(), "last_tick": self.tick}

@@ -13,7 +13,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -257,6 +257,42 @@ def load_plugin(path: str, cls_name: str) -> type:
     if not callable(getattr(cls, "act", None)):
         raise TypeError(f"plug-in class {cls_name!r} has no act(obs) method")
     return cls
+
+
+class PolicyGuard:
+    """What an intruder's policy answered, made safe to send: a call that raises or answers a
+    non-finite velocity stands the intruder still (``errors``), and a speed above ``v_max`` (m/s)
+    is scaled down to it (``saturated``; a plug-in's 1e39 m/s once crashed the float32 pack).
+    ``ticks`` counts the calls, so ``errors / ticks`` is the policy's error rate."""
+
+    def __init__(self, v_max: float):
+        self.v_max = float(v_max)
+        self.errors = self.saturated = self.ticks = 0
+
+    def velocity(self, act: Callable[[], Any]) -> tuple[float, float]:
+        """``act()``'s velocity (vx, vy) in m/s, guarded; the first error's traceback goes to stderr."""
+        self.ticks += 1
+        try:
+            v = act()
+            vx, vy = float(v[0]), float(v[1])
+            if not (math.isfinite(vx) and math.isfinite(vy)):
+                raise ValueError(f"non-finite velocity ({vx}, {vy})")
+        except Exception:  # a broken plug-in must not stall the lock-step: it stands still
+            self.errors += 1
+            if self.errors == 1:
+                import traceback
+
+                traceback.print_exc()
+            return 0.0, 0.0
+        sp = math.hypot(vx, vy)
+        if sp > self.v_max:
+            self.saturated += 1
+            k = self.v_max / sp
+            vx, vy = vx * k, vy * k
+        return vx, vy
+
+    def report(self) -> dict[str, int]:
+        return {"policy_errors": self.errors, "policy_calls": self.ticks, "velocity_saturated": self.saturated}
 
 
 def make_policy(name: str, ctx: IntruderContext, plugin_path: str = "", plugin_class: str = "") -> Any:

@@ -61,7 +61,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     stats = {"neighbour_timeouts": 0, "ticks": 0}
     code = EXIT_ERROR
     try:
-        node = _make_node(kind, sc, info.run_id, idx, node_tel)
+        node = make_node(kind, sc, info.run_id, idx, node_tel)
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
@@ -122,7 +122,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             session.close()
 
 
-def _make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:
+def make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:
     """The scenario kind's robot or intruder node (picket/kinds.py; intercept: agents/robot.py,
     agents/intruder.py)."""
     from picket import kinds

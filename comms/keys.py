@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import re
 
-_RUN_RE = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+_RUN_RE = re.compile(r"^[A-Za-z0-9_\-]{1,96}$")
 
 
 def check_run_id(run_id: str) -> str:

@@ -129,7 +129,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     import time
     from pathlib import Path
 
-    from launch_scripts.launcher import validate_file
+    from launch_scripts.launcher import policy_verdict, validate_file
     from picket import runinfo
     from picket.scenario import resolve
 
@@ -145,10 +145,11 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     from picket import kinds
 
     section = kinds.summary_section(sc, r)
+    status, code, reason = policy_verdict(r["agents"]) or ("finished", 0, "")
     summary = {
         "run_id": run_id, "scenario": sc.name, "kind": kinds.name_of(sc), "seed": sc.seed,
-        "seed_drives": rng.drawn(), "status": "finished", "exit_code": 0,
-        "reason": "", "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
+        "seed_drives": rng.drawn(), "status": status, "exit_code": code,
+        "reason": reason, "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
         "killed": r.get("killed"), "faults": r.get("faults"), "link_view": r.get("link_view"),
         "ticks": r.get("ticks"), "sim_time": r.get("sim_time"),
         "crossings": r.get("crossings", []), "escapes": r.get("escapes"),
@@ -178,13 +179,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run-id", required=True)
     a = ap.parse_args(argv)
     try:
-        run_to_dir(a.scenario, a.seed, a.out, a.run_id)
+        return int(run_to_dir(a.scenario, a.seed, a.out, a.run_id)["exit_code"])
     except ConfigError as e:
         import sys
 
         print(f"picket: {e}", file=sys.stderr)
         return 2
-    return 0
 
 
 if __name__ == "__main__":

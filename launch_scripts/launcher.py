@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from comms import keys
 from picket import nodes, runinfo
 from picket.config import ConfigError
 from picket import kinds
@@ -33,7 +34,8 @@ from launch_scripts.progress import RunProgress
 from launch_scripts.viewer import Live
 from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo, write_json_atomic
-from picket.scenario import Scenario, check, dumps, read, resolve
+from picket.scenario import Scenario, check, check_seed, dumps, read, resolve
+from launch_scripts.outdir import writable_dir
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Seconds the agents get to stop on their own after the world died (they must within 2 s).
@@ -41,23 +43,36 @@ WORLD_LOST_GRACE = 4.0
 
 
 def validate_file(path: str | Path) -> Scenario:
-    """Read and check a scenario file against the registries. Raises ConfigError."""
-    from agents.intruders import POLICIES, load_plugin
+    """Read and check a scenario file against the registries, and build every plug-in policy it
+    names (its import and its constructor run here, before any process starts). Raises ConfigError."""
+    from agents.intruders import POLICIES
     from agents.laws import LAWS
 
     sc = read(path)
     base = Path(path).parent
-    if getattr(sc, "kind", "intercept") != "intercept":
-        return sc
-    check(sc, base, LAWS.names(), POLICIES.names())
-    for j, it in enumerate(sc.intruders):
-        if it.policy == "plugin":
-            pp = Path(it.plugin) if Path(it.plugin).is_absolute() else base / it.plugin
-            try:
-                load_plugin(str(pp), it.plugin_class)
-            except Exception as e:
-                raise ConfigError(f"intruders[{j}].plugin_class", str(e)) from None
+    if getattr(sc, "kind", "intercept") == "intercept":
+        check(sc, base, LAWS.names(), POLICIES.names())
+    _probe_plugins(sc, base)
     return sc
+
+
+def _probe_plugins(sc: Any, base: Path) -> None:
+    """Build the intruder node of each plug-in intruder of ``sc`` in this process: a plug-in whose
+    import or constructor fails — raises, calls ``sys.exit`` or raises KeyboardInterrupt — is a
+    ConfigError naming it, not a run that starts and then loses that process."""
+    from agents.process import make_node
+
+    plug = [j for j, it in enumerate(sc.intruders) if getattr(it, "policy", "") == "plugin"]
+    if not plug:
+        return
+    rsc = resolve(sc, None, base)
+    for j in plug:
+        try:
+            make_node("intruder", rsc, "validate", j + 1, None)
+        except BaseException as e:  # noqa: B036 - SystemExit and KeyboardInterrupt from user code too
+            what = f"exit({e.code})" if isinstance(e, SystemExit) else f"{type(e).__name__}: {e}"
+            raise ConfigError(f"intruders[{j}].plugin", f"plug-in {sc.intruders[j].plugin_class!r} "
+                              f"of {sc.intruders[j].plugin} failed to load or build: {what}") from None
 
 
 def validate_table(data: dict[str, Any]) -> Scenario:
@@ -196,6 +211,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     a restart or a kill fault of a placed node uses the same process (and so the same prefix).
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
     sc0 = validate_file(scenario_path)
+    if seed is not None:
+        check_seed(seed, "--seed")
     if listen and connect:
         raise ConfigError("", "--listen cannot be used with --router (the run either hosts its "
                           "router or uses an external one)")
@@ -209,7 +226,11 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     sc = resolve(sc0, seed, Path(scenario_path).parent)
     resolve_draws = rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
     rid = run_id or make_run_id(sc)
-    run_dir = Path(out) / rid
+    try:
+        keys.check_run_id(rid)
+    except ValueError as e:
+        raise ConfigError("--run-id", str(e)) from None
+    run_dir = writable_dir(out) / rid
     if run_dir.exists():
         raise ConfigError("--run-id", f"{rid!r} is taken: {run_dir} exists (choose another id, or remove it)")
     run_dir.mkdir(parents=True, exist_ok=False)
@@ -270,6 +291,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # ---- supervise
         world = children[0]
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
+        if code != EXIT_OK and connect and not _router_up(router):
+            reason = f"the external router {', '.join(connect)} went away; then {reason}"
         # After a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
         world_died = world.exit_code not in (None, 0)
@@ -292,7 +315,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned, resolve_draws)
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
-    return RunOutcome(code, run_dir, reason, summary, live)
+    return RunOutcome(summary["exit_code"], run_dir, summary["reason"], summary, live)
 
 
 def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Scenario, spawn: Any,
@@ -320,10 +343,12 @@ def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Sce
                 status, code = "failed", EXIT_FAILED
                 reason = f"world exited with code {world.exit_code} (see {world.log})"
             break
-        bad = _crashed(children[1:], sc.runtime.on_robot_crash, sc.runtime.max_restarts, spawn, quiet)
+        started = runinfo.read_progress(run_dir) is not None  # the world writes it at tick 0
+        bad = _crashed(children[1:], sc.runtime.on_robot_crash, sc.runtime.max_restarts, spawn, quiet, started)
         if bad is not None:
             status, code = "failed", EXIT_FAILED
-            reason = f"{bad.node} exited with code {bad.exit_code} (see {bad.log})"
+            reason = f"{bad.node} exited with code {bad.exit_code}{'' if started else ' before the run started'} " \
+                     f"(see {bad.log})"
             break
         if timeout is not None and time.monotonic() - t0 > timeout:
             status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
@@ -345,21 +370,24 @@ def _specs(sc: Scenario, run_dir: Path, place: dict[str, list[str]]) -> list[tup
     return [(name, place.get(name, []) + argv) for name, argv in specs]
 
 
-def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, quiet: bool) -> Child | None:
+def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, quiet: bool,
+             started: bool = True) -> Child | None:
     """Apply ``runtime.on_robot_crash`` to the agents that died since the last look (not killed by
     a fault, not handled yet): a robot is restarted (``restart``, up to ``max_restarts``) or left
-    out (``continue``); returns the first death that fails the run (an intruder's, or any under
-    ``fail``), or None."""
+    out (``continue``, once the run has ``started``: before, the world would wait for it until its
+    start-up timeout); returns the first death that fails the run (an intruder's, a robot's before
+    the start unless it is restarted, or any under ``fail``), or None."""
     bad = None
     for c in agents:
         if c.exit_code in (None, 0) or c.killed or c.handled:
             continue
-        if not c.node.startswith("r") or policy == "fail":
+        restart = policy == "restart" and c.restarts < max_restarts
+        if not c.node.startswith("r") or policy == "fail" or not (started or restart):
             bad = bad or c
             continue
         c.crashes.append(c.exit_code)
         c.handled = True
-        if policy == "restart" and c.restarts < max_restarts:
+        if restart:
             c.restarts += 1
             if not quiet:
                 print(f"picket: {c.node} died (exit {c.exit_code}); restarting it "
@@ -408,6 +436,14 @@ def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[
         return router, {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client",
                         "lease_ms": lease_ms}, False
     raise RuntimeError("could not open the run's Zenoh router on loopback")
+
+
+def _router_up(session: Any) -> bool:
+    """Whether this client session still reaches a router (Zenoh's own view of its links)."""
+    try:
+        return bool(list(session.info.routers_zid()))
+    except Exception:
+        return False
 
 
 def _watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
@@ -508,6 +544,8 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
     draws = set(resolve_draws or []) | set(world.get("draws") or [])
     for r in agents.values():
         draws |= set((r or {}).get("draws") or [])
+    if status == "finished" and (pv := policy_verdict(agents)):
+        status, code, reason = pv
     summary = {
         "run_id": rid,
         "scenario": sc.name,
@@ -550,6 +588,19 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
     }
     write_json_atomic(run_dir / runinfo.SUMMARY, summary)
     return summary
+
+
+def policy_verdict(agents: dict[str, Any]) -> tuple[str, int, str] | None:
+    """A finished run whose intruder policies failed (raised, or answered a non-finite velocity)
+    at least once: (status "policy_errors", EXIT_FAILED, the reason naming each node and its error
+    rate); None when no policy failed. ``agents``: node -> its results."""
+    errs = {n: (int(r["policy_errors"]), int(r.get("policy_calls") or 0)) for n, r in sorted(agents.items())
+            if (r or {}).get("policy_errors")}
+    if not errs:
+        return None
+    return "policy_errors", EXIT_FAILED, "policy errors: " + ", ".join(
+        f"{n}'s policy failed on {e} of {c} calls ({100 * e / max(c, 1):.3g} %; it stood still)"
+        for n, (e, c) in errs.items()) + f"; the first traceback is in {runinfo.LOGS}/<node>.log"
 
 
 def _link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

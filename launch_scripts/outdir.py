@@ -36,3 +36,24 @@ def out_file(out: str | Path | None, name: str) -> Path | None:
 def help_text(name: str, default: str = "no file") -> str:
     """the ``--help`` line of an ``--out DIR`` option that writes ``DIR/name``."""
     return f"parent directory for the output, written as DIR/{name} (created if missing; default: {default})"
+
+
+def writable_dir(out: str | Path, field: str = "--out") -> Path:
+    """``out`` as a directory this process can write in: created if missing, then probed with a
+    file made and removed. Anything else — a file there, a parent that is a file, no permission, a
+    read-only or full file system, a name too long, a dangling link — is a ConfigError naming
+    ``field`` (one line, exit 2), raised before anything of a run is written."""
+    import os
+    import tempfile
+
+    from picket.config import ConfigError
+
+    d = Path(out)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".picket-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ConfigError(field, f"cannot write in {out}: {e.strerror or e}") from None
+    return d

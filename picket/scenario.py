@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -255,6 +256,30 @@ class Scenario:
         return int(round(self.duration / self.dt))
 
 
+#: A scenario name starts every run id, directory and file of its runs: letters, digits, ``_``
+#: and ``-``, at most 40.
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]{0,39}$")
+#: Seeds are 0 .. 2^32 - 1 (at most 10 digits in a run id).
+SEED_MAX = 2**32 - 1
+
+
+def check_seed(seed: Any, field: str = "seed") -> int:
+    """``seed`` as an int in 0..SEED_MAX, or ConfigError naming ``field``."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+        raise ConfigError(field, f"a seed is an integer in 0..{SEED_MAX} (2^32 - 1), not {seed!r}")
+    return seed
+
+
+def check_common(sc: Any) -> None:
+    """Checks every kind's scenario shares: its name, seed and at least one tick."""
+    if not isinstance(sc.name, str) or not NAME_RE.match(sc.name):
+        raise ConfigError("name", f"a scenario name is 1-40 letters, digits, '_' or '-' (it names "
+                                  f"the run's directory), not {sc.name!r}")
+    check_seed(sc.seed)
+    if sc.duration < sc.dt:
+        raise ConfigError("duration", f"{sc.duration} s is shorter than one tick (dt = {sc.dt} s)")
+
+
 def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
     """Build and check a scenario from a TOML dict. Raises ConfigError naming the field.
     Another ``kind`` (picket/kinds.py: "igd", "nav") is parsed by that kind's module."""
@@ -270,6 +295,7 @@ def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
         sc = importlib.import_module(k.scenario).parse(data)
     else:
         sc = load(Scenario, data)
+    check_common(sc)
     check(sc, base_dir)
     return sc
 
@@ -331,11 +357,20 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
                               f"got V_I={it.v_max} < V_R={r.v_max}")
         if isinstance(it.start, tuple) and not region.contains(np.asarray(it.start)):
             raise ConfigError(f"{path}.start", f"{list(it.start)} is outside the region R")
+        if isinstance(it.start, tuple) and _on_curve(curve, it.start):
+            raise ConfigError(f"{path}.start", f"{list(it.start)} is on S: an intruder starts inside R, "
+                                               "off the boundary it is to cross")
         if it.policy == "plugin":
             _check_plugin_file(f"{path}.plugin", it.plugin, base_dir)
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
     _check_fault_nodes(sc, r.n)
+
+
+def _on_curve(curve: Curve, p: tuple[float, ...], tol: float = 1e-9) -> bool:
+    """Whether the point ``p`` (m) lies on S (within ``tol`` m)."""
+    q = np.asarray(p, float)
+    return float(np.hypot(*(curve.point(curve.project(q)) - q))) <= tol
 
 
 def _check_plugin_file(field: str, plugin: str, base_dir: Path | None) -> None:

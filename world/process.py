@@ -47,11 +47,12 @@ def _lock_step(world: Any, link: Any, sc: Any, run_dir: Path, timing: dict[str, 
     """The lock-step until ``world.done()``: per tick the arrivals between ticks (paced by
     ``runtime.real_time`` when it is > 0), the observations out, ``after_obs()`` (kills, fault
     acknowledgements), the commands in until ``runtime.command_deadline``, one integration.
-    Counts ``timing["ticks"]``, sets ``timing["loop_s"]``, writes progress.json about once a second."""
+    Counts ``timing["ticks"]``, sets ``timing["loop_s"]``, writes progress.json at tick 0 (the
+    launcher's sign that the run started) and about once a second after."""
     t_loop = time.monotonic()
     pace = sc.runtime.real_time
     total = int(round(sc.duration / sc.dt)) if getattr(sc, "duration", None) else None
-    next_progress = t_loop + PROGRESS_EVERY
+    next_progress = t_loop
     while not world.done():
         if (now := time.monotonic()) >= next_progress:
             runinfo.write_progress(run_dir, world.core.tick, total, world.core.tick * sc.dt, now - t_loop)

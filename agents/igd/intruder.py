@@ -8,6 +8,8 @@ of the scenario's Python file (docs/plugins.md: ``entry(robots_xy)`` and ``act(o
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,6 +56,9 @@ class IgdIntruderNode:
         self.status = "waiting"
         self.wp = 1  # scripted: the next waypoint
         self.plugin = None
+        from agents.intruders import PolicyGuard
+
+        self.guard = PolicyGuard(self.spec.v)
         self.tel = telemetry
         self._note: str | None = None  # a decision to log (its entry)
         if telemetry is not None:
@@ -87,9 +92,8 @@ class IgdIntruderNode:
         if not self.placed and t + 1e-9 >= spec.appear:
             if spec.policy == "scripted":
                 entry = (float(spec.waypoints[0][0]), float(spec.waypoints[0][1]))
-            elif spec.policy == "plugin":
-                e = self.plugin.entry(rxy.copy())
-                entry = (float(e[0]), float(e[1]))
+            elif spec.policy == "plugin":  # an entry that fails is the middle of the bottom edge
+                entry = self._plugin_entry(rxy)
             elif spec.kind == "crosser":
                 if spec.policy == "least_risk":
                     x = least_risk_entry(self.c, rxy)
@@ -108,8 +112,7 @@ class IgdIntruderNode:
             self._note = f"({spec.kind}, {spec.policy}) enters at ({entry[0]:.2f}, {entry[1]:.2f})"
         vx = vy = 0.0
         if self.placed and pos is not None and spec.policy == "plugin":
-            v = self.plugin.act(IgdIntruderObs(t, pos.copy(), rxy.copy()))
-            vx, vy = (float(v[0]), float(v[1])) if np.all(np.isfinite(v)) else (0.0, 0.0)
+            vx, vy = self.guard.velocity(lambda: self.plugin.act(IgdIntruderObs(t, pos.copy(), rxy.copy())))
         elif self.placed and pos is not None and spec.policy == "scripted" and self.wp < len(spec.waypoints):
             d = np.asarray(spec.waypoints[self.wp], float) - pos
             dist = float(np.hypot(*d))
@@ -134,5 +137,20 @@ class IgdIntruderNode:
             self._note = None
         return [(keys.cmd(self.run_id, self.name), out)]
 
+    def _plugin_entry(self, rxy: np.ndarray) -> tuple[float, float]:
+        """The plug-in's entry point (m); one that raises or is not finite counts as a policy
+        error, and the intruder enters at the middle of the bottom edge."""
+        self.guard.ticks += 1
+        try:
+            e = self.plugin.entry(rxy.copy())
+            x, y = float(e[0]), float(e[1])
+            if math.isfinite(x) and math.isfinite(y):
+                return x, y
+        except Exception:
+            pass
+        self.guard.errors += 1
+        return self.c.width / 2, 0.0
+
     def result(self) -> dict[str, Any]:
-        return {"node": self.name, "kind": self.spec.kind, "appear": self.spec.appear, "last_tick": self.tick}
+        return {"node": self.name, "kind": self.spec.kind, "appear": self.spec.appear, "last_tick": self.tick,
+                **self.guard.report()}

@@ -1,0 +1,174 @@
+"""Issue #19: input checked before anything is written, plug-ins that misbehave, deaths before the
+start, a router that goes away. Real ``picket`` processes; the ``cli`` fixture kills every process
+group a test starts."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT, load_summary, only_run_dir, wait_gone
+
+BASE = (ROOT / "scenarios" / "eps_straight.toml").read_text()
+PLUGIN = (ROOT / "scenarios" / "eps_plugin.toml").read_text()
+
+
+def _short(text: str, duration: float = 1.0) -> str:
+    import re
+
+    return re.sub(r"(?m)^duration = .*$", f"duration = {duration}", text, count=1)
+
+
+def _one_line_exit_2(r: subprocess.CompletedProcess, field: str) -> None:
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert len(lines) == 1 and field in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def _plugin(tmp_path: Path, body: str) -> Path:
+    (tmp_path / "bad.py").write_text(body)
+    sc = tmp_path / "plug.toml"
+    sc.write_text(_short(PLUGIN).replace('plugin = "plugins/feint.py"', 'plugin = "bad.py"')
+                  .replace('plugin_class = "Feint"', 'plugin_class = "Bad"'))
+    return sc
+
+
+BAD_SCENARIOS = {
+    "name too long": ('name = "eps_straight"', f'name = "{"n" * 41}"', "name"),
+    "name with a space": ('name = "eps_straight"', 'name = "two words"', "name"),
+    "name with ../": ('name = "eps_straight"', 'name = "../up"', "name"),
+    "seed with 18 digits": ("seed = 1", "seed = 123456789012345678", "seed"),
+    "duration shorter than dt": ("duration = 1.0", "duration = 0.01", "duration"),
+    "intruder on S": ("start = [7.0, 9.0]", "start = [7.0, 0.0]", "intruders[0].start"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SCENARIOS))
+def test_a_bad_scenario_is_one_line_and_exit_2_in_validate_and_run_with_nothing_created(cli, tmp_path, case):
+    old, new, field = BAD_SCENARIOS[case]
+    text = _short(BASE)
+    assert old in text, old
+    sc = tmp_path / "bad.toml"
+    sc.write_text(text.replace(old, new, 1))
+    out = tmp_path / "runs"
+    _one_line_exit_2(cli.run("validate", str(sc), timeout=60), field)
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(out), timeout=60), field)
+    assert not out.exists()
+
+
+BAD_ARGS = {
+    "an 18-digit --seed": (["--seed", "123456789012345678"], "--seed"),
+    "--run-id ../../x": (["--run-id", "../../x"], "--run-id"),
+    "--run-id with a slash": (["--run-id", "a/b"], "--run-id"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_ARGS))
+def test_a_bad_argument_is_one_line_and_exit_2_with_nothing_created(cli, tmp_path, case):
+    args, field = BAD_ARGS[case]
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE))
+    out = tmp_path / "deep" / "runs"
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(out), *args, timeout=60), field)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["ok.toml"]  # nothing, not even outside --out
+
+
+def _unwritable(tmp_path: Path, shape: str) -> str:
+    """A ``--out`` this process cannot write in, of the given shape."""
+    if shape == "a file":
+        (tmp_path / "f").write_text("x")
+        return str(tmp_path / "f")
+    if shape == "under a file":
+        (tmp_path / "f").write_text("x")
+        return str(tmp_path / "f" / "runs")
+    if shape == "a dangling link":
+        os.symlink(tmp_path / "nowhere" / "x", tmp_path / "link")
+        (tmp_path / "nowhere").write_text("")  # its target's parent is a file
+        return str(tmp_path / "link")
+    if shape == "a name too long":
+        return str(tmp_path / ("n" * 300))
+    if shape == "read-only /proc":
+        return "/proc/picket-runs"
+    if shape == "read-only /sys":
+        return "/sys/picket-runs"
+    raise AssertionError(shape)
+
+
+@pytest.mark.parametrize("shape", ["a file", "under a file", "a dangling link", "a name too long",
+                                   "read-only /proc", "read-only /sys"])
+def test_an_unwritable_out_is_one_line_and_exit_2(cli, tmp_path, shape):
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE))
+    out = _unwritable(tmp_path, shape)
+    _one_line_exit_2(cli.run("run", str(sc), "--out", out, timeout=60), "--out")
+    assert wait_gone(str(sc), 5) == []
+
+
+def test_a_reused_run_id_is_one_line_and_exit_2_and_the_first_run_is_untouched(cli, tmp_path):
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE))
+    out = tmp_path / "runs"
+    assert cli.run("run", str(sc), "--out", str(out), "--run-id", "same", "--no-telemetry", timeout=120).returncode == 0
+    before = {p: p.stat().st_mtime_ns for p in (out / "same").rglob("*")}
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(out), "--run-id", "same", timeout=60), "--run-id")
+    assert {p: p.stat().st_mtime_ns for p in (out / "same").rglob("*")} == before
+
+
+PLUGINS = {
+    "import calls sys.exit(0)": "import sys\nsys.exit(0)\n",
+    "import raises KeyboardInterrupt": "raise KeyboardInterrupt\n",
+    "__init__ raises": "class Bad:\n    def __init__(self, ctx):\n        raise RuntimeError('no')\n"
+                       "    def act(self, obs):\n        return (0.0, 0.0)\n",
+    "no act method": "class Bad:\n    def __init__(self, ctx):\n        pass\n",
+}
+
+
+@pytest.mark.parametrize("case", sorted(PLUGINS))
+def test_a_plugin_that_fails_to_load_or_build_is_one_line_and_exit_2_before_any_process(cli, tmp_path, case):
+    sc = _plugin(tmp_path, PLUGINS[case])
+    out = tmp_path / "runs"
+    _one_line_exit_2(cli.run("validate", str(sc), timeout=60), "intruders[0].plugin")
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(out), timeout=60), "intruders[0].plugin")
+    assert not out.exists()
+
+
+def test_a_plugin_that_raises_every_tick_fails_the_run_and_says_so(cli, tmp_path):
+    sc = _plugin(tmp_path, "class Bad:\n    def __init__(self, ctx):\n        pass\n"
+                           "    def act(self, obs):\n        raise ValueError('every tick')\n")
+    out = tmp_path / "runs"
+    r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", timeout=120)
+    assert r.returncode == 1, r.stderr
+    s = load_summary(only_run_dir(out))
+    assert s["status"] == "policy_errors"
+    calls = s["agents"]["x1"]["policy_calls"]
+    assert calls == s["ticks"] and s["agents"]["x1"]["policy_errors"] == calls
+    assert f"x1's policy failed on {calls} of {calls} calls (100 %" in r.stderr
+
+
+def test_a_huge_finite_velocity_is_saturated_and_counted(cli, tmp_path):
+    sc = _plugin(tmp_path, "class Bad:\n    def __init__(self, ctx):\n        pass\n"
+                           "    def act(self, obs):\n        return (1e39, -1e39)\n")
+    out = tmp_path / "runs"
+    r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", timeout=120)
+    assert r.returncode == 0, r.stderr
+    s = load_summary(only_run_dir(out))
+    x1 = s["agents"]["x1"]
+    assert s["status"] == "finished" and x1["policy_errors"] == 0
+    assert x1["velocity_saturated"] == x1["policy_calls"] == s["ticks"]
+
+
+def test_the_policy_guard():
+    from agents.intruders import PolicyGuard
+
+    g = PolicyGuard(2.0)
+    assert g.velocity(lambda: (3.0, 4.0)) == pytest.approx((1.2, 1.6))
+    assert g.velocity(lambda: (1.0, 0.5)) == (1.0, 0.5)
+    assert g.velocity(lambda: (float("nan"), 0.0)) == (0.0, 0.0)
+    assert g.velocity(lambda: 1 / 0) == (0.0, 0.0)
+    assert g.report() == {"policy_errors": 2, "policy_calls": 4, "velocity_saturated": 1}
