@@ -52,7 +52,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
                     info.grpc_url, info.telemetry and sc.telemetry.enabled)
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
-    session = open_session(ep)
+    session = open_session(ep, **info.credentials(run_dir, node_name))
     transport = ZenohTransport(session)
     node: Any = None
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one

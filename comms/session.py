@@ -25,6 +25,9 @@ class ZenohEndpoints:
     connect: tuple[str, ...] = ()
     mode: str = "peer"
     lease_ms: int = DEFAULT_LEASE_MS
+    #: ms to keep trying a connect endpoint; -1 forever (children start before their router
+    #: listens). A refused client (wrong credentials) with -1 blocks in open for good.
+    connect_timeout_ms: int = -1
 
     def to_json(self) -> str:
         return json.dumps(
@@ -75,11 +78,38 @@ def make_config(ep: ZenohEndpoints) -> zenoh.Config:
     c.insert_json5("scouting/gossip/enabled", "false")
     c.insert_json5("transport/link/tx/lease", str(int(ep.lease_ms)))
     # Keep retrying a connect endpoint that is not up yet (children start before the hub listens).
-    c.insert_json5("connect/timeout_ms", "-1")
+    c.insert_json5("connect/timeout_ms", str(int(ep.connect_timeout_ms)))
     c.insert_json5("connect/exit_on_failure", "false")
     return c
 
 
-def open_session(ep: ZenohEndpoints) -> zenoh.Session:
-    """Open a Zenoh session. Always close it (``with`` or ``close()``): see the hang-on-exit pitfall."""
-    return zenoh.open(make_config(ep))
+def open_session(ep: ZenohEndpoints, user: str = "", password: str = "") -> zenoh.Session:
+    """Open a Zenoh session; ``user``/``password``: its usrpwd credentials for a router that
+    authenticates (comms/access.py). Always close it (``with`` or ``close()``): see the
+    hang-on-exit pitfall."""
+    c = make_config(ep)
+    if user:
+        c.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+        c.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    return zenoh.open(c)
+
+
+def open_router(ep: ZenohEndpoints, dictionary: str, acl: dict) -> zenoh.Session:
+    """Open a session in router mode that admits only the users of ``dictionary`` (usrpwd lines
+    ``user:password``) and applies the access control ``acl`` (comms/access.py). Zenoh reads the
+    dictionary from a file, and only while the session opens: it is written readable by the owner
+    alone and removed as soon as the router is up."""
+    import tempfile
+
+    if ep.mode != "router":
+        raise ValueError("open_router needs mode = router")
+    c = make_config(ep)
+    fd, path = tempfile.mkstemp(prefix="picket-usrpwd-", suffix=".txt")  # mode 0600
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(dictionary)
+        c.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(path))
+        c.insert_json5("access_control", json.dumps(acl))
+        return zenoh.open(c)
+    finally:
+        os.unlink(path)

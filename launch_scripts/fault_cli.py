@@ -123,7 +123,7 @@ def _inject(info: Any, spec: FaultSpec, dt: float, table: dict, key: bytes | Non
     sysid_of = {v: k for k, v in table.items()}
     frame = event_from_spec(spec, 0, dt, sysid_of, request=req)
     ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
-    with open_session(ep) as session:
+    with open_session(ep, **info.credentials(run_dir, nodes.OPERATOR)) as session:
         tr = ZenohTransport(session)
         link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table, signing_key=key)
         link.subscribe(keys.fault_ack(info.run_id))

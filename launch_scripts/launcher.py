@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from comms import keys
+from comms import access, keys
 from picket import nodes, runinfo
 from picket.config import ConfigError
 from picket import kinds
@@ -241,14 +241,18 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     grpc_url = live.grpc_url
 
     lease_ms = int(round(sc.runtime.lease * 1000))
-    router, endpoints, widened = _open_router(connect, listen, place, lease_ms, run_dir)
     signed = bool(sc.runtime.signing)
-    run_key = runinfo.create_key(run_dir) if signed else None
-    RunInfo(rid, endpoints, telemetry, grpc_url, signed).write(run_dir)
+    auth = bool(sc.runtime.auth) and not connect  # an external router is its operator's to secure
+    run_key = runinfo.create_key(run_dir) if signed or auth else None
+    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    names = list(table.values())
+    router, endpoints, widened = _open_router(
+        connect, listen, place, lease_ms, run_dir,
+        (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None)
+    RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth).write(run_dir)
 
     # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
-    kills, ctl_sub = _watch_kills(router, rid, run_key)
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    kills, ctl_sub = _watch_kills(router, rid, run_key if signed else None)
 
     children: list[Child] = []
     reason = "finished"
@@ -402,12 +406,16 @@ def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, qu
 
 
 def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],
-                 lease_ms: int, run_dir: Path) -> tuple[Any, dict[str, Any], bool]:
+                 lease_ms: int, run_dir: Path, auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any], bool]:
     """The run's Zenoh session: a client of an external router (``connect``), a router on the
     ``listen`` endpoints, or a router on a free loopback port. Returns (session, the endpoints
     the children connect to, whether the runtime was widened for placed nodes). A ``listen``
-    address this host cannot bind is bad input: ConfigError, and the run directory is removed."""
-    from comms.session import ZenohEndpoints, open_session
+    address this host cannot bind is bad input: ConfigError, and the run directory is removed.
+    ``auth``: (usrpwd dictionary, access control) of the run's own router (comms/access.py)."""
+    from comms.session import ZenohEndpoints, open_router, open_session
+
+    def _router(ep: ZenohEndpoints) -> Any:
+        return open_router(ep, *auth) if auth is not None else open_session(ep)
 
     if connect:
         router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
@@ -418,7 +426,7 @@ def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[
         # placed nodes reach the router over a network that can be cut: see widen_runtime
         widened = widen_runtime(len(place)) if place else False
         try:
-            router = open_session(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
+            router = _router(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
         except Exception as e:  # e.g. an address not on this host: bad input, nothing started
             import shutil
 
@@ -429,8 +437,8 @@ def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[
     for _attempt in range(5):
         port = free_port()
         try:
-            router = open_session(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
-                                                 lease_ms=lease_ms))
+            router = _router(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
+                                            lease_ms=lease_ms))
         except Exception:
             continue
         return router, {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client",

@@ -39,21 +39,31 @@ class RunInfo:
     telemetry: bool = True
     grpc_url: str | None = None
     signed: bool = True
+    auth: bool = False  # the run's router authenticates its nodes (comms/access.py)
 
     @staticmethod
     def read(run_dir: Path) -> "RunInfo":
         d = json.loads((run_dir / RUNTIME).read_text())
         return RunInfo(d["run_id"], d["endpoints"], bool(d.get("telemetry", True)), d.get("grpc_url"),
-                       bool(d.get("signed", False)))
+                       bool(d.get("signed", False)), bool(d.get("auth", False)))
 
     def write(self, run_dir: Path) -> None:
         write_json_atomic(run_dir / RUNTIME, {"run_id": self.run_id, "endpoints": self.endpoints,
                                               "telemetry": self.telemetry, "grpc_url": self.grpc_url,
-                                              "signed": self.signed})
+                                              "signed": self.signed, "auth": self.auth})
 
     def key(self, run_dir: Path) -> bytes | None:
         """The run's signing key (None for an unsigned run). Raises if a signed run has none."""
         return read_key(run_dir) if self.signed else None
+
+    def credentials(self, run_dir: Path, node: str) -> dict[str, str]:
+        """``node``'s Zenoh credentials (``user``, ``password``: comms/access.py) when the run's
+        router authenticates, else none."""
+        if not self.auth:
+            return {}
+        from comms.access import password
+
+        return {"user": node, "password": password(read_key(run_dir), node)}
 
 
 def create_key(run_dir: Path) -> bytes:

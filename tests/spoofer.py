@@ -1,7 +1,7 @@
 """A hostile process for tests/test_reliability.py: it joins a live run's Zenoh router and tries to
 move the robots.
 
-    python tests/spoofer.py RUN_DIR SECONDS OUT.json
+    python tests/spoofer.py RUN_DIR SECONDS OUT.json [--as NODE]
 
 It reads the run's endpoints and id from ``runtime.json`` (not its key), listens to the world's
 observations to learn the current tick, and for SECONDS sends, every time it learns of a tick:
@@ -14,6 +14,11 @@ observations to learn the current tick, and for SECONDS sends, every time it lea
 - ``relay``: every genuine batch it overheard, published on the same kind of key of the next node
   (``obs/r1`` -> ``obs/r2``, ``cmd/r2`` -> ``cmd/r3``, ``nbr/idx/3`` -> ``nbr/idx/4``): the attack
   that turned an interception into an escape before frames were bound to their keys (issue #19).
+
+With ``--as NODE`` it connects with NODE's Zenoh credentials (a compromised node's: derived from
+the run key, which the test hands it; it still signs nothing with it) and also holds the
+liveliness token of every other robot; without, it connects with none, and a run whose router
+authenticates refuses it at connect: OUT.json then says ``{"refused": "<zenoh's error>"}``.
 
 It writes how many batches it sent of each kind to OUT.json. It goes through comms/ like every
 picket process (so Zenoh stays behind one module).
@@ -44,17 +49,29 @@ def _next_node_key(key: str, n: int) -> str:
     return f"{head}/{'' if last.isdigit() else 'r'}{nxt}"
 
 
-def main(run_dir: Path, seconds: float, out: Path) -> int:
+def main(run_dir: Path, seconds: float, out: Path, as_node: str = "") -> int:
     info = runinfo.RunInfo.read(run_dir)
     sc = json.loads((run_dir / runinfo.SCENARIO).read_text())
     n = int(sc["robots"]["n"])
-    ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
+    ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client", connect_timeout_ms=3000)
     heard: "queue.SimpleQueue[tuple[str, bytes]]" = queue.SimpleQueue()
     reader = M.Decoder()  # no key: it can read signed frames, it cannot make them
-    sent = {"unsigned": 0, "forged": 0, "replay": 0, "relay": 0}
-    with open_session(ep) as session:
+    sent = {"unsigned": 0, "forged": 0, "replay": 0, "relay": 0, "tokens": 0}
+    creds = info.credentials(run_dir, as_node) if as_node else {}
+    try:
+        session = open_session(ep, **creds)
+    except Exception as e:  # refused at connect (no or wrong credentials)
+        out.write_text(json.dumps({"refused": str(e)}))
+        return 0
+    with session:
         s = ZenohTransport(session)
-        for k in ("obs/*", "cmd/*", "nbr/idx/*"):
+        if as_node:  # forge the liveliness of every other robot
+            for i in range(1, n + 1):
+                if f"r{i}" != as_node:
+                    s.declare_alive(keys.alive(info.run_id, f"r{i}"))
+                    sent["tokens"] += 1
+            out.with_suffix(".ready").write_text("")
+        for k in ("obs/*", "cmd/*", "nbr/idx/*") + ((f"obs/{as_node}",) if as_node else ()):
             s.subscribe(f"{keys.root(info.run_id)}/{k}", lambda key, payload: heard.put((key, payload)))
         own_key = M.new_signing(os.urandom(32))
         unsigned = {i: M.Encoder(1 + i) for i in range(1, n + 1)}
@@ -97,4 +114,5 @@ def main(run_dir: Path, seconds: float, out: Path) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(Path(sys.argv[1]), float(sys.argv[2]), Path(sys.argv[3])))
+    a = sys.argv[1:]
+    sys.exit(main(Path(a[0]), float(a[1]), Path(a[2]), a[4] if a[3:4] == ["--as"] else ""))

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -25,6 +26,8 @@ from picket.scenario import loads
 _SRC = (ROOT / "tests" / "test_e2e.py").read_text()
 LONG = re.search(r'LONG = """(.*?)"""', _SRC, re.S).group(1)
 SHORT = LONG.replace("duration = 60.0", "duration = 10.0")
+#: SHORT with its router open to any local client: the signing layer alone is under test
+OPEN = SHORT.replace("real_time = 0.25", "real_time = 0.25\nauth = false")
 
 
 def _node_pid(run_dir: Path, arg: str) -> int:
@@ -118,18 +121,73 @@ def test_kill_9_of_the_world_stops_every_agent_within_two_seconds(cli, tmp_path)
     assert ok, msg
 
 
-def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
-    """A process on the run's router without the key sends unsigned and forged commands and
-    observations for every robot each tick, and replays every genuine batch it overhears. The run's
-    trajectories are the clean run's (same seed, the in-process engine), and the refusals are counted
-    per claimed sender."""
+def _spoof(cli: Any, run_dir: Path, seconds: float, out: Path, *extra: str) -> dict:
+    spy = subprocess.Popen([sys.executable, str(ROOT / "tests" / "spoofer.py"), str(run_dir), str(seconds),
+                            str(out), *extra], cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT)
+    cli.procs.append(spy)
+    log, _ = spy.communicate(timeout=60)
+    assert spy.returncode == 0, log
+    return json.loads(out.read_text())
+
+
+def test_a_client_without_credentials_is_refused_at_connect_and_the_run_is_the_clean_one(cli, tmp_path):
+    """Issue #19: the run's router admits only the run's nodes (usrpwd). A local process that found
+    its port is refused at connect, and the run's trajectories are the clean run's."""
+    p, run_dir = start_run(cli, tmp_path, SHORT)
+    t0 = time.monotonic()
+    got = _spoof(cli, run_dir, 2.0, tmp_path / "spoofer.json")
+    assert "refused" in got and time.monotonic() - t0 < 20, got
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 0, err
+    s = load_summary(run_dir)
+    ref = run_inprocess(loads((run_dir / "scenario.resolved.json").read_text()))
+    assert s["trajectory_digest"] == ref["digest"]
+    assert s["security"]["rejected_total"] == 0  # nothing of it got as far as a receiver
+
+
+def test_a_compromised_nodes_credentials_reach_only_its_own_keys(cli, tmp_path):
+    """A client with r1's router credentials (not its signing secrets) holds the liveliness tokens
+    of r2..r5 and sends commands and observations in every robot's name. The access control drops
+    every token and frame on a key r1 does not own (none reaches the world), so a kill -9 of r3 is
+    still detected at once; only r1's own key carries frames to refuse, and they are refused."""
     p, run_dir = start_run(cli, tmp_path, SHORT)
     spy_out = tmp_path / "spoofer.json"
-    spy = subprocess.Popen([sys.executable, str(ROOT / "tests" / "spoofer.py"), str(run_dir), "2.0", str(spy_out)],
-                           cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    spy = subprocess.Popen([sys.executable, str(ROOT / "tests" / "spoofer.py"), str(run_dir), "3.0",
+                            str(spy_out), "--as", "r1"], cwd=ROOT, start_new_session=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     cli.procs.append(spy)
-    out, _ = spy.communicate(timeout=60)
-    assert spy.returncode == 0, out
+    ready = spy_out.with_suffix(".ready")  # written once its forged tokens are declared
+    deadline = time.monotonic() + 30
+    while not ready.exists():
+        assert time.monotonic() < deadline and spy.poll() is None, spy.communicate()
+        time.sleep(0.05)
+    os.kill(_node_pid(run_dir, "--node r3"), signal.SIGKILL)
+    t_kill = time.time()
+    log, _ = spy.communicate(timeout=60)
+    assert spy.returncode == 0, log
+    sent = json.loads(spy_out.read_text())
+    assert sent.get("tokens") == 4 and sent["unsigned"] > 0, sent
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 0, err
+    lost = [e for e in _events(run_dir) if e["type"] == "node_lost"]
+    assert [e["node"] for e in lost] == ["r3"] and 0.0 <= lost[0]["wall_time"] - t_kill <= 1.0
+    by = load_summary(run_dir)["security"]["by_sender"]
+    assert by["r1"]["unsigned"] > 0  # r1's own command key: past the ACL, refused by signing
+    for r in ("r2", "r3", "r4", "r5"):  # every other robot's keys: dropped by the router
+        assert "unsigned" not in by.get(r, {}) and "bad_signature" not in by.get(r, {}), (r, by.get(r))
+    assert "unsigned" not in by.get("world", {})  # fake observations never left the router
+
+
+def test_a_spoofing_process_cannot_move_any_robot_and_is_counted(cli, tmp_path):
+    """A process on the run's router (open: ``auth = false``, the signing layer alone is under
+    test) without the key sends unsigned and forged commands and observations for every robot each
+    tick, replays every genuine batch it overhears and relays each onto another node's key. The
+    run's trajectories are the clean run's (same seed, the in-process engine), and the refusals are
+    counted per claimed sender."""
+    p, run_dir = start_run(cli, tmp_path, OPEN)
+    spy_out = tmp_path / "spoofer.json"
+    _spoof(cli, run_dir, 2.0, spy_out)
     _, err = p.communicate(timeout=90)
     assert p.returncode == 0, err
     sent = json.loads(spy_out.read_text())

@@ -137,7 +137,7 @@ def run(run_dir: Path) -> int:
         n_events += 1
 
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
-    session = open_session(ep)
+    session = open_session(ep, **info.credentials(run_dir, nodes.WORLD))
     transport = ZenohTransport(session)
     link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table, signing_key=info.key(run_dir))
     link.subscribe(keys.cmd_all(info.run_id))
