@@ -33,6 +33,8 @@ from picket.scenario import loads
 
 #: Exit codes
 EXIT_OK, EXIT_ERROR, EXIT_STARTUP, EXIT_WORLD_LOST = 0, 1, 3, 4
+#: bytes of disk held for this node's results/<node>.json (runinfo.reserve; they are 1-2 KiB)
+RESULT_RESERVE = 8 * 1024
 
 
 def heartbeat(ready: bool) -> Any:
@@ -45,6 +47,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
+    runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name), RESULT_RESERVE, required=False)
     from picket import kinds
 
     table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
@@ -110,7 +113,11 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             res.update({"status": status, "exit_code": code, **stats, "usage": usage(), "draws": rng.drawn()})
             if link is not None:
                 res["link"] = link.report()
-            write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
+            runinfo.release(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name))
+            try:
+                write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
+            except OSError as e:
+                print(f"{node_name}: cannot write results/{node_name}.json: {e.strerror}", file=sys.stderr)
         finally:
             tel.close()
             if status == "world_lost":

@@ -78,7 +78,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
                        run_id=a.run_id, connect=connect, timeout=a.timeout,
                        viewer_url=a.viewer_url, replay_faults=a.replay_faults,
-                       listen=tuple(a.listen or ()), place=place or None, serve=a.serve)
+                       listen=tuple(a.listen or ()), place=place or None, serve=a.serve, quiet_after=True)
     _save(out, a.save)
     s = out.summary
     cr = s.get("crossings") or []
@@ -387,9 +387,10 @@ def _add_study_commands(sub: Any) -> None:
                     help="the metrics point by point, A − B paired by seed (A, B: sweep dirs or results CSVs)")
     cp.set_defaults(fn=cmd_compare)
 
-    from launch_scripts import review
+    from launch_scripts import repair, review
 
     review.add_parser(sub)
+    repair.add_parser(sub)
 
 
 def _add_other_commands(sub: Any) -> None:
@@ -484,6 +485,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(a.fn(a) or 0)
     except ConfigError as e:
         return _err(str(e))
+    except OSError as e:
+        from picket.runinfo import DISK_FULL
+
+        if e.errno not in DISK_FULL:
+            raise
+        print(f"picket: error: the disk is full: {e.filename or ''} ({e.strerror})", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

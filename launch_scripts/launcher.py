@@ -38,6 +38,9 @@ from picket.scenario import Scenario, check, check_seed, dumps, read, resolve
 from launch_scripts.outdir import writable_dir
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: bytes of disk held from the start for summary.json (runinfo.reserve; 12 KiB for 7 nodes),
+#: plus 2 KiB a node
+SUMMARY_RESERVE = 16 * 1024
 #: Seconds the agents get to stop on their own after the world died (they must within 2 s).
 WORLD_LOST_GRACE = 4.0
 
@@ -198,7 +201,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
         viewer_url: str | None = None, replay_faults: str | Path | None = None,
         listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None,
-        serve: bool = False) -> RunOutcome:
+        serve: bool = False, quiet_after: bool = False) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed.
 
     ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
@@ -209,6 +212,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     children can reach (not 0.0.0.0). ``place``: node -> a command prefix put before that node's
     ``python -m ...`` (``parse_place``), e.g. ``["ip", "netns", "exec", "A"]`` or ``["ssh", "hostB"]``;
     a restart or a kill fault of a placed node uses the same process (and so the same prefix).
+    ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
+    prints its last lines then), instead of getting their old handlers back.
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
     sc0 = validate_file(scenario_path)
     if seed is not None:
@@ -236,6 +241,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     run_dir.mkdir(parents=True, exist_ok=False)
     for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
         (run_dir / d).mkdir()
+    runinfo.reserve(runinfo.reserve_path(run_dir, runinfo.SUMMARY), SUMMARY_RESERVE + 2048 * (kinds.n_robots(sc) + len(sc.intruders)))
     (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
     live = _live(run_dir, telemetry, viewer, serve, viewer_url, quiet)
     grpc_url = live.grpc_url
@@ -261,8 +267,18 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     t0 = time.monotonic()
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
+    shutdown = {"on": False, "told": False}
+
     def _sig(signum: int, _f: Any) -> None:
-        raise _Interrupted(signum)
+        """The first signal stops the run; one during the shutdown (stopping the processes, the
+        summary, the merge of the recording) lets it finish: the outputs are what it is for."""
+        if not shutdown["on"]:
+            shutdown["on"] = True
+            raise _Interrupted(signum)
+        if not shutdown["told"]:
+            shutdown["told"] = True
+            print(f"\npicket: {signal.Signals(signum).name} while writing the run's outputs: finishing "
+                  "them first (kill -9 to abandon; `picket repair` then completes them)", file=sys.stderr)
 
     for s in old:
         signal.signal(s, _sig)
@@ -295,6 +311,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # ---- supervise
         world = children[0]
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
+        shutdown["on"] = True
         if code != EXIT_OK and connect and not _router_up(router):
             reason = f"the external router {', '.join(connect)} went away; then {reason}"
         # After a normal end the agents get STOP; after the world's death they stop on their own
@@ -306,8 +323,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         reason = f"interrupted by {signal.Signals(e.signum).name}"
         _stop_all(children, pgid, graceful=0.0)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        shutdown["on"] = True
         try:
             ctl_sub.undeclare()
         except Exception:
@@ -315,8 +331,12 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         if router is not None:
             router.close()
         runinfo.remove_key(run_dir)
-    wall = time.monotonic() - t0
-    summary = _summarise(run_dir, sc, rid, children, status, code, reason, wall, cpu_spawned, resolve_draws)
+    try:
+        summary = _summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,
+                             cpu_spawned, resolve_draws)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, signal.SIG_IGN if quiet_after else h)
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(summary["exit_code"], run_dir, summary["reason"], summary, live)
@@ -554,6 +574,10 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         draws |= set((r or {}).get("draws") or [])
     if status == "finished" and (pv := policy_verdict(agents)):
         status, code, reason = pv
+    if world.get("status") == "disk_full":
+        status, code = "disk_full", EXIT_FAILED
+        reason = (f"the disk is full: the run stopped at tick {world.get('ticks')}; {runinfo.EVENTS} and "
+                  f"results are whole up to there (free space in {run_dir.parent})")
     summary = {
         "run_id": rid,
         "scenario": sc.name,
@@ -594,7 +618,13 @@ def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], sta
         "usage": {"launcher": {**usage(), "cpu_start_s": cpu_spawned}, "world": world.get("usage"),
                   **{k: (v or {}).get("usage") for k, v in agents.items()}},
     }
-    write_json_atomic(run_dir / runinfo.SUMMARY, summary)
+    for r in [*(run_dir / runinfo.RESULTS).glob(".*.reserve"), runinfo.reserve_path(run_dir, runinfo.SUMMARY)]:
+        runinfo.release(r)  # the space held for the outputs (a killed node's too)
+    try:
+        write_json_atomic(run_dir / runinfo.SUMMARY, summary)
+    except OSError as e:
+        summary["status"], summary["exit_code"] = "disk_full", EXIT_FAILED
+        summary["reason"] = f"the disk is full: cannot write {run_dir / runinfo.SUMMARY} ({e.strerror})"
     return summary
 
 

@@ -13,6 +13,7 @@ command line or environment. The launcher deletes it when the run ends.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -91,6 +92,59 @@ def remove_key(run_dir: Path) -> None:
         pass
 
 
+#: errno values of a full disk (or quota): outputs say so in one line (issue #19)
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def append_whole(fd: int, data: bytes) -> None:
+    """Append ``data`` to the O_APPEND file ``fd`` whole or not at all: a write cut short (a full
+    disk) is truncated back to where the file ended, then the OSError goes on. A reader, or a
+    kill -9 at any moment, never sees half a line."""
+    end = os.fstat(fd).st_size
+    try:
+        if os.write(fd, data) != len(data):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    except OSError:
+        os.ftruncate(fd, end)
+        raise
+
+
+def reserve(path: Path, nbytes: int, required: bool = True) -> bool:
+    """Hold ``nbytes`` of the disk at ``path`` (a ballast file, allocated now) for the outputs
+    written at the end (results, summary.json): :func:`release` frees it just before they are
+    written, so a disk that fills during the run still takes them. When the space is not there
+    now: OSError if ``required``, else False (the node goes on without)."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    except OSError:
+        if required:
+            raise
+        return False
+    try:
+        os.posix_fallocate(fd, 0, int(nbytes))
+    except OSError:
+        os.close(fd)
+        os.unlink(path)
+        if required:
+            raise
+        return False
+    os.close(fd)
+    return True
+
+
+def release(path: Path) -> None:
+    """Free the space :func:`reserve` held at ``path`` (nothing if there is none)."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+def reserve_path(run_dir: Path, name: str) -> Path:
+    """Where the reserve for output ``name`` of a run is held."""
+    return Path(run_dir) / f".{name}.reserve"
+
+
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON to a temporary file in the same directory, fsync, then rename over ``path``."""
     path = Path(path)
@@ -143,10 +197,14 @@ def _default(o: Any) -> Any:
 
 def write_progress(run_dir: Path, tick: int, ticks: int | None, sim_s: float, wall_s: float) -> None:
     """The world's progress (tick of ``ticks``, simulated and wall s since tick 0), renamed into
-    place (a reader sees a whole file) without an fsync: it is a display, not a result."""
+    place (a reader sees a whole file) without an fsync: it is a display, not a result, so a
+    write that fails is dropped."""
     tmp = Path(run_dir) / f".{PROGRESS}.tmp"
-    tmp.write_text(json.dumps({"tick": tick, "ticks": ticks, "sim_s": sim_s, "wall_s": wall_s}))
-    os.replace(tmp, Path(run_dir) / PROGRESS)
+    try:
+        tmp.write_text(json.dumps({"tick": tick, "ticks": ticks, "sim_s": sim_s, "wall_s": wall_s}))
+        os.replace(tmp, Path(run_dir) / PROGRESS)
+    except OSError:  # a full disk: a display is not worth stopping for (results are, elsewhere)
+        tmp.unlink(missing_ok=True)
 
 
 def read_progress(run_dir: Path) -> dict[str, Any] | None:

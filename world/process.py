@@ -37,6 +37,9 @@ STOP_GRACE = 2.0
 
 EXIT_OK, EXIT_ERROR, EXIT_STARTUP = 0, 1, 3
 REASON_FINISHED, REASON_INTERRUPTED, REASON_ERROR = 0, 1, 2
+#: bytes of disk held per node of the run for results/world.json (runinfo.reserve); it is ~0.6 KiB
+#: a node (7 nodes: 4.4 KiB)
+RESULT_RESERVE = 4 * 1024
 
 
 #: s between the world's progress files (runinfo.write_progress)
@@ -127,13 +130,13 @@ def run(run_dir: Path) -> int:
     # One write(2) per whole line on an O_APPEND descriptor: a reader, or a kill -9 at any moment,
     # never sees half an event. fsync at the end.
     ev_fd = os.open(run_dir / runinfo.EVENTS, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
+                    required=False)
     n_events = 0
 
     def emit(ev: dict[str, Any]) -> None:
         nonlocal n_events
-        line = (json.dumps(ev, sort_keys=True) + "\n").encode()
-        if os.write(ev_fd, line) != len(line):
-            raise OSError(f"short write to {runinfo.EVENTS}")
+        runinfo.append_whole(ev_fd, (json.dumps(ev, sort_keys=True) + "\n").encode())
         n_events += 1
 
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
@@ -153,13 +156,14 @@ def run(run_dir: Path) -> int:
     # results/trajectory.json is streamed (a JSON list, one tick a line) to a part file and renamed
     # at the end: the world keeps nothing per tick in memory
     traj_part = run_dir / runinfo.RESULTS / ".trajectory.json.part"
-    traj = open(traj_part, "w")
-    traj.write("[")
+    traj = os.open(traj_part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
+    runinfo.append_whole(traj, b"[")  # a row per write: on a full disk the file ends with a whole row
     n_rows = 0
 
     def on_record(r: Any) -> None:
         nonlocal n_rows
-        traj.write(("\n" if n_rows == 0 else ",\n") + json.dumps({"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True))
+        runinfo.append_whole(traj, (("\n" if n_rows == 0 else ",\n") + json.dumps(
+            {"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True)).encode())
         n_rows += 1
 
     if hasattr(world, "on_record"):
@@ -225,6 +229,14 @@ def run(run_dir: Path) -> int:
         status, reason = "interrupted", REASON_INTERRUPTED
         code = int(e.code) if isinstance(e.code, int) else EXIT_ERROR
         return code
+    except OSError as e:
+        if e.errno not in runinfo.DISK_FULL:
+            traceback.print_exc()
+            return code
+        status = "disk_full"
+        print(f"world: the disk is full ({e.strerror}): the run stops at tick {world.core.tick}; "
+              f"{runinfo.EVENTS} is whole up to there", file=sys.stderr)
+        return code
     except Exception:
         traceback.print_exc()
         return code
@@ -236,17 +248,15 @@ def run(run_dir: Path) -> int:
             pass
         try:
             world.log_link_table()
-            emit({"type": "run_end", "tick": world.core.tick, "status": status})
+            try:
+                emit({"type": "run_end", "tick": world.core.tick, "status": status})
+            except OSError:  # a full disk: the file ends with the last whole event
+                pass
             res = world.result()
             res.update({"status": status, "exit_code": code, "timing": timing,
                         "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
                         "link": link.report(), "usage": usage(), "draws": rng.drawn()})
-            write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
-            traj.write("\n]\n")
-            traj.flush()
-            os.fsync(traj.fileno())
-            traj.close()
-            os.replace(traj_part, run_dir / runinfo.RESULTS / "trajectory.json")
+            _write_results(run_dir, res, traj, traj_part)
             _await_stopped(link, alive, note_alive)
         finally:
             try:
@@ -256,6 +266,26 @@ def run(run_dir: Path) -> int:
             tel.close()
             transport.close()
             session.close()
+
+
+def _write_results(run_dir: Path, res: dict[str, Any], traj: int, traj_part: Path) -> None:
+    """results/world.json into the space reserved for it at start, then the streamed trajectory
+    (``traj``: its descriptor) closed and renamed: a list of the whole rows written, also after a
+    full disk cut it short. A failure says so in one line (the part file is then removed)."""
+    runinfo.release(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"))
+    try:
+        write_json_atomic(run_dir / runinfo.RESULTS / "world.json", res)
+    except OSError as e:
+        print(f"world: cannot write results/world.json: {e.strerror}", file=sys.stderr)
+    try:
+        runinfo.append_whole(traj, b"\n]\n")
+        os.fsync(traj)
+        os.replace(traj_part, run_dir / runinfo.RESULTS / "trajectory.json")
+    except OSError as e:
+        print(f"world: cannot finish results/trajectory.json: {e.strerror}", file=sys.stderr)
+        traj_part.unlink(missing_ok=True)
+    finally:
+        os.close(traj)
 
 
 def _await_stopped(link: Link, alive: set[str], note_alive: Any) -> None:

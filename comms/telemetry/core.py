@@ -101,6 +101,11 @@ class Columns:
         self.ticks, self.rows, self.colors = [], [], []
 
 
+#: bytes that must stay free beside a recording file: below, the recording stops (rerun's batcher
+#: writes up to ~1 MiB at a time, and the run's results must still fit: issue #19)
+LOW_SPACE = 2 * 1024 * 1024
+
+
 class TelemetryCore:
     """A process's Rerun recording stream, or a no-op when disabled.
 
@@ -121,6 +126,8 @@ class TelemetryCore:
         self.flush_timeout = flush_timeout
         self._cols: dict[str, Columns] = {}
         self._static_done: set[str] = set()
+        self.path = None if path is None else Path(path)
+        self.stopped: str | None = None  # why the recording stopped early (a nearly full disk)
         if not self.enabled:
             return
         import rerun as rr
@@ -139,11 +146,32 @@ class TelemetryCore:
     def set_tick(self, tick: int, dt: float) -> None:
         if self.rec is None:
             return
-        if tick // self.flush_every != self.tick // self.flush_every:
+        if tick // self.flush_every != self.tick // self.flush_every or tick == 0:
+            if self._disk_low():
+                self._stop(f"the disk is nearly full (< {LOW_SPACE // 1024} KiB free) at tick {tick}")
+                return
             self.flush_columns()
         self.tick, self.dt = int(tick), float(dt)
         self.rec.set_time("tick", sequence=int(tick))
         self.rec.set_time("sim_time", duration=float(tick) * dt)
+
+    def _disk_low(self) -> bool:
+        """Whether the file sink's file system has less than LOW_SPACE bytes free."""
+        if self.path is None:
+            return False
+        try:
+            st = os.statvfs(self.path.parent)
+        except OSError:
+            return False
+        return st.f_bavail * st.f_frsize < LOW_SPACE
+
+    def _stop(self, why: str) -> None:
+        """End the recording now (its file stays whole: rerun finalises it); every later call is a
+        no-op. Rerun's writer, once the disk is full, stalls the process it logs from."""
+        print(f"{self.node}: recording stopped: {why}", file=sys.stderr)
+        self.stopped = why
+        self._cols.clear()
+        self.close()
 
     def _col(self, entity: str, kind: str) -> Columns:
         c = self._cols.get(entity)

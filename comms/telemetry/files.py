@@ -15,16 +15,32 @@ def rerun_exe() -> str:
     return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
 
 
-def merge(parts: list[Path], out: Path) -> None:
-    """Merge part files into one recording with the ``rerun rrd merge`` CLI."""
+def merge(parts: list[Path], out: Path, timeout: float = 120.0) -> None:
+    """Merge part files into one recording with the ``rerun rrd merge`` CLI, into ``out.tmp`` and
+    renamed over ``out``. On any failure — the CLI's, a full disk, a signal, ``timeout`` — the
+    child is killed and the ``.tmp`` removed before the error goes on; the child also dies with
+    this process (PR_SET_PDEATHSIG), so a killed launcher leaves no merge behind."""
+    import functools
     import subprocess
 
-    cmd = [rerun_exe(), "rrd", "merge", *map(str, parts), "-o", str(out)]
+    from picket.proc import die_with_parent_pid
+
     tmp = out.with_suffix(".rrd.tmp")
-    cmd[-1] = str(tmp)
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                   start_new_session=True, timeout=120)
-    os.replace(tmp, out)
+    p = subprocess.Popen([rerun_exe(), "rrd", "merge", *map(str, parts), "-o", str(tmp)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+                         preexec_fn=functools.partial(die_with_parent_pid, os.getpid()))
+    try:
+        _, err = p.communicate(timeout=timeout)
+        if p.returncode != 0:
+            raise RuntimeError(f"rerun rrd merge exited with {p.returncode}: "
+                               f"{err.decode(errors='replace').strip()[-300:]}")
+        os.replace(tmp, out)
+    except BaseException:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def verify(path: Path) -> tuple[bool, str]:
