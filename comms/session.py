@@ -28,6 +28,11 @@ class ZenohEndpoints:
     #: ms to keep trying a connect endpoint; -1 forever (children start before their router
     #: listens). A refused client (wrong credentials) with -1 blocks in open for good.
     connect_timeout_ms: int = -1
+    #: TLS (``tls/IP:PORT`` endpoints, docs/multihost.md), PEM file paths: the CA that signed the
+    #: router's certificate (a client trusts only it), and a listening router's certificate and key
+    tls_ca: str = ""
+    tls_cert: str = ""
+    tls_key: str = ""
 
     def to_json(self) -> str:
         return json.dumps(
@@ -80,6 +85,10 @@ def make_config(ep: ZenohEndpoints) -> zenoh.Config:
     # Keep retrying a connect endpoint that is not up yet (children start before the hub listens).
     c.insert_json5("connect/timeout_ms", str(int(ep.connect_timeout_ms)))
     c.insert_json5("connect/exit_on_failure", "false")
+    tls = {"root_ca_certificate": ep.tls_ca, "listen_certificate": ep.tls_cert, "listen_private_key": ep.tls_key}
+    for k, v in tls.items():
+        if v:
+            c.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
     return c
 
 

@@ -78,7 +78,9 @@ def cmd_run(a: argparse.Namespace) -> int:
     out = launcher.run(path, seed=a.seed, out=a.out, viewer=a.viewer, telemetry=not a.no_telemetry,
                        run_id=a.run_id, connect=connect, timeout=a.timeout,
                        viewer_url=a.viewer_url, replay_faults=a.replay_faults,
-                       listen=tuple(a.listen or ()), place=place or None, serve=a.serve, quiet_after=True)
+                       listen=tuple(a.listen or ()), place=place or None, serve=a.serve, quiet_after=True,
+                       tls=(a.tls_cert or "", a.tls_key or "", a.tls_ca or "")
+                       if (a.tls_cert or a.tls_key or a.tls_ca) else None)
     _save(out, a.save)
     s = out.summary
     cr = s.get("crossings") or []
@@ -313,6 +315,11 @@ def _add_run_commands(sub: Any) -> None:
     r.add_argument("--listen", action="append", metavar="tcp/IP:PORT",
                    help="the run's router listens here (a routable address) instead of a free "
                    "loopback port; every node connects to it (several hosts: docs/multihost.md)")
+    r.add_argument("--tls-cert", default=None, metavar="PEM", help="with --listen tls/IP:PORT: the router's "
+                   "certificate (its SAN must name the address; docs/multihost.md)")
+    r.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")
+    r.add_argument("--tls-ca", default=None, metavar="PEM", help="the CA that signed --tls-cert: the only "
+                   "one the run's nodes trust")
     r.add_argument("--place", action="append", metavar="NODES=PREFIX",
                    help="start these nodes under a command prefix, e.g. 'r1,r2=ip netns exec A' or "
                    "'r3=ssh hostB' (repeatable; nodes: world, r1.., x1..)")

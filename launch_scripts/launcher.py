@@ -201,7 +201,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
         viewer_url: str | None = None, replay_faults: str | Path | None = None,
         listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None,
-        serve: bool = False, quiet_after: bool = False) -> RunOutcome:
+        serve: bool = False, quiet_after: bool = False, tls: tuple[str, str, str] | None = None) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed.
 
     ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
@@ -212,6 +212,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     children can reach (not 0.0.0.0). ``place``: node -> a command prefix put before that node's
     ``python -m ...`` (``parse_place``), e.g. ``["ip", "netns", "exec", "A"]`` or ``["ssh", "hostB"]``;
     a restart or a kill fault of a placed node uses the same process (and so the same prefix).
+    ``tls``: (certificate, private key, CA) PEM files of a router listening on ``tls/`` endpoints;
+    the children trust that CA only (docs/multihost.md).
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then), instead of getting their old handlers back.
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
@@ -222,6 +224,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         raise ConfigError("", "--listen cannot be used with --router (the run either hosts its "
                           "router or uses an external one)")
     check_place(place, sc0)
+    _check_tls(listen, tls)
     place = place or {}
     if replay_faults is not None:
         sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
@@ -254,7 +257,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     names = list(table.values())
     router, endpoints, widened = _open_router(
         connect, listen, place, lease_ms, run_dir,
-        (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None)
+        (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
     RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth).write(run_dir)
 
     # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
@@ -425,13 +428,29 @@ def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, qu
     return bad
 
 
+def _check_tls(listen: tuple[str, ...], tls: tuple[str, str, str] | None) -> None:
+    """``tls/`` endpoints need (certificate, key, CA) files, and the files need a ``tls/`` endpoint."""
+    wants = any(e.startswith("tls/") for e in listen)
+    if tls is None:
+        if wants:
+            raise ConfigError("--listen", "a tls/ endpoint needs --tls-cert, --tls-key and --tls-ca")
+        return
+    if not wants:
+        raise ConfigError("--tls-cert", "TLS files need a --listen tls/IP:PORT endpoint")
+    for flag, f in zip(("--tls-cert", "--tls-key", "--tls-ca"), tls):
+        if not f or not Path(f).is_file():
+            raise ConfigError(flag, f"not a file: {f!r}")
+
+
 def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],
-                 lease_ms: int, run_dir: Path, auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any], bool]:
+                 lease_ms: int, run_dir: Path, auth: tuple[str, dict] | None = None,
+                 tls: tuple[str, str, str] | None = None) -> tuple[Any, dict[str, Any], bool]:
     """The run's Zenoh session: a client of an external router (``connect``), a router on the
     ``listen`` endpoints, or a router on a free loopback port. Returns (session, the endpoints
     the children connect to, whether the runtime was widened for placed nodes). A ``listen``
     address this host cannot bind is bad input: ConfigError, and the run directory is removed.
-    ``auth``: (usrpwd dictionary, access control) of the run's own router (comms/access.py)."""
+    ``auth``: (usrpwd dictionary, access control) of the run's own router (comms/access.py);
+    ``tls``: (certificate, key, CA) of a router on ``tls/`` endpoints."""
     from comms.session import ZenohEndpoints, open_router, open_session
 
     def _router(ep: ZenohEndpoints) -> Any:
@@ -446,14 +465,18 @@ def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[
         # placed nodes reach the router over a network that can be cut: see widen_runtime
         widened = widen_runtime(len(place)) if place else False
         try:
-            router = _router(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms))
+            cert, key, ca = tls or ("", "", "")
+            router = _router(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms,
+                                            tls_cert=str(Path(cert).resolve()) if cert else "",
+                                            tls_key=str(Path(key).resolve()) if key else ""))
         except Exception as e:  # e.g. an address not on this host: bad input, nothing started
             import shutil
 
             shutil.rmtree(run_dir, ignore_errors=True)
             raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
                               f"{str(e).split(' at /')[0]}") from None
-        return router, {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms}, widened
+        return router, {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms,
+                        **({"tls_ca": str(Path(tls[2]).resolve())} if tls else {})}, widened
     for _attempt in range(5):
         port = free_port()
         try:

@@ -172,3 +172,71 @@ def test_the_policy_guard():
     assert g.velocity(lambda: (float("nan"), 0.0)) == (0.0, 0.0)
     assert g.velocity(lambda: 1 / 0) == (0.0, 0.0)
     assert g.report() == {"policy_errors": 2, "policy_calls": 4, "velocity_saturated": 1}
+
+
+def _tls_files(d: Path) -> tuple[str, str, str]:
+    """A throw-away CA and a router certificate for 127.0.0.1 signed by it (PEM files in ``d``)."""
+    import datetime
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+    import ipaddress
+
+    now = datetime.datetime.now(datetime.timezone.utc)
+    ca_key, key = ec.generate_private_key(ec.SECP256R1()), ec.generate_private_key(ec.SECP256R1())
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "picket-test-ca")])
+    ca = (x509.CertificateBuilder().subject_name(ca_name).issuer_name(ca_name).public_key(ca_key.public_key())
+          .serial_number(1).not_valid_before(now).not_valid_after(now + datetime.timedelta(days=1))
+          .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+          .sign(ca_key, hashes.SHA256()))
+    cert = (x509.CertificateBuilder().subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "router")]))
+            .issuer_name(ca_name).public_key(key.public_key()).serial_number(2).not_valid_before(now)
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.SubjectAlternativeName([x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+                           critical=False)
+            .sign(ca_key, hashes.SHA256()))
+    paths = (d / "router.pem", d / "router.key", d / "ca.pem")
+    paths[0].write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    paths[1].write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                           serialization.NoEncryption()))
+    paths[2].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    return tuple(map(str, paths))  # type: ignore[return-value]
+
+
+def test_a_run_over_tls_and_a_plain_client_refused(cli, tmp_path):
+    """--listen tls/127.0.0.1:PORT with a CA and a certificate: every node connects over TLS,
+    trusting that CA only, and the run finishes; a plain-TCP client of that port is refused."""
+    from comms.session import ZenohEndpoints, open_session
+    from launch_scripts.launcher import free_port
+
+    cert, key, ca = _tls_files(tmp_path)
+    port = free_port()
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE, 2.0))
+    out = tmp_path / "runs"
+    p = cli.start("run", str(sc), "--out", str(out), "--no-telemetry", "--listen", f"tls/127.0.0.1:{port}",
+                  "--tls-cert", cert, "--tls-key", key, "--tls-ca", ca)
+    deadline = time.monotonic() + 60
+    while not list(out.glob("*/runtime.json")):
+        assert time.monotonic() < deadline and p.poll() is None, p.communicate()
+        time.sleep(0.05)
+    with pytest.raises(Exception):
+        open_session(ZenohEndpoints(connect=(f"tcp/127.0.0.1:{port}",), mode="client", connect_timeout_ms=2000))
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    s = load_summary(only_run_dir(out))
+    assert s["status"] == "finished"
+    info = json.loads((only_run_dir(out) / "runtime.json").read_text())
+    assert info["endpoints"]["connect"] == [f"tls/127.0.0.1:{port}"] and info["endpoints"]["tls_ca"] == ca
+
+
+def test_tls_files_and_endpoints_go_together(cli, tmp_path):
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE))
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(tmp_path / "r"), "--listen", "tls/127.0.0.1:7999",
+                             timeout=60), "--listen")
+    _one_line_exit_2(cli.run("run", str(sc), "--out", str(tmp_path / "r"), "--listen", "tls/127.0.0.1:7999",
+                             "--tls-cert", "nope.pem", "--tls-key", "k", "--tls-ca", "c", timeout=60), "--tls-cert")
+    assert not (tmp_path / "r").exists()
