@@ -6,6 +6,8 @@ or as from an unknown sender or on a key its sender does not own."""
 
 from __future__ import annotations
 
+import functools
+import json
 from pathlib import Path
 
 import pytest
@@ -224,3 +226,60 @@ def test_a_hostile_experiment_file_gives_a_config_error_and_nothing_else(tmp_pat
         read_experiment(p)
     except ConfigError as e:
         assert str(e) and "\n" not in str(e)
+
+
+@functools.lru_cache(maxsize=None)
+def _valid_mutants(k: int, seed: int = 19) -> list[tuple[str, str]]:
+    """``k`` mutants of the shipped scenarios (one assignment given a hostile value, as in
+    hostile_scenario) that ``validate`` accepts: (what changed, text). A fixed pseudo-random walk,
+    so the sample is the same on every machine."""
+    import random
+
+    from launch_scripts.launcher import validate_table
+    from picket.config import ConfigError
+    import tomllib
+
+    rnd, out, tries = random.Random(seed), [], 0
+    while len(out) < k and tries < 5000:
+        tries += 1
+        text = rnd.choice(_SCENARIO_TEXTS)
+        lines = text.splitlines()
+        idx = [i for i, ln in enumerate(lines) if "=" in ln and not ln.lstrip().startswith("#")
+               and ln.split("=", 1)[0].strip() not in ("plugin", "name", "description")]
+        i = rnd.choice(idx)
+        lines[i] = lines[i].split("=", 1)[0] + "= " + rnd.choice(_VALUES)
+        mutant = "\n".join(lines)
+        try:
+            data = tomllib.loads(mutant)
+            for it in data.get("intruders", []):
+                if it.get("plugin"):
+                    it["plugin"] = str(_SC_DIR / it["plugin"])
+            validate_table(data)
+        except (ConfigError, tomllib.TOMLDecodeError, ValueError, TypeError, KeyError, AttributeError):
+            continue
+        out.append((lines[i].strip(), mutant))
+    return out
+
+
+@pytest.mark.parametrize("k", range(3))
+def test_a_hostile_scenario_that_validates_also_runs_or_fails_in_one_line(cli, tmp_path, k):
+    """Issue #19: ``validate`` saying ok is a promise about ``picket run``. A sample of the mutants
+    the fuzzer makes that validate is run as real processes (capped by --timeout): each ends with a
+    summary (finished, failed or timed out) or exit 2 in one line; never a traceback, never a
+    process left behind."""
+    from conftest import wait_gone
+
+    what, text = _valid_mutants(3)[k]
+    (tmp_path / "plugins").symlink_to(_SC_DIR / "plugins")
+    sc = tmp_path / "mutant.toml"
+    sc.write_text(text)
+    out = tmp_path / "runs"
+    r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", "--timeout", "20", timeout=150)
+    assert "Traceback" not in r.stderr, (what, r.stderr[-2000:])
+    if r.returncode == 2:
+        assert len([ln for ln in r.stderr.splitlines() if ln.strip()]) == 1, (what, r.stderr)
+    else:
+        assert r.returncode in (0, 1), (what, r.returncode, r.stderr[-2000:])
+        s = json.loads(next(out.glob("*/summary.json")).read_text())
+        assert s["status"] in ("finished", "failed", "timeout", "policy_errors"), (what, s["status"])
+    assert wait_gone(str(tmp_path), 10) == []
