@@ -240,3 +240,40 @@ def test_tls_files_and_endpoints_go_together(cli, tmp_path):
     _one_line_exit_2(cli.run("run", str(sc), "--out", str(tmp_path / "r"), "--listen", "tls/127.0.0.1:7999",
                              "--tls-cert", "nope.pem", "--tls-key", "k", "--tls-ca", "c", timeout=60), "--tls-cert")
     assert not (tmp_path / "r").exists()
+
+
+def test_a_robot_dead_before_the_start_fails_the_run_at_once(cli, tmp_path):
+    """r3's process exits before it ever joins (its --place prefix ends it): the launcher fails the
+    run at once instead of the world waiting out its 60-s start-up timeout."""
+    sc = tmp_path / "ok.toml"
+    sc.write_text(_short(BASE))
+    out = tmp_path / "runs"
+    t0 = time.monotonic()
+    r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", "--place", "r3=sh -c 'exit 9' --",
+                timeout=120)
+    assert r.returncode == 1, r.stderr
+    assert time.monotonic() - t0 < 30
+    s = load_summary(only_run_dir(out))
+    assert s["status"] == "failed" and "r3 exited with code 9 before the run started" in s["reason"], s["reason"]
+    assert wait_gone(str(tmp_path), 10) == []
+
+
+def test_an_external_router_that_dies_is_named(cli, tmp_path):
+    from launch_scripts.launcher import free_port
+
+    port = free_port()
+    router = cli.start("router", "--listen", f"tcp/127.0.0.1:{port}")
+    sc = tmp_path / "long.toml"
+    sc.write_text(_short(BASE, 60.0).replace("[robots]", "[runtime]\nreal_time = 0.25\n[robots]", 1))
+    out = tmp_path / "runs"
+    p = cli.start("run", str(sc), "--out", str(out), "--no-telemetry", "--router", f"tcp/127.0.0.1:{port}")
+    deadline = time.monotonic() + 60
+    while not list(out.glob("*/progress.json")):
+        assert time.monotonic() < deadline and p.poll() is None, p.communicate()
+        time.sleep(0.05)
+    router.kill()
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err
+    s = load_summary(only_run_dir(out))
+    assert s["reason"].startswith(f"the external router tcp/127.0.0.1:{port} went away"), s["reason"]
+    assert wait_gone(str(tmp_path), 10) == []
