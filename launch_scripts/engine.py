@@ -129,7 +129,8 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     import time
     from pathlib import Path
 
-    from launch_scripts.launcher import policy_verdict, validate_file
+    from launch_scripts.launcher import validate_file
+    from launch_scripts.summary import policy_verdict
     from picket import runinfo
     from picket.scenario import resolve
 

@@ -33,11 +33,11 @@ from picket import kinds
 from launch_scripts.progress import RunProgress
 from launch_scripts.viewer import Live
 from picket.proc import PARENT_ENV, usage
-from picket.runinfo import RunInfo, write_json_atomic
+from picket.runinfo import RunInfo
 from picket.scenario import Scenario, check, check_seed, dumps, read, resolve
 from launch_scripts.outdir import writable_dir
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
 #: bytes of disk held from the start for summary.json (runinfo.reserve; 12 KiB for 7 nodes),
 #: plus 2 KiB a node
 SUMMARY_RESERVE = 16 * 1024
@@ -63,11 +63,11 @@ def _probe_plugins(sc: Any, base: Path) -> None:
     """Build the intruder node of each plug-in intruder of ``sc`` in this process: a plug-in whose
     import or constructor fails — raises, calls ``sys.exit`` or raises KeyboardInterrupt — is a
     ConfigError naming it, not a run that starts and then loses that process."""
-    from agents.process import make_node
-
     plug = [j for j, it in enumerate(sc.intruders) if getattr(it, "policy", "") == "plugin"]
     if not plug:
         return
+    from agents.process import make_node
+
     rsc = resolve(sc, None, base)
     for j in plug:
         try:
@@ -196,6 +196,52 @@ class _Interrupted(Exception):
         self.signum = signum
 
 
+class _Signals:
+    """SIGINT and SIGTERM during a run: the first stops it (raises _Interrupted); one during the
+    shutdown (``shutdown`` set: stopping the processes, the summary, the merge of the recording)
+    is noted and lets it finish — the outputs are what it is for."""
+
+    def __init__(self) -> None:
+        self.shutdown = self._told = False
+        self._old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s in self._old:
+            signal.signal(s, self._on)
+
+    def _on(self, signum: int, _f: Any) -> None:
+        if not self.shutdown:
+            self.shutdown = True
+            raise _Interrupted(signum)
+        if not self._told:
+            self._told = True
+            print(f"\npicket: {signal.Signals(signum).name} while writing the run's outputs: finishing "
+                  "them first (kill -9 to abandon; `picket repair` then completes them)", file=sys.stderr)
+
+    def restore(self, ignore: bool = False) -> None:
+        """The old handlers back, or (``ignore``) both signals ignored from now on."""
+        for s, h in self._old.items():
+            signal.signal(s, signal.SIG_IGN if ignore else h)
+
+
+def _make_run_dir(out: str | Path, rid: str, sc: Any) -> Path:
+    """``out/rid`` made for a new run (ConfigError if ``rid`` is not a plain name, is taken, or
+    ``out`` cannot be written): its sub-directories, the space held for summary.json, the
+    resolved scenario."""
+    try:
+        keys.check_run_id(rid)
+    except ValueError as e:
+        raise ConfigError("--run-id", str(e)) from None
+    run_dir = writable_dir(out) / rid
+    if run_dir.exists():
+        raise ConfigError("--run-id", f"{rid!r} is taken: {run_dir} exists (choose another id, or remove it)")
+    run_dir.mkdir(parents=True, exist_ok=False)
+    for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
+        (run_dir / d).mkdir()
+    runinfo.reserve(runinfo.reserve_path(run_dir, runinfo.SUMMARY),
+                    SUMMARY_RESERVE + 2048 * (kinds.n_robots(sc) + len(sc.intruders)))
+    (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
+    return run_dir
+
+
 def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "runs",
         viewer: bool = False, telemetry: bool = True, run_id: str | None = None,
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
@@ -234,18 +280,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     sc = resolve(sc0, seed, Path(scenario_path).parent)
     resolve_draws = rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
     rid = run_id or make_run_id(sc)
-    try:
-        keys.check_run_id(rid)
-    except ValueError as e:
-        raise ConfigError("--run-id", str(e)) from None
-    run_dir = writable_dir(out) / rid
-    if run_dir.exists():
-        raise ConfigError("--run-id", f"{rid!r} is taken: {run_dir} exists (choose another id, or remove it)")
-    run_dir.mkdir(parents=True, exist_ok=False)
-    for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
-        (run_dir / d).mkdir()
-    runinfo.reserve(runinfo.reserve_path(run_dir, runinfo.SUMMARY), SUMMARY_RESERVE + 2048 * (kinds.n_robots(sc) + len(sc.intruders)))
-    (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
+    run_dir = _make_run_dir(out, rid, sc)
     live = _live(run_dir, telemetry, viewer, serve, viewer_url, quiet)
     grpc_url = live.grpc_url
 
@@ -268,23 +303,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     code = EXIT_OK
     status = "finished"
     t0 = time.monotonic()
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    shutdown = {"on": False, "told": False}
-
-    def _sig(signum: int, _f: Any) -> None:
-        """The first signal stops the run; one during the shutdown (stopping the processes, the
-        summary, the merge of the recording) lets it finish: the outputs are what it is for."""
-        if not shutdown["on"]:
-            shutdown["on"] = True
-            raise _Interrupted(signum)
-        if not shutdown["told"]:
-            shutdown["told"] = True
-            print(f"\npicket: {signal.Signals(signum).name} while writing the run's outputs: finishing "
-                  "them first (kill -9 to abandon; `picket repair` then completes them)", file=sys.stderr)
-
-    for s in old:
-        signal.signal(s, _sig)
+    signals = _Signals()
     pgid = 0
     cpu_spawned: float | None = None
     try:
@@ -314,7 +333,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # ---- supervise
         world = children[0]
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
-        shutdown["on"] = True
+        signals.shutdown = True
         if code != EXIT_OK and connect and not _router_up(router):
             reason = f"the external router {', '.join(connect)} went away; then {reason}"
         # After a normal end the agents get STOP; after the world's death they stop on their own
@@ -326,7 +345,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         reason = f"interrupted by {signal.Signals(e.signum).name}"
         _stop_all(children, pgid, graceful=0.0)
     finally:
-        shutdown["on"] = True
+        signals.shutdown = True
         try:
             ctl_sub.undeclare()
         except Exception:
@@ -335,11 +354,10 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
             router.close()
         runinfo.remove_key(run_dir)
     try:
-        summary = _summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,
+        summary = summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,
                              cpu_spawned, resolve_draws)
     finally:
-        for s, h in old.items():
-            signal.signal(s, signal.SIG_IGN if quiet_after else h)
+        signals.restore(quiet_after)
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(summary["exit_code"], run_dir, summary["reason"], summary, live)
@@ -570,154 +588,3 @@ def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
             pass
         if ch.exit_code is None:
             ch.exit_code = ch.proc.returncode
-
-
-def _load_json(p: Path) -> Any:
-    try:
-        return json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _summarise(run_dir: Path, sc: Scenario, rid: str, children: list[Child], status: str, code: int,
-               reason: str, wall: float, cpu_spawned: float | None = None,
-               resolve_draws: list[str] | None = None) -> dict[str, Any]:
-    res_dir = run_dir / runinfo.RESULTS
-    world = _load_json(res_dir / "world.json") or {}
-    agents = {ch.node: _load_json(res_dir / f"{ch.node}.json") for ch in children[1:]}
-    links, decode = _link_counts(world, agents)
-    security = _security({"world": world, **agents}, sc)
-    rec = run_dir / runinfo.RECORDING
-    rec_err = _merge_recording(run_dir, rec)
-    section = kinds.summary_section(sc, world)
-    timing = world.get("timing") or {}
-    ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
-    draws = set(resolve_draws or []) | set(world.get("draws") or [])
-    for r in agents.values():
-        draws |= set((r or {}).get("draws") or [])
-    if status == "finished" and (pv := policy_verdict(agents)):
-        status, code, reason = pv
-    if world.get("status") == "disk_full":
-        status, code = "disk_full", EXIT_FAILED
-        reason = (f"the disk is full: the run stopped at tick {world.get('ticks')}; {runinfo.EVENTS} and "
-                  f"results are whole up to there (free space in {run_dir.parent})")
-    summary = {
-        "run_id": rid,
-        "scenario": sc.name,
-        "kind": kinds.name_of(sc),
-        "seed": sc.seed,
-        "seed_drives": sorted(draws),
-        "status": status,
-        "exit_code": code,
-        "reason": reason,
-        "wall_s": round(wall, 3),
-        "processes": [_process_row(ch, children[0], run_dir) for ch in children],
-        "killed": world.get("killed"),
-        "lost": world.get("lost"),
-        "lost_wall_time": world.get("lost_wall_time"),
-        "rejoined": world.get("rejoined"),
-        "faults": world.get("faults"),
-        "link_view": world.get("link_view"),
-        "ticks": world.get("ticks"),
-        "sim_time": world.get("sim_time"),
-        "tick_rate_hz": (ticks / loop_s) if loop_s else None,
-        "crossings": world.get("crossings", []),
-        "escapes": world.get("escapes"),
-        "intercepted": world.get("intercepted"),
-        "not_crossed": world.get("not_crossed"),
-        "condition_t0": world.get("condition_t0"),
-        "W": world.get("W"),
-        "W_rose": world.get("W_rose"),
-        "igd": None, "nav": None, **({section[0]: section[1]} if section else {}),
-        "missing_commands": world.get("missing_commands"),
-        "trajectory_digest": world.get("trajectory_digest"),
-        "links": dict(sorted(links.items())),
-        "decode": decode,
-        "security": security,
-        "agents": {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()},
-        "recording": runinfo.RECORDING if rec.exists() else None,
-        "recording_error": rec_err,
-        # cpu_s, maxrss_kib of each process (picket.proc.usage); the launcher's includes the router
-        "usage": {"launcher": {**usage(), "cpu_start_s": cpu_spawned}, "world": world.get("usage"),
-                  **{k: (v or {}).get("usage") for k, v in agents.items()}},
-    }
-    for r in [*(run_dir / runinfo.RESULTS).glob(".*.reserve"), runinfo.reserve_path(run_dir, runinfo.SUMMARY)]:
-        runinfo.release(r)  # the space held for the outputs (a killed node's too)
-    try:
-        write_json_atomic(run_dir / runinfo.SUMMARY, summary)
-    except OSError as e:
-        summary["status"], summary["exit_code"] = "disk_full", EXIT_FAILED
-        summary["reason"] = f"the disk is full: cannot write {run_dir / runinfo.SUMMARY} ({e.strerror})"
-    return summary
-
-
-def policy_verdict(agents: dict[str, Any]) -> tuple[str, int, str] | None:
-    """A finished run whose intruder policies failed (raised, or answered a non-finite velocity)
-    at least once: (status "policy_errors", EXIT_FAILED, the reason naming each node and its error
-    rate); None when no policy failed. ``agents``: node -> its results."""
-    errs = {n: (int(r["policy_errors"]), int(r.get("policy_calls") or 0)) for n, r in sorted(agents.items())
-            if (r or {}).get("policy_errors")}
-    if not errs:
-        return None
-    return "policy_errors", EXIT_FAILED, "policy errors: " + ", ".join(
-        f"{n}'s policy failed on {e} of {c} calls ({100 * e / max(c, 1):.3g} %; it stood still)"
-        for n, (e, c) in errs.items()) + f"; the first traceback is in {runinfo.LOGS}/<node>.log"
-
-
-def _link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Frames per directed link ("sender->receiver") and each node's decode counters, from the
-    results the nodes wrote."""
-    links: dict[str, Any] = {}
-    decode: dict[str, Any] = {}
-    for name, r in agents.items():
-        if not r or "link" not in r:
-            continue
-        for sender, cnt in r["link"]["links_in"].items():
-            links[f"{sender}->{name}"] = cnt
-        decode[name] = r["link"]["decode"]
-    if world.get("link"):
-        decode["world"] = world["link"]["decode"]
-    return links, decode
-
-
-def _merge_recording(run_dir: Path, rec: Path) -> str | None:
-    """Merge the nodes' .rrd parts into the run's one recording; on failure keep the parts (nothing
-    is lost) and return the error."""
-    from comms import telemetry
-
-    parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
-    if not parts:
-        return None
-    try:
-        telemetry.merge(parts, rec)
-        for p in parts:
-            p.unlink()
-        (run_dir / runinfo.PARTS).rmdir()
-    except Exception as e:  # keep the parts: nothing is lost
-        return f"merge failed: {e}"
-    return None
-
-
-def _process_row(ch: Child, world: Child, run_dir: Path) -> dict[str, Any]:
-    """One process of the run as summary.json lists it (its exit measured from the world's)."""
-    return {"node": ch.node, "pid": ch.proc.pid, "exit_code": ch.exit_code,
-            "killed_by_fault": ch.killed, "crashes": ch.crashes, "restarts": ch.restarts,
-            "exit_after_world_s": (round(ch.t_exit - world.t_exit, 3)
-                                   if ch.t_exit is not None and world.t_exit is not None else None),
-            "argv": ch.argv[len(ch.prefix) + 1:],
-            **({"place": ch.prefix} if ch.prefix else {}),
-            "log": str(ch.log.relative_to(run_dir))}
-
-
-def _security(results: dict[str, Any], sc: Scenario) -> dict[str, Any]:
-    """Frames refused for authenticity over the run: by claimed sender and reason, and by receiver."""
-    by_sender: dict[str, dict[str, int]] = {}
-    by_receiver: dict[str, int] = {}
-    for node, r in results.items():
-        sec = ((r or {}).get("link") or {}).get("security") or {}
-        by_receiver[node] = int(sec.get("rejected_total", 0))
-        for sender, d in (sec.get("rejected") or {}).items():
-            for reason, n in d.items():
-                by_sender.setdefault(sender, {})[reason] = by_sender.setdefault(sender, {}).get(reason, 0) + n
-    return {"signed": bool(sc.runtime.signing), "rejected_total": sum(by_receiver.values()),
-            "by_sender": dict(sorted(by_sender.items())), "by_receiver": dict(sorted(by_receiver.items()))}

@@ -54,6 +54,7 @@ def repair(run_dir: Path) -> dict[str, Any]:
     """Complete ``run_dir``'s outputs; returns the new summary. ConfigError when it is not a run
     directory or its processes still run."""
     from launch_scripts import launcher
+    from launch_scripts.summary import EXIT_FAILED, EXIT_OK, summarise
     from picket import kinds
     from picket.scenario import loads
 
@@ -74,13 +75,13 @@ def repair(run_dir: Path) -> dict[str, Any]:
                 for n, r in results.items()]
     world = results.get(nodes.WORLD) or {}
     status = world.get("status") or "incomplete"
-    code = launcher.EXIT_OK if status == "finished" else launcher.EXIT_FAILED
+    code = EXIT_OK if status == "finished" else EXIT_FAILED
     missing = sorted(n for n, r in results.items() if r is None)
     reason = "the launcher died; outputs completed by picket repair" + \
         (f" (no results from {', '.join(missing)})" if missing else "")
     old = _load(run_dir / runinfo.SUMMARY) or {}
     wall = float(old.get("wall_s") or (world.get("timing") or {}).get("loop_s") or 0.0)
-    summary = launcher._summarise(run_dir, sc, info.run_id, children, status, code,
+    summary = summarise(run_dir, sc, info.run_id, children, status, code,
                                   old.get("reason") or reason, wall)
     summary["repaired"] = {"removed": [str(p.relative_to(run_dir)) for p in removed], "missing_results": missing}
     runinfo.write_json_atomic(run_dir / runinfo.SUMMARY, summary)

@@ -94,11 +94,13 @@ def test_a_merge_that_fails_on_a_full_disk_leaves_no_tmp(small_disk, tmp_path):
     part = tmp_path / "p.rrd"
     rec = rr.RecordingStream("picket-test", recording_id="merge-full")
     rec.save(str(part))
-    for t in range(300):
+    rng = __import__("numpy").random.default_rng(1)
+    for t in range(200):  # random floats: a part that does not compress below the disk's size
         rec.set_time("tick", sequence=t)
-        rec.log("x", rr.Points2D([[float(t), 0.0]] * 50))
+        rec.log("x", rr.Points2D(rng.random((100, 2))))
     rec.flush()
     rec.disconnect()
+    assert part.stat().st_size > 100_000
     d = small_disk("16k")
     with pytest.raises(Exception):
         telemetry.merge([part], d / "recording.rrd")

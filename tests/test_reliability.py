@@ -162,8 +162,9 @@ def test_a_compromised_nodes_credentials_reach_only_its_own_keys(cli, tmp_path):
     while not ready.exists():
         assert time.monotonic() < deadline and spy.poll() is None, spy.communicate()
         time.sleep(0.05)
-    os.kill(_node_pid(run_dir, "--node r3"), signal.SIGKILL)
+    pid = _node_pid(run_dir, "--node r3")
     t_kill = time.time()
+    os.kill(pid, signal.SIGKILL)
     log, _ = spy.communicate(timeout=60)
     assert spy.returncode == 0, log
     sent = json.loads(spy_out.read_text())

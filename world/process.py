@@ -229,16 +229,8 @@ def run(run_dir: Path) -> int:
         status, reason = "interrupted", REASON_INTERRUPTED
         code = int(e.code) if isinstance(e.code, int) else EXIT_ERROR
         return code
-    except OSError as e:
-        if e.errno not in runinfo.DISK_FULL:
-            traceback.print_exc()
-            return code
-        status = "disk_full"
-        print(f"world: the disk is full ({e.strerror}): the run stops at tick {world.core.tick}; "
-              f"{runinfo.EVENTS} is whole up to there", file=sys.stderr)
-        return code
-    except Exception:
-        traceback.print_exc()
+    except Exception as e:
+        status = _failed(e, world.core.tick)
         return code
     finally:
         try:
@@ -252,11 +244,10 @@ def run(run_dir: Path) -> int:
                 emit({"type": "run_end", "tick": world.core.tick, "status": status})
             except OSError:  # a full disk: the file ends with the last whole event
                 pass
-            res = world.result()
-            res.update({"status": status, "exit_code": code, "timing": timing,
-                        "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
-                        "link": link.report(), "usage": usage(), "draws": rng.drawn()})
-            _write_results(run_dir, res, traj, traj_part)
+            _write_results(run_dir, {**world.result(), "status": status, "exit_code": code, "timing": timing,
+                                     "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
+                                     "link": link.report(), "usage": usage(), "draws": rng.drawn()},
+                           traj, traj_part)
             _await_stopped(link, alive, note_alive)
         finally:
             try:
@@ -266,6 +257,17 @@ def run(run_dir: Path) -> int:
             tel.close()
             transport.close()
             session.close()
+
+
+def _failed(e: Exception, tick: int) -> str:
+    """The world's status after the error ``e`` ended its run at ``tick``: ``disk_full`` (said in
+    one line) or ``error`` (with the traceback)."""
+    if isinstance(e, OSError) and e.errno in runinfo.DISK_FULL:
+        print(f"world: the disk is full ({e.strerror}): the run stops at tick {tick}; "
+              f"{runinfo.EVENTS} is whole up to there", file=sys.stderr)
+        return "disk_full"
+    traceback.print_exc()
+    return "error"
 
 
 def _write_results(run_dir: Path, res: dict[str, Any], traj: int, traj_part: Path) -> None:
