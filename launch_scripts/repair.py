@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from picket import nodes, runinfo
+from picket.proc import procs_mentioning
 from picket.config import ConfigError
 
 
@@ -22,25 +23,6 @@ def add_parser(sub: Any) -> None:
     rp = sub.add_parser("repair", help="complete the outputs of a run whose launcher died")
     rp.add_argument("run_dir", metavar="RUN_DIR", help="the run's directory")
     rp.set_defaults(fn=cmd_repair)
-
-
-def _live_pids(run_dir: Path) -> list[int]:
-    """Pids of live processes whose command line names ``run_dir``."""
-    out = []
-    needle = str(run_dir.resolve())
-    import os
-
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        if needle in cmd and ") Z " not in stat:
-            out.append(int(d.name))
-    return out
 
 
 def _leftovers(run_dir: Path) -> list[Path]:
@@ -60,7 +42,7 @@ def repair(run_dir: Path) -> dict[str, Any]:
 
     if not (run_dir / runinfo.RUNTIME).is_file() or not (run_dir / runinfo.SCENARIO).is_file():
         raise ConfigError("RUN_DIR", f"{run_dir} is not a run directory (no {runinfo.RUNTIME} or {runinfo.SCENARIO})")
-    if pids := _live_pids(run_dir):
+    if pids := procs_mentioning(str(run_dir.resolve())):
         raise ConfigError("RUN_DIR", f"{run_dir} still has live processes {pids}: stop them first")
     removed = _leftovers(run_dir)
     for p in removed:

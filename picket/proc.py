@@ -29,6 +29,24 @@ def die_with_parent_pid(parent: int) -> None:
         os._exit(1)
 
 
+def procs_mentioning(text: str) -> list[int]:
+    """Pids of live (not zombie) processes other than this one whose command line contains ``text``."""
+    from pathlib import Path
+
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        if text in cmd and ") Z " not in stat:
+            out.append(int(d.name))
+    return out
+
+
 def usage() -> dict[str, float]:
     """This process's resources so far (getrusage): ``cpu_s`` (user + system, s, every thread —
     Zenoh's too) and ``maxrss_kib`` (peak resident set, KiB)."""

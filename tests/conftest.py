@@ -13,25 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from picket.proc import procs_mentioning  # noqa: F401 - the tests import it from here
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
 PICKET = [sys.executable, "-m", "launch_scripts.cli"]
-
-
-def procs_mentioning(text: str) -> list[int]:
-    """Pids of live processes whose command line contains ``text``."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        if text in cmd and ") Z " not in stat:
-            out.append(int(d.name))
-    return out
 
 
 def kill_all(text: str) -> None:

@@ -137,29 +137,28 @@ def test_a_plugin_that_fails_to_load_or_build_is_one_line_and_exit_2_before_any_
     assert not out.exists()
 
 
-def test_a_plugin_that_raises_every_tick_fails_the_run_and_says_so(cli, tmp_path):
+def _run_act(cli, tmp_path: Path, act_body: str) -> tuple[subprocess.CompletedProcess, dict]:
+    """``picket run`` of the plug-in scenario whose policy's act(obs) is ``act_body``."""
     sc = _plugin(tmp_path, "class Bad:\n    def __init__(self, ctx):\n        pass\n"
-                           "    def act(self, obs):\n        raise ValueError('every tick')\n")
+                           f"    def act(self, obs):\n        {act_body}\n")
     out = tmp_path / "runs"
     r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", timeout=120)
-    assert r.returncode == 1, r.stderr
-    s = load_summary(only_run_dir(out))
-    assert s["status"] == "policy_errors"
+    return r, load_summary(only_run_dir(out))
+
+
+def test_a_plugin_that_raises_every_tick_fails_the_run_and_says_so(cli, tmp_path):
+    r, s = _run_act(cli, tmp_path, "raise ValueError('every tick')")
+    assert r.returncode == 1 and s["status"] == "policy_errors", r.stderr
     calls = s["agents"]["x1"]["policy_calls"]
     assert calls == s["ticks"] and s["agents"]["x1"]["policy_errors"] == calls
     assert f"x1's policy failed on {calls} of {calls} calls (100 %" in r.stderr
 
 
 def test_a_huge_finite_velocity_is_saturated_and_counted(cli, tmp_path):
-    sc = _plugin(tmp_path, "class Bad:\n    def __init__(self, ctx):\n        pass\n"
-                           "    def act(self, obs):\n        return (1e39, -1e39)\n")
-    out = tmp_path / "runs"
-    r = cli.run("run", str(sc), "--out", str(out), "--no-telemetry", timeout=120)
-    assert r.returncode == 0, r.stderr
-    s = load_summary(only_run_dir(out))
+    r, s = _run_act(cli, tmp_path, "return (1e39, -1e39)")
+    assert r.returncode == 0 and s["status"] == "finished", r.stderr
     x1 = s["agents"]["x1"]
-    assert s["status"] == "finished" and x1["policy_errors"] == 0
-    assert x1["velocity_saturated"] == x1["policy_calls"] == s["ticks"]
+    assert x1["policy_errors"] == 0 and x1["velocity_saturated"] == x1["policy_calls"] == s["ticks"]
 
 
 def test_the_policy_guard():
