@@ -121,7 +121,11 @@ def test_a_viewer_that_stops_reading_costs_seconds_not_the_run(tmp_path):
                        timeout=60, start_new_session=True)
     assert p.returncode == 3, p.stderr
     assert re.search(r"closed in \d\.\d s, stuck True", p.stdout), p.stdout
-    assert telemetry.verify(part)[0]
+    # parts have no footer (comms/telemetry/core.py: its manifest grows per chunk); every event
+    # is in the part, and the merged recording verifies
+    assert telemetry.read_entities(part).get("/events") == 300
+    telemetry.merge([part], tmp_path / "merged.rrd")
+    assert telemetry.verify(tmp_path / "merged.rrd")[0]
 
 
 def test_serve_prints_a_web_viewer_that_answers(cli, tmp_path):

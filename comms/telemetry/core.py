@@ -137,7 +137,10 @@ class TelemetryCore:
         sinks = []
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(path)))
+            # No footer on a part: the footer's manifest (one entry per chunk) is held in memory
+            # for the whole run (+1.1 KB a tick in the world, issue #19). The merge writes
+            # recording.rrd with its footer; a part reads back with RrdReader.stream().
+            sinks.append(rr.FileSink(str(path), write_footer=False))
         if grpc_url:
             sinks.append(rr.GrpcSink(grpc_url))
         self.rec.set_sinks(*sinks)
