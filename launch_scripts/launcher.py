@@ -388,7 +388,8 @@ def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Sce
                 status, code = "failed", EXIT_FAILED
                 reason = f"world exited with code {world.exit_code} (see {world.log})"
             break
-        started = runinfo.read_progress(run_dir) is not None  # the world writes it at tick 0
+        died = any(c.exit_code not in (None, 0) and not c.handled for c in children[1:])
+        started = not died or runinfo.read_progress(run_dir) is not None  # the world writes it at tick 0
         bad = _crashed(children[1:], sc.runtime.on_robot_crash, sc.runtime.max_restarts, spawn, quiet, started)
         if bad is not None:
             status, code = "failed", EXIT_FAILED
