@@ -244,7 +244,8 @@ class Link:
     of the key it arrived on: unsigned, forged, replayed and relayed (``wrong_key``: genuine, but
     signed for another key) frames are counted per claimed sender and dropped.
 
-    Publisher check (ours; Zenoh's ACL would need per-node credentials on the router): a batch is
+    Publisher check (the run's router enforces the same with its ACL, comms/access.py; this one
+    holds with an external router too): a batch is
     accepted only on a key its sender owns (:func:`comms.keys.owner`): the world's observations
     and control, ``cmd/<n>`` and ``nbr/.../<n>`` of node n, ``fault`` of the operator. A batch on
     someone else's key is counted (``wrong_key``) and dropped. The fault model acts only on the streams
