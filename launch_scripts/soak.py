@@ -119,7 +119,10 @@ def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: flo
         argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--out", str(Path(td) / "runs")] \
             + ([] if telemetry else ["--no-telemetry"])
         t0 = time.monotonic()
-        p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        err_log = Path(td) / "stderr.log"  # a file, not a pipe: the run prints a progress line a
+        # second, and a pipe nobody reads while the RSS is sampled fills (64 KiB: ~15 min) and
+        # blocks the launcher (issue #19: found by the first 100k-tick soak with telemetry)
+        p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=open(err_log, "w"), text=True,
                              start_new_session=True)
         series: dict[str, list[int]] = {}
         totals: list[int] = []
@@ -139,7 +142,8 @@ def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: flo
                         series.setdefault(k, []).append(v)
                     totals.append(tot)
                 time.sleep(period)
-            _, err = p.communicate()
+            p.wait()
+            err = err_log.read_text(errors="replace")
         finally:
             if p.poll() is None:
                 os.killpg(p.pid, 9)
