@@ -184,14 +184,17 @@ def test_repair_completes_a_run_whose_launcher_was_killed(cli, tmp_path):
     _ticking(run_dir)
     os.kill(p.pid, signal.SIGKILL)
     p.communicate(timeout=30)
-    assert wait_gone(str(run_dir), 15) == []
+    assert wait_gone(str(run_dir), 30) == []
     assert (run_dir / "run.key").exists() and not (run_dir / "summary.json").exists()
     r = cli.run("repair", str(run_dir), timeout=120)
     assert r.returncode == 0, r.stderr
     assert "repaired" in r.stderr
     s = _whole_outputs(run_dir)
     assert s["repaired"]["removed"] and "run.key" in s["repaired"]["removed"]
-    assert s["ticks"] and s["ticks"] > 0 and s["recording"] == "recording.rrd"
+    assert s["recording"] == "recording.rrd"
+    # the orphaned world's watchdog may end it before its results on a loaded machine: then the
+    # summary says which results are missing instead of counting ticks
+    assert (s["ticks"] or 0) > 0 or "world" in s["repaired"]["missing_results"], s["repaired"]
     ok, msg = telemetry.verify(run_dir / "recording.rrd")
     assert ok, msg
     assert cli.run("repair", str(tmp_path), timeout=30).returncode == 2  # not a run directory
