@@ -20,7 +20,13 @@ class Good:
 
 class Broken:
     def __init__(self, ctx):
+        pass
+    def act(self, obs):
         raise RuntimeError("this adversary is broken")
+
+class Unbuildable:
+    def __init__(self, ctx):
+        raise RuntimeError("this adversary cannot be built")
     def act(self, obs):
         return (0.0, 0.0)
 '''
@@ -94,9 +100,13 @@ intruders = [{{ policy = "plugin", plugin = "{tmp_path / "adv.py"}", plugin_clas
     st = {r["point"]: (r["status"], r["reason"]) for r in rows}
     assert st['{"intruders[0].plugin_class": "Good"}'] == ("finished", "")
     status, reason = st['{"intruders[0].plugin_class": "Broken"}']
-    assert status == "failed" and "x1 exited with code 1" in reason
+    assert status == "failed" and "x1's policy failed on" in reason  # it raised every tick
     rep = (tmp_path / "o" / "fails" / "report.md").read_text()
     assert "## Failed runs" in rep
+    # a plug-in that cannot even be built is bad input: the sweep refuses it before any run
+    exp.write_text(exp.read_text().replace('"Broken"]', '"Unbuildable"]'))
+    r = cli.run("sweep", str(exp), "--out", str(tmp_path / "o2"), timeout=300)
+    assert r.returncode == 2 and "Unbuildable" in r.stderr and "cannot be built" in r.stderr, r.stderr
 
 
 def test_bad_experiment_files_exit_2(cli, tmp_path):
