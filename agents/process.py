@@ -109,15 +109,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         return code
     finally:
         try:
-            res = node.result() if node is not None else {"node": node_name}
-            res.update({"status": status, "exit_code": code, **stats, "usage": usage(), "draws": rng.drawn()})
-            if link is not None:
-                res["link"] = link.report()
-            runinfo.release(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name))
-            try:
-                write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
-            except OSError as e:
-                print(f"{node_name}: cannot write results/{node_name}.json: {e.strerror}", file=sys.stderr)
+            _write_result(run_dir, node_name, node, link, {"status": status, "exit_code": code, **stats})
         finally:
             tel.close()
             if status == "world_lost":
@@ -127,6 +119,20 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 os._exit(code)
             transport.close()
             session.close()
+
+
+def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, fields: dict[str, Any]) -> None:
+    """results/<node>.json: the node's own result, ``fields``, usage, draws and the link report,
+    into the space held for it at start; a write that fails says so in one line."""
+    res = node.result() if node is not None else {"node": node_name}
+    res.update({**fields, "usage": usage(), "draws": rng.drawn()})
+    if link is not None:
+        res["link"] = link.report()
+    runinfo.release(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name))
+    try:
+        write_json_atomic(run_dir / runinfo.RESULTS / f"{node_name}.json", res)
+    except OSError as e:
+        print(f"{node_name}: cannot write results/{node_name}.json: {e.strerror}", file=sys.stderr)
 
 
 def make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:

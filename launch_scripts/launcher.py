@@ -222,6 +222,30 @@ class _Signals:
             signal.signal(s, signal.SIG_IGN if ignore else h)
 
 
+class _Spawner:
+    """Starts the run's processes, all in one process group (the first one's), each with its log
+    as stdout and stderr. ``widened``: the launcher widened its own Zenoh runtime for placed nodes,
+    a setting the children must not inherit."""
+
+    def __init__(self, widened: bool) -> None:
+        env = dict(os.environ)
+        if widened:
+            from comms.session import RUNTIME_ENV
+
+            env.pop(RUNTIME_ENV, None)  # the router's setting, not the children's
+        env[PARENT_ENV] = str(os.getpid())
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        self.env, self.pgid = env, 0
+
+    def __call__(self, argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
+        with open(log, mode) as lf:
+            p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
+                                 env=self.env, process_group=self.pgid, close_fds=True)
+        if self.pgid == 0:
+            self.pgid = p.pid
+        return p
+
+
 def _make_run_dir(out: str | Path, rid: str, sc: Any) -> Path:
     """``out/rid`` made for a new run (ConfigError if ``rid`` is not a plain name, is taken, or
     ``out`` cannot be written): its sub-directories, the space held for summary.json, the
@@ -304,28 +328,12 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     status = "finished"
     t0 = time.monotonic()
     signals = _Signals()
-    pgid = 0
+    spawn = _Spawner(widened)
     cpu_spawned: float | None = None
     try:
-        env = dict(os.environ)
-        if widened:
-            from comms.session import RUNTIME_ENV
-
-            env.pop(RUNTIME_ENV, None)  # the router's setting, not the children's
-        env[PARENT_ENV] = str(os.getpid())
-        env.setdefault("PYTHONUNBUFFERED", "1")
-        specs = _specs(sc, run_dir, place)
-        def spawn(argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
-            with open(log, mode) as lf:
-                return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
-                                        env=env, process_group=pgid, close_fds=True)
-
-        for name, argv in specs:
+        for name, argv in _specs(sc, run_dir, place):
             log = run_dir / runinfo.LOGS / f"{name}.log"
-            p = spawn(argv, log)
-            if pgid == 0:
-                pgid = p.pid
-            children.append(Child(name, argv, p, log, prefix=place.get(name, [])))
+            children.append(Child(name, argv, spawn(argv, log), log, prefix=place.get(name, [])))
         cpu_spawned = usage()["cpu_s"]  # the launcher's CPU from here on is mostly the router's
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
@@ -339,11 +347,11 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         # After a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
         world_died = world.exit_code not in (None, 0)
-        _stop_all(children, pgid, graceful=10.0 if code == EXIT_OK else WORLD_LOST_GRACE if world_died else 0.0)
+        _stop_all(children, spawn.pgid, graceful=10.0 if code == EXIT_OK else WORLD_LOST_GRACE if world_died else 0.0)
     except _Interrupted as e:
         status, code = "interrupted", EXIT_INTERRUPTED
         reason = f"interrupted by {signal.Signals(e.signum).name}"
-        _stop_all(children, pgid, graceful=0.0)
+        _stop_all(children, spawn.pgid, graceful=0.0)
     finally:
         signals.shutdown = True
         try:

@@ -127,17 +127,10 @@ def run(run_dir: Path) -> int:
     table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
     tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
                     info.telemetry and sc.telemetry.enabled)
-    # One write(2) per whole line on an O_APPEND descriptor: a reader, or a kill -9 at any moment,
-    # never sees half an event. fsync at the end.
-    ev_fd = os.open(run_dir / runinfo.EVENTS, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    events = _EventLog(run_dir / runinfo.EVENTS)
+    emit = events.emit
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
                     required=False)
-    n_events = 0
-
-    def emit(ev: dict[str, Any]) -> None:
-        nonlocal n_events
-        runinfo.append_whole(ev_fd, (json.dumps(ev, sort_keys=True) + "\n").encode())
-        n_events += 1
 
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
     session = open_session(ep, **info.credentials(run_dir, nodes.WORLD))
@@ -245,18 +238,35 @@ def run(run_dir: Path) -> int:
             except OSError:  # a full disk: the file ends with the last whole event
                 pass
             _write_results(run_dir, {**world.result(), "status": status, "exit_code": code, "timing": timing,
-                                     "trajectory_digest": world.trajectory_digest(), "events_written": n_events,
+                                     "trajectory_digest": world.trajectory_digest(), "events_written": events.n,
                                      "link": link.report(), "usage": usage(), "draws": rng.drawn()},
                            traj, traj_part)
             _await_stopped(link, alive, note_alive)
         finally:
-            try:
-                os.fsync(ev_fd)
-            finally:
-                os.close(ev_fd)
+            events.close()
             tel.close()
             transport.close()
             session.close()
+
+
+class _EventLog:
+    """events.jsonl: one write(2) per whole line on an O_APPEND descriptor (runinfo.append_whole),
+    so a reader, a kill -9 at any moment or a full disk never leaves half an event; ``n`` events
+    written; fsynced at ``close``."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        self.n = 0
+
+    def emit(self, ev: dict[str, Any]) -> None:
+        runinfo.append_whole(self.fd, (json.dumps(ev, sort_keys=True) + "\n").encode())
+        self.n += 1
+
+    def close(self) -> None:
+        try:
+            os.fsync(self.fd)
+        finally:
+            os.close(self.fd)
 
 
 def _failed(e: Exception, tick: int) -> str:
