@@ -529,7 +529,6 @@ def _watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any
     ctl key, from the world's system id only), and its subscriber."""
     import queue as _queue
 
-    from comms import keys
     from comms.mavlink import Decoder, mav
 
     kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()

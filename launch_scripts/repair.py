@@ -27,8 +27,7 @@ def add_parser(sub: Any) -> None:
 
 def _leftovers(run_dir: Path) -> list[Path]:
     """What a dead launcher or a killed node leaves: the key, reserves, temporary files."""
-    pats = [runinfo.KEY, "*.tmp", ".*.tmp", ".*.reserve", f"{runinfo.RESULTS}/.*.reserve",
-            f"{runinfo.RESULTS}/.*.tmp", f".{runinfo.PROGRESS}.tmp"]
+    pats = [runinfo.KEY, "*.tmp", "*.reserve", f"{runinfo.RESULTS}/*.tmp", f"{runinfo.RESULTS}/*.reserve"]
     return sorted({p for pat in pats for p in run_dir.glob(pat) if p.is_file()})
 
 
