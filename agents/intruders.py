@@ -13,7 +13,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Callable
 
 import numpy as np
 
@@ -91,11 +91,6 @@ class IntruderObs:
     robots_c: np.ndarray
     robots_xy: np.ndarray
     visible: bool
-
-
-class IntruderPolicy(Protocol):
-    def __init__(self, ctx: IntruderContext) -> None: ...
-    def act(self, obs: IntruderObs) -> tuple[float, float]: ...
 
 
 POLICIES: Registry[type] = Registry("intruder policy")

@@ -61,7 +61,7 @@ def _writes(run: str, node: str) -> list[str]:
     out = [keys.cmd(run, node)]
     if node.startswith("r"):
         i = int(node[1:])
-        out += [keys.nbr_idx(run, i), f"{keys.root(run)}/nbr/cell/*/*/{node}"]
+        out.append(keys.nbr_idx(run, i))
     return out
 
 

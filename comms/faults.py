@@ -31,19 +31,18 @@ names it in the counters.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any, get_args
 
 from comms.link import DELIVER, Verdict
 from picket import rng
-from picket.faultspec import CUT_ORDER, FaultKind, FaultSpec  # noqa: F401  (re-exported)
+from picket.faultspec import FaultKind, FaultSpec
 from picket.registry import Registry
 
 #: the PICKET_FAULT_KIND code of each fault kind (the dialect's enum follows FaultKind's order)
 KIND_CODE = {k: i for i, k in enumerate(get_args(FaultKind))}
 
 FAULT_KINDS: Registry[str] = Registry("fault model")
-for _k in ("drop", "burst", "latency", "jam", "partition", "range", "kill"):
+for _k in get_args(FaultKind):
     FAULT_KINDS.add(_k, _k)
 
 

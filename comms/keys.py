@@ -6,18 +6,18 @@ key                                               what
 ``picket/<run>/obs/<node>``                       world -> node: observation batch of a tick
 ``picket/<run>/cmd/<node>``                       node -> world: command batch of a tick
 ``picket/<run>/nbr/idx/<i>``                      robot i -> its index neighbours (Ch. 3-6, 8-9)
-``picket/<run>/nbr/cell/<cx>/<cy>/<node>``        robot -> spatial neighbours (IGD, Ch. 7, 10-11)
 ``picket/<run>/ctl``                              world/launcher -> all: run control
 ``picket/<run>/fault``                            CLI -> world: runtime fault injection
 ``picket/<run>/fault_ack``                        world -> CLI: FAULT_ACK (applied at tick, or rejected)
 ``picket/<run>/alive/<node>``                     liveliness token of every process
 ================================================  ===========================================
 
-A robot subscribes only to the keys of its neighbours: ``nbr/idx/<j>`` for each ``|j - i| <= k``,
-or the ``nbr/cell/...`` keys of the cells around its own. Nobody subscribes to ``nbr/**``, so the
-messages per tick grow with the neighbourhood, not with the square of the swarm.
+A robot subscribes only to the keys of its neighbours: ``nbr/idx/<j>`` for each ``|j - i| <= k``.
+Nobody subscribes to ``nbr/**``, so the messages per tick grow with the neighbourhood, not with
+the square of the swarm. (IGD's and the navigation kinds' robots learn of each other from the
+world's observations, which carry what their comms links let through.)
 Who may publish where (:func:`owner`, checked by every receiver in comms/link.py): ``obs/*`` and
-``ctl`` only the world, ``cmd/<n>``, ``nbr/cell/.../<n>`` and ``alive/<n>`` only node n,
+``ctl`` only the world, ``cmd/<n>`` and ``alive/<n>`` only node n,
 ``nbr/idx/<i>`` only robot i, ``fault`` only the operator (``picket fault``), ``fault_ack`` only the world.
 Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-based).
 """
@@ -25,6 +25,8 @@ Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-
 from __future__ import annotations
 
 import re
+
+from picket import nodes
 
 _RUN_RE = re.compile(r"^[A-Za-z0-9_\-]{1,96}$")
 
@@ -55,14 +57,6 @@ def nbr_idx(run_id: str, index: int) -> str:
     return f"{root(run_id)}/nbr/idx/{int(index)}"
 
 
-def nbr_cell(run_id: str, cx: int, cy: int, node: str) -> str:
-    return f"{root(run_id)}/nbr/cell/{int(cx)}/{int(cy)}/{node}"
-
-
-def nbr_cell_sub(run_id: str, cx: int, cy: int) -> str:
-    return f"{root(run_id)}/nbr/cell/{int(cx)}/{int(cy)}/*"
-
-
 def ctl(run_id: str) -> str:
     return f"{root(run_id)}/ctl"
 
@@ -83,14 +77,6 @@ def alive_all(run_id: str) -> str:
     return f"{root(run_id)}/alive/*"
 
 
-def robot_node(i: int) -> str:
-    return f"r{int(i)}"
-
-
-def intruder_node(j: int) -> str:
-    return f"x{int(j)}"
-
-
 def owner(key: str) -> str | None:
     """The node allowed to publish on ``key`` (a concrete key of the scheme above), or None when
     the key is not one of ours. Pure; e.g. ``owner("picket/run1/nbr/idx/3") == "r3"``."""
@@ -105,44 +91,24 @@ def owner(key: str) -> str | None:
     if kind in ("cmd", "alive") and len(rest) == 1:
         return rest[0]
     if kind == "nbr" and len(rest) == 2 and rest[0] == "idx" and rest[1].isdigit():
-        return robot_node(int(rest[1]))
-    if kind == "nbr" and len(rest) == 4 and rest[0] == "cell":
-        return rest[3]
+        return nodes.robot(int(rest[1]))
     return ""  # a key under the run we do not know: nobody owns it
 
 
-def stream_id(key: str) -> int | None:
-    """The MAVLink 2 signing link id of a spatial-neighbour key, or None (then the sender numbers
-    its keys in the order it first uses them). ``nbr/cell/<cx>/<cy>/<n>`` -> 16·(cx mod 16) +
-    (cy mod 16): distinct over any 16 × 16 block of cells, so the cells a receiver hears at once
-    never share a stream."""
-    p = key.split("/")
-    if len(p) == 7 and p[0] == "picket" and p[2] == "nbr" and p[3] == "cell":
-        try:
-            return 16 * (int(p[4]) % 16) + (int(p[5]) % 16)
-        except ValueError:
-            return None
-    return None
-
-
-def origins(key: str, sender: str, nodes: "list[str] | tuple[str, ...]", reach: int = 2) -> list[str]:
-    """Keys of the run of ``key`` that ``sender`` publishes on, among ``nodes`` (the run's node
+def origins(key: str, sender: str, names: "list[str] | tuple[str, ...]") -> list[str]:
+    """Keys of the run of ``key`` that ``sender`` publishes on, among ``names`` (the run's node
     names): where a frame of ``sender`` refused on ``key`` could have come from (a relay). The
-    world's are every node's ``obs`` plus ``ctl`` and ``fault_ack``; a node's are its ``cmd``, its
-    ``nbr/idx`` (robots) and its ``nbr/cell`` keys within ``reach`` cells of ``key``'s cell. Pure."""
+    world's are every node's ``obs`` plus ``ctl`` and ``fault_ack``; a node's are its ``cmd`` and
+    its ``nbr/idx`` (robots). Pure."""
     p = key.split("/")
     if len(p) < 3 or p[0] != "picket":
         return []
     run = p[1]
     if sender == "world":
-        return [obs(run, n) for n in nodes if n not in ("world", "operator")] + [ctl(run), fault_ack(run)]
+        return [obs(run, n) for n in names if n not in (nodes.WORLD, nodes.OPERATOR)] + [ctl(run), fault_ack(run)]
     if sender == "operator":
         return [fault(run)]
     out = [cmd(run, sender)]
     if sender.startswith("r") and sender[1:].isdigit():
         out.append(nbr_idx(run, int(sender[1:])))
-    if len(p) == 7 and p[2] == "nbr" and p[3] == "cell" and p[4].lstrip("-").isdigit() and p[5].lstrip("-").isdigit():
-        cx, cy = int(p[4]), int(p[5])
-        out += [nbr_cell(run, cx + dx, cy + dy, sender)
-                for dx in range(-reach, reach + 1) for dy in range(-reach, reach + 1)]
     return out

@@ -291,9 +291,7 @@ class Link:
         if enc is None:
             signing = None
             if self._signing_key is not None:
-                sid = keys.stream_id(key)
-                signing = M.new_signing(M.key_secret(self._signing_key, key),
-                                        len(self._encoders) if sid is None else sid)
+                signing = M.new_signing(M.key_secret(self._signing_key, key), len(self._encoders))
             enc = self._encoders[key] = M.Encoder(self.sysid, 1, signing=signing, clock=self._clock)
         payload = enc.batch(msgs)
         self.published[key] = self.published.get(key, 0) + len(msgs)

@@ -29,8 +29,6 @@ _DIALECT_DIR = Path(__file__).with_name("dialect")
 _XML = _DIALECT_DIR / "picket.xml"
 _MODULE_NAME = "picket_mavlink_dialect"
 
-#: MAVLink v2 max frame: 10 header + 255 payload + 2 crc + 13 signature.
-MAX_FRAME = 280
 #: A batch larger than this is refused without parsing (hostile input).
 MAX_BATCH = 64 * 1024
 

@@ -34,18 +34,6 @@ class ZenohEndpoints:
     tls_cert: str = ""
     tls_key: str = ""
 
-    def to_json(self) -> str:
-        return json.dumps(
-            {"listen": list(self.listen), "connect": list(self.connect), "mode": self.mode,
-             "lease_ms": self.lease_ms}
-        )
-
-    @staticmethod
-    def from_json(s: str) -> "ZenohEndpoints":
-        d = json.loads(s)
-        return ZenohEndpoints(tuple(d.get("listen", ())), tuple(d.get("connect", ())),
-                              d.get("mode", "peer"), int(d.get("lease_ms", DEFAULT_LEASE_MS)))
-
 
 #: The environment variable zenoh reads its runtime thread counts from (RON), once per process.
 RUNTIME_ENV = "ZENOH_RUNTIME"

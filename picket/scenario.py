@@ -24,6 +24,12 @@ from picket.faultspec import FaultSpec
 from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline
 
 
+#: Laws defined for k = 1 only (robots.k must be 1).
+K1_LAWS = frozenset({"eps_general", "eps_simplified", "cell_guard", "balanced"})
+#: Laws that need V_I >= V_R (Assumptions 3.1 / 4.2).
+NEEDS_FAST_INTRUDER = frozenset({"eps_simplified", "k_simplified", "siege_simplified"})
+
+
 def _pos(path: str, v: float, what: str = "must be > 0") -> None:
     if not v > 0:
         raise ConfigError(path, f"{what}, not {v!r}")
@@ -346,8 +352,7 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         raise ConfigError("robots.start", f"arc lengths must lie in [0, L={L:.6g}]")
     if law_names is not None and r.law not in law_names:
         raise ConfigError("robots.law", f"unknown law {r.law!r}; choose one of {sorted(law_names)}")
-    from_laws = {"eps_general", "eps_simplified", "cell_guard", "balanced"}
-    if r.law in from_laws and r.k != 1:
+    if r.law in K1_LAWS and r.k != 1:
         raise ConfigError("robots.law", f"{r.law} is the k = 1 law; use k_general or k_simplified for k = {r.k}")
     region = sc.build_region()
     for j, it in enumerate(sc.intruders):
@@ -355,7 +360,7 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         if policy_names is not None and it.policy != "plugin" and it.policy not in policy_names:
             raise ConfigError(f"{path}.policy", f"unknown policy {it.policy!r}; choose one of "
                               f"{sorted(policy_names + ['plugin'])}")
-        if r.law in ("eps_simplified", "k_simplified", "siege_simplified") and it.v_max < r.v_max:
+        if r.law in NEEDS_FAST_INTRUDER and it.v_max < r.v_max:
             raise ConfigError(f"{path}.v_max", f"law {r.law} needs V_I >= V_R (Assumption 3.1/4.2), "
                               f"got V_I={it.v_max} < V_R={r.v_max}")
         if isinstance(it.start, tuple) and not region.contains(np.asarray(it.start)):

@@ -77,9 +77,6 @@ class Ring:
         th = math.atan2(q[1], q[0]) - self.theta_p1
         return float((th % (2.0 * math.pi)) * self.radius)
 
-    def to_global(self, h: int, sigma: float | np.ndarray) -> np.ndarray:
-        return np.asarray(sigma, float) + (0.0 if h == 1 else self.L)
-
     def dist(self, a: float | np.ndarray, b: float | np.ndarray) -> np.ndarray:
         """Distance along the ring between global coordinates (the shorter way round)."""
         d = np.abs(np.asarray(a, float) - np.asarray(b, float)) % self.circumference

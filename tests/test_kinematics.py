@@ -47,9 +47,3 @@ def test_point_intruder_speed_bound():
     assert np.allclose(clip_speed(np.array([np.nan, 1.0]), 1.0), [0.0, 0.0])
 
 
-def test_ring_step_wraps_on_a_full_circle():
-    from world.kinematics import ring_step
-
-    L = 2 * math.pi * 5.0
-    c = ring_step(np.array([0.1, L - 0.1]), np.array([-3.0, 3.0]), 0.1, 3.0, L)
-    assert np.allclose(c, [L - 0.2, 0.2])

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from agents.laws import K1_ONLY, LAWS, NEEDS_CELL, SIEGE_LAWS
+from agents.laws import LAWS, NEEDS_CELL, SIEGE_LAWS
+from picket.scenario import K1_LAWS
 from agents.laws.intercept import (FLAG_COMPLIANT, InterceptInput, cell_guard, eps_general,
                                    eps_simplified, k_general, k_simplified, sub_segments)
 from picket.geometry import Arc, Polyline
@@ -110,7 +111,7 @@ NEC_X0 = (7.5, 7.0)  # the optimal dash's start, V_I = 4.2
 def _nec_case(law, v_r):
     from picket.scenario import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve
 
-    k = 1 if law in K1_ONLY else 2
+    k = 1 if law in K1_LAWS else 2
     return resolve(Scenario(
         name="necessity", curve=CurveSpec("segment", points=((0.0, 0.0), (20.0, 0.0))),
         region=RegionSpec("polygon", vertices=((0.0, 0.0), (20.0, 0.0), (20.0, 15.0), (0.0, 15.0))),

@@ -194,7 +194,7 @@ def test_a_frame_on_a_key_its_sender_does_not_own_is_dropped_and_counted():
 def test_a_genuine_frame_relayed_onto_another_key_is_refused_as_wrong_key():
     """Issue #19: the world's signed observation of r2, republished on r1's key by someone without
     the run key, fails there (each key has its own HKDF secret) and is counted ``wrong_key``; the
-    same for a relay of a robot's neighbour state from one of its cells to another, and for a
+    same for a relay of a robot's neighbour state onto another robot's index key, and for a
     frame signed with the run key itself (the old scheme)."""
     from comms import mavlink as M
 
@@ -202,19 +202,19 @@ def test_a_genuine_frame_relayed_onto_another_key_is_refused_as_wrong_key():
     world = Link(cap, "world", 1, TABLE, signing_key=KEY)
     world.send("picket/t/obs/r2", [mav.MAVLink_picket_tick_message(1, 0, 0, 0)])
     r1 = Link(cap, "r1", 2, TABLE, signing_key=KEY)
-    r1.send("picket/t/nbr/cell/0/0/r1", [st(1, 1)])
+    r1.send("picket/t/nbr/idx/1", [st(1, 1)])
     old = M.Encoder(1, signing=M.new_signing(KEY, 9)).pack(mav.MAVLink_picket_tick_message(1, 0, 0, 0))
     bus = MemoryBus()
     rx = Link(MemoryTransport(bus), "r2", 3, TABLE, signing_key=KEY)
     rx.subscribe("picket/t/obs/r1")
-    rx.subscribe("picket/t/nbr/cell/*/*/*")
+    rx.subscribe("picket/t/nbr/idx/*")
     bus.publish("picket/t/obs/r1", cap.sent[0][1])  # r2's observation on r1's key
-    bus.publish("picket/t/nbr/cell/1/0/r1", cap.sent[1][1])  # r1's cell 0,0 state on cell 1,0
+    bus.publish("picket/t/nbr/idx/3", cap.sent[1][1])  # r1's state on r3's index key
     bus.publish("picket/t/obs/r1", old)
     assert drain(rx) == []
     assert rx.security()["rejected"] == {"r1": {"wrong_key": 1}, "world": {"bad_signature": 1, "wrong_key": 1}}
     bus.publish(*cap.sent[1])  # the genuine frame on its own key still gets through
-    assert [a.key for a in drain(rx)] == ["picket/t/nbr/cell/0/0/r1"]
+    assert [a.key for a in drain(rx)] == ["picket/t/nbr/idx/1"]
 
 
 def test_hkdf_sha256_matches_rfc_5869_and_each_key_has_its_own_secret():
@@ -245,7 +245,7 @@ def test_origins_of_a_refused_frame():
     assert keys.origins("picket/t/obs/r1", "world", names) == [
         "picket/t/obs/r1", "picket/t/obs/r2", "picket/t/obs/x1", "picket/t/ctl", "picket/t/fault_ack"]
     assert keys.origins("picket/t/cmd/r2", "r1", names) == ["picket/t/cmd/r1", "picket/t/nbr/idx/1"]
-    assert len(keys.origins("picket/t/nbr/cell/-3/4/r1", "r1", names, reach=1)) == 2 + 9
+    assert keys.origins("picket/t/nbr/idx/2", "x1", names) == ["picket/t/cmd/x1"]
     assert keys.origins("elsewhere", "r1", names) == []
 
 
@@ -254,12 +254,10 @@ def test_owner_of_every_key_of_the_scheme():
 
     assert keys.owner(keys.obs("t", "r3")) == "world" and keys.owner(keys.ctl("t")) == "world"
     assert keys.owner(keys.cmd("t", "x2")) == "x2" and keys.owner(keys.nbr_idx("t", 4)) == "r4"
-    assert keys.owner(keys.nbr_cell("t", 3, -1, "r7")) == "r7" and keys.owner(keys.fault("t")) == "operator"
+    assert keys.owner(keys.fault("t")) == "operator" and keys.owner(keys.fault_ack("t")) == "world"
     assert keys.owner(keys.alive("t", "r1")) == "r1"
     assert keys.owner("picket/t/whatever/r1") == "" and keys.owner("other/t/obs/r1") is None
-    assert keys.stream_id(keys.nbr_cell("t", 17, 2, "r1")) == 16 * 1 + 2 and keys.stream_id(keys.cmd("t", "r1")) is None
-    ids = {keys.stream_id(keys.nbr_cell("t", cx, cy, "r1")) for cx in range(5, 21) for cy in range(-3, 13)}
-    assert len(ids) == 256  # any 16 x 16 block of cells: distinct streams
+    assert keys.owner("picket/t/nbr/idx/x") == ""  # not a robot's index: nobody's
 
 
 def test_zenoh_publisher_matches_only_once_a_subscriber_is_known():

@@ -60,12 +60,6 @@ def curve_step(c: np.ndarray, u: np.ndarray, dt: float, v_max: float, length: fl
     return np.clip(p, 0.0, length)
 
 
-def ring_step(c: np.ndarray, u: np.ndarray, dt: float, v_max: float, length: float) -> np.ndarray:
-    """Robots on a closed curve (the siege ring, Ch. 5-6): ċ_i = u_i, wrapped to [0, L)."""
-    uu = np.clip(np.asarray(u, float), -v_max, v_max)
-    return np.mod(np.asarray(c, float) + uu * dt, length)
-
-
 def unicycle_step(state: tuple[float, float, float], cmd: tuple[float, float], dt: float,
                   v_max: float, omega_max: float) -> tuple[float, float, float]:
     """Unicycle (eq. 7.2): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, with |v| <= v_max, |ω| <= ω_max.

@@ -28,7 +28,6 @@ from world.fault_apply import FaultApplier
 from world.kinematics import impossible
 from world.sim import WorldCore
 
-STATUS_KILLED = mav.PICKET_NODE_KILLED
 STATUS_ALIVE = mav.PICKET_NODE_ALIVE
 STATUS_FAILED = mav.PICKET_NODE_FAILED
 STATUS_EXITED = mav.PICKET_NODE_EXITED

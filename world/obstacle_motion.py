@@ -15,7 +15,6 @@ the robot's top speed seen in a run (a run above 1 is outside Theorem 11.1).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -191,10 +190,3 @@ def _touch(a: Obstacle, b: Obstacle, ra: float, rb: float) -> bool:
 def make_field(specs: list[Any], arena: Any, seed: int) -> Field:
     return Field(init_states(specs), arena, seed, [float(s.turn_every) for s in specs])
 
-
-def replace_speed(spec: Any, speed: float) -> Any:
-    """The same obstacle with its speed set (direction kept; +x when it had none)."""
-    v = np.asarray(spec.velocity, float)
-    n = float(np.hypot(*v))
-    d = v / n if n > 0 else np.array([1.0, 0.0])
-    return dataclasses.replace(spec, velocity=(float(d[0] * speed), float(d[1] * speed)))

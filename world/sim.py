@@ -8,7 +8,7 @@ event with its interception verdict (Def. 3.1 / 4.1) and margin.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

@@ -19,11 +19,6 @@ LAWS.add("siege_simplified", lambda inp, ring, dt: siege.siege_simplified(inp, r
 LAWS.add("siege_general", lambda inp, ring, dt: siege.siege_general(inp, ring))
 #: Laws of the siege ring, whose input is a SiegeInput.
 SIEGE_LAWS = LAW_NAMES
-
-#: Laws that need V_I >= V_R (Assumptions 3.1 / 4.2).
-NEEDS_FAST_INTRUDER = {"eps_simplified", "k_simplified", "siege_simplified"}
-#: Laws defined for k = 1 only.
-K1_ONLY = {"eps_general", "eps_simplified", "cell_guard"}
 #: Laws that keep the cell each robot had at t0 (the robot node fixes it at the first sighting).
 NEEDS_CELL = {"cell_guard"}
 

@@ -68,7 +68,8 @@ class VffParams:
 @dataclass
 class VffStep:
     """heading (rad), length (m, the displacement over the next interval), the force parts (2,)
-    each, the sink particles (k, 2), d_min (m), psi, and whether (11.12) could be met."""
+    each, the sink particles (k, 2), d_min (m), psi, whether (11.12) could be met, and the terms
+    that sum to F_r (one per visible point) and F_a (one per particle), (k, 2) each."""
 
     heading: float
     length: float
@@ -80,25 +81,34 @@ class VffStep:
     psi: float
     outside_11_12: bool
     info: dict[str, Any] = field(default_factory=dict)
+    terms_r: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    terms_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+
+def inverse_square(d: np.ndarray) -> np.ndarray:
+    """d/|d|³ row by row (k, 2) -> (k, 2); |d| floored at 1e-9 m."""
+    r = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    return d / r[:, None] ** 3
+
+
+def repulsion_terms(robot: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(11.7) with ψ = 1, one term per visible point: (robot − p)/|robot − p|³, (k, 2)."""
+    return inverse_square(robot - pts) if len(pts) else np.zeros((0, 2))
+
+
+def attraction_terms(robot: np.ndarray, particles: np.ndarray) -> np.ndarray:
+    """(11.8) with ψ = 1, one term per sink particle: (p − robot)/|p − robot|³, (k, 2)."""
+    return inverse_square(particles - robot) if len(particles) else np.zeros((0, 2))
 
 
 def repulsion(robot: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """(11.4)/(11.7) with ψ = 1: Σ (robot − p)/|robot − p|³ over the visible points (k, 2)."""
-    if len(pts) == 0:
-        return np.zeros(2)
-    d = robot - pts
-    r = np.hypot(d[:, 0], d[:, 1])
-    r = np.maximum(r, 1e-9)
-    return np.sum(d / r[:, None] ** 3, axis=0)
+    return np.sum(repulsion_terms(robot, pts), axis=0) if len(pts) else np.zeros(2)
 
 
 def attraction(robot: np.ndarray, particles: np.ndarray) -> np.ndarray:
     """(11.6)/(11.8) with ψ = 1: Σ (p − robot)/|p − robot|³ over the sink particles (k, 2)."""
-    if len(particles) == 0:
-        return np.zeros(2)
-    d = particles - robot
-    r = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
-    return np.sum(d / r[:, None] ** 3, axis=0)
+    return np.sum(attraction_terms(robot, particles), axis=0) if len(particles) else np.zeros(2)
 
 
 def sink_particles(hits: np.ndarray, p: VffParams, robot: np.ndarray | None = None) -> tuple[np.ndarray, list[list[int]]]:
@@ -132,8 +142,9 @@ def vff_step(robot: np.ndarray, hits: np.ndarray, p: VffParams, goal: np.ndarray
     ok = np.isfinite(hits[:, 0])
     pts = hits[ok]
     parts, cl = sink_particles(hits, p, robot)
-    Fr = repulsion(robot, pts)
-    Fa = attraction(robot, parts)
+    tr, ta = repulsion_terms(robot, pts), attraction_terms(robot, parts)
+    Fr = np.sum(tr, axis=0) if len(pts) else np.zeros(2)
+    Fa = np.sum(ta, axis=0) if len(parts) else np.zeros(2)
     Fg = np.zeros(2)
     if goal is not None and p.k_goal > 0:
         dg = np.asarray(goal, float) - robot
@@ -158,4 +169,4 @@ def vff_step(robot: np.ndarray, hits: np.ndarray, p: VffParams, goal: np.ndarray
     psi = p.psi0 * length / mag if mag > 0 else p.psi0  # the ψ this move amounts to (m³)
     heading = math.atan2(F[1], F[0]) if mag > 0 else 0.0
     return VffStep(heading, length, Fr, Fa, Fg, parts, d_min, psi, outside,
-                   {"clusters": len(cl), "F": F.tolist(), "F_mag": mag})
+                   {"clusters": len(cl), "F": F.tolist(), "F_mag": mag}, tr, ta)

@@ -144,12 +144,8 @@ class NavLog:
         # every force vector (11.7)/(11.8): one per visible point (red) and per sink particle (green),
         # drawn at its source, on the same scale as the resultant
         pts, parts = hits[ok], st.particles.reshape(-1, 2)
-        dr = o - pts
-        fr = dr / np.maximum(np.hypot(dr[:, 0], dr[:, 1]), 1e-9)[:, None] ** 3
-        da = parts - o
-        fa = da / np.maximum(np.hypot(da[:, 0], da[:, 1]), 1e-9)[:, None] ** 3
         self.rec.log(f"{base}/point_forces", rr.Arrows2D(
-            origins=np.vstack([pts, parts]), vectors=np.vstack([fr, fa]) * scale,
+            origins=np.vstack([pts, parts]), vectors=np.vstack([st.terms_r, st.terms_a]) * scale,
             colors=[RED] * len(pts) + [GREEN] * len(parts), radii=0.004))
         self.rec.log(f"{base}/plan", rr.Arrows2D(origins=[o], vectors=[st.length * np.array([np.cos(st.heading),
                                                                                           np.sin(st.heading)])],
