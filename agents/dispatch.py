@@ -18,18 +18,6 @@ class WorldLost(Exception):
     """The world's liveliness token disappeared: the world process is gone."""
 
 
-def zero_command(node: Any) -> list[Any]:
-    """The node's "stop" command of its current tick: zero speed in its own command message."""
-    from comms.mavlink import mav
-
-    t = max(0, int(getattr(node, "tick", 0) or 0))
-    if getattr(node, "name", "").startswith("x") or type(node).__module__.startswith("agents.igd"):
-        return [mav.MAVLink_velocity_cmd_message(t, 0.0, 0.0)]
-    if type(node).__module__.startswith("agents.nav"):
-        return [mav.MAVLink_unicycle_cmd_message(t, 0.0, 0.0, 0)]
-    return [mav.MAVLink_curve_cmd_message(t, 0.0, 0)]
-
-
 def _addressed_to(name: str, msgs: list[Any]) -> bool:
     """Whether an observation batch is robot ``name``'s own: every ROBOT_OBS in it names that robot
     (an intruder's observation names no robot). Pure."""
@@ -58,13 +46,12 @@ def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
                 add(spec_from_event(m, int(m.tick), node.sc.dt, link.sysids))
         for k, msgs in node.on_obs(arr.delivered):
             link.send(k, msgs)
-        if hasattr(node, "on_peer"):
-            for a in link.advance(node.tick, getattr(node, "xy", None)):
-                node.on_peer(a.sender, a.tick, a.delivered)
-            for _key, sender, m in link.release(node.tick):
-                node.on_delayed(sender, m)
+        for a in link.advance(node.tick, getattr(node, "xy", None)):
+            node.on_peer(a.sender, a.tick, a.delivered)
+        for _key, sender, m in link.release(node.tick):
+            node.on_delayed(sender, m)
         return True
-    if "/nbr/" in key and hasattr(node, "on_peer"):
+    if "/nbr/" in key:
         node.on_peer(arr.sender, arr.tick, arr.delivered)
         return False
     if key.endswith("/ctl"):

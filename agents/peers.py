@@ -12,6 +12,19 @@ from comms import keys
 from picket import nodes
 
 
+class NoPeers:
+    """An agent that keeps no teammate's state (an intruder): it subscribes to no ``nbr`` key, so
+    no peer frame reaches it."""
+
+    neighbours: tuple[int, ...] = ()
+
+    def on_peer(self, sender: str, tick: int, msgs: list[Any]) -> None:
+        return None
+
+    def on_delayed(self, sender: str, m: Any) -> None:
+        return None
+
+
 class PeerInbox:
     """Mix-in. The node provides ``run_id``, ``name``, ``i`` (its robot index), ``tick``,
     ``neighbours``, ``dead``, ``_known_peer(j)``, ``_accept(j, m)`` (is this frame j's own?) and

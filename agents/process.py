@@ -20,16 +20,16 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from agents.dispatch import Stop, WorldLost, dispatch, zero_command
+from agents.dispatch import Stop, WorldLost, dispatch
 from comms import keys
 from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
-from comms.telemetry import Telemetry, install_exit_handlers
+from comms.telemetry import Telemetry
 from picket import nodes, rng, runinfo
-from picket.proc import usage
+from picket.proc import install_exit_handlers, usage
 from picket.runinfo import RunInfo, write_json_atomic
-from picket.scenario import loads
+from picket.scenarios.load import loads
 
 #: Exit codes
 EXIT_OK, EXIT_ERROR, EXIT_STARTUP, EXIT_WORLD_LOST = 0, 1, 3, 4
@@ -50,7 +50,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name), RESULT_RESERVE, required=False)
     from picket import kinds
 
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     idx = nodes.index_of(node_name)
     tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
                     info.grpc_url, info.telemetry and sc.telemetry.enabled)
@@ -94,7 +94,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         print(f"{node_name}: the world is gone (liveliness), stopping", file=sys.stderr)
         try:
             if link is not None and node is not None:
-                link.send(keys.cmd(info.run_id, node_name), zero_command(node))
+                link.send(keys.cmd(info.run_id, node_name), node.zero_command())
         except Exception:
             pass
         stats["world_lost_at"] = t_lost
@@ -136,29 +136,16 @@ def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, f
 
 
 def make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:
-    """The scenario kind's robot or intruder node (picket/kinds.py; intercept: agents/robot.py,
-    agents/intruder.py)."""
+    """The scenario kind's ``kind`` ("robot" or "intruder") node (picket/kinds.py)."""
     from picket import kinds
 
-    kd = kinds.of(sc)
-    if kd is not None:
-        cls_path = kd.robot if kind == "robot" else kd.intruder
-        if cls_path is None:
-            raise ValueError(f"a {kd.name} scenario has no {kind} nodes")
-        return kinds.load_obj(cls_path)(sc, run_id, idx, node_tel)
-    if kind == "robot":
-        from agents.robot import RobotNode
-
-        return RobotNode(sc, run_id, idx, node_tel)
-    from agents.intruder import IntruderNode
-
-    return IntruderNode(sc, run_id, idx, node_tel)
+    return kinds.node_class(sc, kind)(sc, run_id, idx, node_tel)
 
 
 def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_key: str, n_nodes: int) -> bool:
     """Heartbeat (ready once every neighbour is heard) until the world's START; False when it
     does not come within ``runtime.startup_timeout`` s."""
-    peers = {nodes.robot(j) for j in getattr(node, "neighbours", [])}
+    peers = {nodes.robot(j) for j in node.neighbours}
     heard: set[str] = set()
     deadline = time.monotonic() + sc.runtime.startup_timeout
     next_hb = 0.0

@@ -12,35 +12,27 @@ from __future__ import annotations
 from typing import Any
 
 from agents.dispatch import dispatch
-from agents.intruder import IntruderNode
-from agents.robot import RobotNode
 from comms import keys
 from comms.link import FaultModel, Link, MemoryBus, MemoryTransport
 from picket import nodes
-from picket.scenario import Scenario
-from world.node import WorldNode
+from picket.contracts import ScenarioSpec
 
 
 class _Bus:
     """One run's nodes on an in-memory bus: the world's link, every node's, and their names."""
 
-    def __init__(self, sc: Scenario, run_id: str, fault_model: FaultModel | None):
+    def __init__(self, sc: ScenarioSpec, run_id: str, fault_model: FaultModel | None):
         from comms.faults import FaultTimeline
 
         from picket import kinds
 
         bus = MemoryBus()
-        kind = kinds.of(sc)
-        n = kinds.n_robots(sc)
+        n = sc.n_robots
         table = nodes.sysid_table(n, len(sc.intruders))
         self.events: list[dict[str, Any]] = []
-        if kind is not None:
-            self.world: Any = kinds.load_obj(kind.world)(sc, run_id, self.events.append)
-            robot_cls = kinds.load_obj(kind.robot)
-            intruder_cls = kinds.load_obj(kind.intruder) if kind.intruder else None
-        else:
-            self.world = WorldNode(sc, run_id, self.events.append)
-            robot_cls, intruder_cls = RobotNode, IntruderNode
+        self.world: Any = kinds.node_class(sc, "world")(sc, run_id, self.events.append)
+        robot_cls = kinds.node_class(sc, "robot")
+        intruder_cls = kinds.node_class(sc, "intruder") if sc.intruders else None
         base_faults = kinds.base_faults(sc)
         # every batch on the bus is unpacked once for all its receivers (each still counts it, and the
         # fault models judge it per link as in processes); emptied every tick
@@ -99,7 +91,7 @@ class _Bus:
         world.integrate(world.expected())
 
 
-def run_inprocess(sc: Scenario, run_id: str = "inproc", fault_model: FaultModel | None = None,
+def run_inprocess(sc: ScenarioSpec, run_id: str = "inproc", fault_model: FaultModel | None = None,
                   max_ticks: int | None = None, before_integrate: Any = None) -> dict[str, Any]:
     """Run a resolved scenario to the end. Returns the world's result plus events and link reports.
 
@@ -130,9 +122,9 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     from pathlib import Path
 
     from launch_scripts.launcher import validate_file
-    from launch_scripts.summary import policy_verdict
+    from launch_scripts.summary import build, policy_verdict
     from picket import runinfo
-    from picket.scenario import resolve
+    from picket.scenarios.load import resolve
 
     from picket import rng
 
@@ -143,25 +135,10 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     rd.mkdir(parents=True, exist_ok=True)
     r = run_inprocess(sc, run_id)
     links = {f"{s}->{name}": c for name, rep in r["links"].items() for s, c in rep["links_in"].items()}
-    from picket import kinds
-
-    section = kinds.summary_section(sc, r)
-    status, code, reason = policy_verdict(r["agents"]) or ("finished", 0, "")
-    summary = {
-        "run_id": run_id, "scenario": sc.name, "kind": kinds.name_of(sc), "seed": sc.seed,
-        "seed_drives": rng.drawn(), "status": status, "exit_code": code,
-        "reason": reason, "engine": "inprocess", "wall_s": round(time.monotonic() - t0, 3),
-        "killed": r.get("killed"), "faults": r.get("faults"), "link_view": r.get("link_view"),
-        "ticks": r.get("ticks"), "sim_time": r.get("sim_time"),
-        "crossings": r.get("crossings", []), "escapes": r.get("escapes"),
-        "intercepted": r.get("intercepted"), "not_crossed": r.get("not_crossed"),
-        "condition_t0": r.get("condition_t0"), "W": r.get("W"), "W_rose": r.get("W_rose"),
-        "igd": None, "nav": None, **({section[0]: section[1]} if section else {}),
-        "missing_commands": r.get("missing_commands"), "trajectory_digest": r["digest"],
-        "links": dict(sorted(links.items())),
-        "decode": {name: rep["decode"] for name, rep in r["links"].items()},
-        "agents": r["agents"], "recording": None,
-    }
+    verdict = policy_verdict(r["agents"]) or ("finished", 0, "")
+    summary = {**build(sc, run_id, rng.drawn(), verdict, time.monotonic() - t0, {**r, "trajectory_digest": r["digest"]},
+                       links, {name: rep["decode"] for name, rep in r["links"].items()}, r["agents"]),
+               "engine": "inprocess", "recording": None}
     runinfo.write_text_atomic(rd / runinfo.EVENTS, "".join(json.dumps(ev, sort_keys=True) + "\n" for ev in r["events"]))
     runinfo.write_json_atomic(rd / runinfo.SUMMARY, summary)
     return summary

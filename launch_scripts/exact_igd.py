@@ -1,15 +1,15 @@
 """The exact detection probability of an IGD scenario over the intruder's appearance time.
 
-When the seed drives nothing but the appearance time U (uniform on [lo, hi), picket/igd_scenario.py:
+When the seed drives nothing but the appearance time U (uniform on [lo, hi), picket/scenarios/igd.py:
 appear_window) — no fault draws, a fixed deployment — the robots follow one path whatever the seed
 (they never sense the intruder), and the outcome is a function of the tick the intruder appears
-at: the first tick a with a·dt + 1e-9 >= U (agents/igd/intruder.py, world/igd_sim.py: place). So
+at: the first tick a with a·dt + 1e-9 >= U (agents/igd/intruder.py, world/igd/sim.py: place). So
 
     P(detected) = Σ_a  |(max(lo, (a−1)·dt + 1e-9), min(hi, a·dt + 1e-9)]| / (hi − lo) · detected(a),
 
 which this module computes exactly (up to the microsecond rounding of the observation time,
 a set of measure below 1e-6 s): one in-process run records the robots' positions at every tick,
-then for every a the world core (world/igd_sim.py: intruders_step) moves the intruder against them from tick a with the intruder
+then for every a the world core (world/igd/sim.py: intruders_step) moves the intruder against them from tick a with the intruder
 placed where its policy puts it (picket/corridor.py: least_risk_entry / least_risk_cell, as the
 intruder node does) and moving as it would (its velocity quantised to float32, as the wire does).
 """
@@ -33,7 +33,7 @@ class NotExact(Exception):
 
 def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
     from launch_scripts.launcher import validate_table
-    from picket.scenario import resolve
+    from picket.scenarios.load import resolve
 
     return resolve(validate_table(cfg), None, base_dir)
 
@@ -42,7 +42,7 @@ def robot_path(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str], 
     """The robots' positions (n, 2) and which of them have failed (n,) (killed: they no longer
     detect) at the start of every tick of the whole mission and at its end (the intruder kept out
     of it: the robots never sense it), the draws the run made, and the path's epochs: how many
-    ended, and how many with two or more live robots on one cell (world/igd_sim.py)."""
+    ended, and how many with two or more live robots on one cell (world/igd/sim.py)."""
     from launch_scripts.engine import run_inprocess
 
     it = dataclasses.replace(sc.intruders[0], appear=math.inf)
@@ -68,7 +68,7 @@ def _outcome(sc: Any, a: int, xs: list[np.ndarray], fails: list[np.ndarray]) -> 
     """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on, the
     robots as they moved and failed (a killed robot detects nothing)."""
     from picket.corridor import least_risk_cell, least_risk_entry
-    from world.igd_sim import IgdWorldCore
+    from world.igd.sim import IgdWorldCore
 
     spec = sc.intruders[0]
     core = IgdWorldCore(dataclasses.replace(sc, intruders=(dataclasses.replace(spec, appear=a * sc.dt),)))
@@ -93,7 +93,7 @@ def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[s
     (one character per tick from a_lo: 1 detected, 0 not), "dt", "epochs_ended", "co_locations"
     (the robots' one path: epochs ended, and ended with two robots on one cell)} for a scenario table. Raises
     NotExact where the outcome is not a function of the appearance time alone."""
-    from picket.igd_scenario import appear_window
+    from picket.scenarios.igd import appear_window
 
     sc = _resolved(cfg, base_dir)
     if getattr(sc, "kind", "") != "igd":

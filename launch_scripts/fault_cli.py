@@ -83,20 +83,20 @@ def spec_of(a: argparse.Namespace, n_robots: int) -> FaultSpec:
 def cmd_fault(a: argparse.Namespace) -> int:
     """Exit 0: applied (the tick is printed); 1: rejected, or no answer within --wait; 2: bad input."""
     from launch_scripts import runref
-    from picket import kinds, nodes, runinfo
-    from picket.scenario import loads
+    from picket import nodes, runinfo
+    from picket.scenarios.load import loads
 
     run_dir = runref.resolve(a.run, a.out, wait=a.wait)
     if (run_dir / runinfo.SUMMARY).exists():
         raise ConfigError("run", f"{run_dir.name} has already ended")
     info = runinfo.RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    spec = spec_of(a, kinds.n_robots(sc))
+    spec = spec_of(a, sc.n_robots)
     try:
         key = info.key(run_dir)
     except (OSError, ValueError) as e:
         raise ConfigError("run", f"{info.run_id} is signed but its key is not readable ({e}); has it ended?") from None
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     ack, why = _inject(info, spec, sc.dt, table, key, a.wait, run_dir)
     if ack is None:
         print(f"picket: {a.kind} not acknowledged by run {info.run_id}: {why}", file=sys.stderr)

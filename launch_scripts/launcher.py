@@ -33,8 +33,10 @@ from picket import kinds
 from launch_scripts.progress import RunProgress
 from launch_scripts.viewer import Live
 from picket.proc import PARENT_ENV, usage
+from picket.contracts import ScenarioSpec
 from picket.runinfo import RunInfo
-from picket.scenario import Scenario, check, check_seed, dumps, read, resolve
+from picket.scenarios.common import check_seed
+from picket.scenarios.load import dumps, read, resolve
 from launch_scripts.outdir import writable_dir
 
 from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
@@ -45,16 +47,12 @@ SUMMARY_RESERVE = 16 * 1024
 WORLD_LOST_GRACE = 4.0
 
 
-def validate_file(path: str | Path) -> Scenario:
+def validate_file(path: str | Path) -> ScenarioSpec:
     """Read and check a scenario file against the registries, and build every plug-in policy it
     names (its import and its constructor run here, before any process starts). Raises ConfigError."""
-    from agents.intruders import POLICIES
-    from agents.laws import LAWS
-
     sc = read(path)
     base = Path(path).parent
-    if getattr(sc, "kind", "intercept") == "intercept":
-        check(sc, base, LAWS.names(), POLICIES.names())
+    kinds.check_names(sc)
     _probe_plugins(sc, base)
     return sc
 
@@ -78,7 +76,7 @@ def _probe_plugins(sc: Any, base: Path) -> None:
                               f"of {sc.intruders[j].plugin} failed to load or build: {what}") from None
 
 
-def validate_table(data: dict[str, Any]) -> Scenario:
+def validate_table(data: dict[str, Any]) -> ScenarioSpec:
     """:func:`validate_file` for a scenario table (a dict as read from TOML) whose plug-in paths are
     absolute (launch_scripts.sweep.experiment.scenario_for makes them so). Raises ConfigError."""
     import tempfile
@@ -140,16 +138,16 @@ def parse_place(items: "list[str] | tuple[str, ...]") -> dict[str, list[str]]:
     return place
 
 
-def check_place(place: dict[str, list[str]] | None, sc: Scenario) -> None:
+def check_place(place: dict[str, list[str]] | None, sc: ScenarioSpec) -> None:
     """Every placed node must be a node of the scenario (world, r1..rn, x1..xm). Raises ConfigError."""
     if not place:
         return
-    names = [nodes.WORLD] + [nodes.robot(i) for i in range(1, kinds.n_robots(sc) + 1)] \
+    names = [nodes.WORLD] + [nodes.robot(i) for i in range(1, sc.n_robots + 1)] \
         + [nodes.intruder(j) for j in range(1, len(sc.intruders) + 1)]
     for n in place:
         if n not in names:
             raise ConfigError("--place", f"no node {n!r} in this scenario (nodes are world, "
-                              f"r1..r{kinds.n_robots(sc)}"
+                              f"r1..r{sc.n_robots}"
                               + ("" if not sc.intruders else ", x1" if len(sc.intruders) == 1
                                  else f", x1..x{len(sc.intruders)}") + ")")
         if not isinstance(place[n], list) or not place[n] or not all(isinstance(a, str) for a in place[n]):
@@ -162,7 +160,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def make_run_id(sc: Scenario) -> str:
+def make_run_id(sc: ScenarioSpec) -> str:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return f"{sc.name}_s{sc.seed}_{stamp}_{secrets.token_hex(2)}"
 
@@ -261,7 +259,7 @@ def _make_run_dir(out: str | Path, rid: str, sc: Any) -> Path:
     for d in (runinfo.PARTS, runinfo.RESULTS, runinfo.LOGS):
         (run_dir / d).mkdir()
     runinfo.reserve(runinfo.reserve_path(run_dir, runinfo.SUMMARY),
-                    SUMMARY_RESERVE + 2048 * (kinds.n_robots(sc) + len(sc.intruders)))
+                    SUMMARY_RESERVE + 2048 * (sc.n_robots + len(sc.intruders)))
     (run_dir / runinfo.SCENARIO).write_text(dumps(sc))
     return run_dir
 
@@ -312,7 +310,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     signed = bool(sc.runtime.signing)
     auth = bool(sc.runtime.auth) and not connect  # an external router is its operator's to secure
     run_key = runinfo.create_key(run_dir) if signed or auth else None
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     names = list(table.values())
     router, endpoints, widened = _open_router(
         connect, listen, place, lease_ms, run_dir,
@@ -337,7 +335,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         cpu_spawned = usage()["cpu_s"]  # the launcher's CPU from here on is mostly the router's
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
-                  f"(world + {kinds.n_robots(sc)} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
+                  f"(world + {sc.n_robots} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         # ---- supervise
         world = children[0]
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
@@ -371,7 +369,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     return RunOutcome(summary["exit_code"], run_dir, summary["reason"], summary, live)
 
 
-def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Scenario, spawn: Any,
+def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: ScenarioSpec, spawn: Any,
                run_dir: Path, quiet: bool, timeout: float | None, t0: float) -> tuple[str, int, str]:
     """Watch the run's processes every 20 ms until the world ends, a death fails the run or
     ``timeout`` passes: end the ones the world asks to kill, apply the crash policy, print the
@@ -412,10 +410,10 @@ def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: Sce
     return status, code, reason
 
 
-def _specs(sc: Scenario, run_dir: Path, place: dict[str, list[str]]) -> list[tuple[str, list[str]]]:
+def _specs(sc: ScenarioSpec, run_dir: Path, place: dict[str, list[str]]) -> list[tuple[str, list[str]]]:
     """(node, argv) of every process of the run, world first, each under its --place prefix."""
     specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
-    for i in range(1, kinds.n_robots(sc) + 1):
+    for i in range(1, sc.n_robots + 1):
         specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
                                        str(run_dir), "--node", nodes.robot(i)]))
     for j in range(1, len(sc.intruders) + 1):

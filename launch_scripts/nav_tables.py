@@ -42,7 +42,7 @@ def _run(name: str, safety: str = "off", dt_factor: int = 1, **readings: str) ->
     (robots fields) changed."""
     from launch_scripts.engine import run_inprocess
     from launch_scripts.launcher import validate_file
-    from picket.scenario import resolve
+    from picket.scenarios.load import resolve
 
     path = ROOT / "scenarios" / name
     sc = resolve(validate_file(path), None, path.parent)

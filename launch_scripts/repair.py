@@ -36,8 +36,7 @@ def repair(run_dir: Path) -> dict[str, Any]:
     directory or its processes still run."""
     from launch_scripts import launcher
     from launch_scripts.summary import EXIT_FAILED, EXIT_OK, summarise
-    from picket import kinds
-    from picket.scenario import loads
+    from picket.scenarios.load import loads
 
     if not (run_dir / runinfo.RUNTIME).is_file() or not (run_dir / runinfo.SCENARIO).is_file():
         raise ConfigError("RUN_DIR", f"{run_dir} is not a run directory (no {runinfo.RUNTIME} or {runinfo.SCENARIO})")
@@ -48,7 +47,7 @@ def repair(run_dir: Path) -> dict[str, Any]:
         p.unlink()
     info = runinfo.RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     names = [n for n in table.values() if n != nodes.OPERATOR]
     results = {n: _load(run_dir / runinfo.RESULTS / f"{n}.json") for n in names}
     children = [launcher.Child(n, [], types.SimpleNamespace(pid=None),  # type: ignore[arg-type]

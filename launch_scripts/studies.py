@@ -30,7 +30,8 @@ from picket import rng
 from picket.runinfo import write_text_atomic
 from picket.stats import CONF, wilson
 from picket.geometry import cell_condition, threat
-from picket.scenario import (CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve)
+from picket.scenarios.intercept import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario
+from picket.scenarios.load import resolve
 
 #: the file each study writes under ``--out DIR``
 OUT_NAMES = {"intercept": "intercept.json", "dropout": "dropout_inprocess.json", "igd": "igd_inprocess.json"}
@@ -254,7 +255,7 @@ def igd_table(n_seeds: int, k: int, kind: str = "crosser", v_i: float = 2.0) -> 
     T-steps (epochs) to a full scan, over ``n_seeds`` seeds (the intruder's appearance time and the
     seed's draws), for corridor k, with the intruder kind and speed given."""
     from launch_scripts.engine import run_inprocess
-    from picket import scenario as S
+    from picket.scenarios import load as S
 
     out: dict[str, Any] = {"k": k, "kind": kind, "v_i": v_i, "seeds": n_seeds, "arms": {}}
     for policy in ("igd", "sweep"):

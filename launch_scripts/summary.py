@@ -32,7 +32,6 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
     security = _security({"world": world, **agents}, sc)
     rec = run_dir / runinfo.RECORDING
     rec_err = _merge_recording(run_dir, rec)
-    section = kinds.summary_section(sc, world)
     timing = world.get("timing") or {}
     ticks, loop_s = timing.get("ticks") or 0, timing.get("loop_s")
     draws = set(resolve_draws or []) | set(world.get("draws") or [])
@@ -45,39 +44,11 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
         reason = (f"the disk is full: the run stopped at tick {world.get('ticks')}; {runinfo.EVENTS} and "
                   f"results are whole up to there (free space in {run_dir.parent})")
     summary = {
-        "run_id": rid,
-        "scenario": sc.name,
-        "kind": kinds.name_of(sc),
-        "seed": sc.seed,
-        "seed_drives": sorted(draws),
-        "status": status,
-        "exit_code": code,
-        "reason": reason,
-        "wall_s": round(wall, 3),
+        **build(sc, rid, sorted(draws), (status, code, reason), wall, world, links, decode,
+                {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()}),
         "processes": [_process_row(ch, children[0], run_dir) for ch in children],
-        "killed": world.get("killed"),
-        "lost": world.get("lost"),
-        "lost_wall_time": world.get("lost_wall_time"),
-        "rejoined": world.get("rejoined"),
-        "faults": world.get("faults"),
-        "link_view": world.get("link_view"),
-        "ticks": world.get("ticks"),
-        "sim_time": world.get("sim_time"),
         "tick_rate_hz": (ticks / loop_s) if loop_s else None,
-        "crossings": world.get("crossings", []),
-        "escapes": world.get("escapes"),
-        "intercepted": world.get("intercepted"),
-        "not_crossed": world.get("not_crossed"),
-        "condition_t0": world.get("condition_t0"),
-        "W": world.get("W"),
-        "W_rose": world.get("W_rose"),
-        "igd": None, "nav": None, **({section[0]: section[1]} if section else {}),
-        "missing_commands": world.get("missing_commands"),
-        "trajectory_digest": world.get("trajectory_digest"),
-        "links": dict(sorted(links.items())),
-        "decode": decode,
         "security": security,
-        "agents": {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()},
         "recording": runinfo.RECORDING if rec.exists() else None,
         "recording_error": rec_err,
         # cpu_s, maxrss_kib of each process (picket.proc.usage); the launcher's includes the router
@@ -92,6 +63,28 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
         summary["status"], summary["exit_code"] = "disk_full", EXIT_FAILED
         summary["reason"] = f"the disk is full: cannot write {run_dir / runinfo.SUMMARY} ({e.strerror})"
     return summary
+
+
+def build(sc: Any, rid: str, draws: list[str], verdict: tuple[str, int, str], wall: float,
+          world: dict[str, Any], links: dict[str, Any], decode: dict[str, Any],
+          agents: dict[str, Any]) -> dict[str, Any]:
+    """The fields of summary.json either engine gives: the run's identity and verdict (status,
+    exit code, reason), what the world's result says (the kind's own fields: picket/kinds.py),
+    frames per directed link, decode counters and each agent's results."""
+    status, code, reason = verdict
+    return {
+        "run_id": rid, "scenario": sc.name, "kind": kinds.name_of(sc), "seed": sc.seed,
+        "seed_drives": draws, "status": status, "exit_code": code, "reason": reason,
+        "wall_s": round(wall, 3),
+        **{k: world.get(k) for k in ("killed", "lost", "lost_wall_time", "rejoined", "faults", "link_view",
+                                     "ticks", "sim_time")},
+        **kinds.summary_fields(sc, world),
+        "missing_commands": world.get("missing_commands"),
+        "trajectory_digest": world.get("trajectory_digest"),
+        "links": dict(sorted(links.items())),
+        "decode": decode,
+        "agents": agents,
+    }
 
 
 def policy_verdict(agents: dict[str, Any]) -> tuple[str, int, str] | None:

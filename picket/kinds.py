@@ -1,30 +1,44 @@
-"""Scenario kinds by name: what a ``kind = "..."`` scenario file is, and which nodes run it.
+"""The switchboard: every scenario kind by name, and the one place that names each kind's parts.
 
-The intercepting / siege scenarios of Ch. 3–6 (``kind = "intercept"``, the default) live in
-picket/scenario.py; every other kind registers here its scenario module (``parse``, ``resolve``,
-``check`` and the dataclass), its world node, its robot node, its intruder node (if any), the
-fault models every robot's link starts with, and the section of summary.json its results go in.
-Node classes are named as ``"module:Class"`` and imported only when a run needs them.
+A kind (``kind = "..."`` in a scenario file; ``intercept`` when absent) registers here:
+- its scenario module (``picket/scenarios/<kind>.py``: ``parse(data)``, ``check(sc, base_dir)``,
+  ``resolve(sc, seed, base_dir)``) and dataclass, whose instances have ``name``, ``seed``, ``dt``,
+  ``duration``, ``n_robots``, ``intruders``, ``faults``, ``runtime`` and ``telemetry``;
+- its world node and its robot and intruder nodes (``"module:Class"``, imported only when a run
+  needs them; the Protocols are in picket/contracts.py);
+- the checks of its names against the agents' registries (``"module:function"``, run by
+  ``picket validate`` and before every run);
+- the fault models every robot's link starts with (e.g. IGD's comms range);
+- the fields of summary.json its world's result gives: under ``summary_section``, or at the top
+  level when that is None.
+
+Nothing outside a kind's own folders asks which kind a scenario is: it asks its Kind.
 """
 
 from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any, Callable
 
 from picket.registry import Registry
+
+#: the kind of a scenario file without ``kind = ...``
+DEFAULT = "intercept"
 
 
 @dataclass(frozen=True)
 class Kind:
     name: str
-    scenario: str  # module with parse(data), resolve(sc, seed, base_dir), check(sc, base_dir)
+    scenario: str  # module with parse(data), check(sc, base_dir), resolve(sc, seed, base_dir)
     cls: str  # the scenario dataclass in that module
-    world: str
-    robot: str
-    intruder: str | None
-    summary_keys: tuple[str, ...]  # world result keys copied into summary.json[name]
+    world: str  # "module:Class" of its world node
+    robot: str  # "module:Class" of its robot node
+    intruder: str | None  # "module:Class" of its intruder node; None: a kind without intruders
+    summary_keys: tuple[str, ...]  # world result keys copied into summary.json
+    summary_section: str | None = None  # the summary.json key they go under; None: the top level
+    names_check: str | None = None  # "module:function(sc)": names checked against the registries
     base_faults: Callable[[Any], tuple] | None = None
 
 
@@ -40,67 +54,89 @@ def load_obj(path: str) -> Any:
     return getattr(importlib.import_module(mod), attr)
 
 
+def module(k: Kind) -> ModuleType:
+    return importlib.import_module(k.scenario)
+
+
+def scenario_class(k: Kind) -> type:
+    return getattr(module(k), k.cls)
+
+
 def preload() -> None:
     """Import every registered kind's scenario module and nodes (a warm worker does it once:
     launch_scripts/zygote.py)."""
     for name in KINDS.names():
         k = KINDS.get(name)
-        importlib.import_module(k.scenario)
-        for obj in (k.world, k.robot, k.intruder):
+        module(k)
+        for obj in (k.world, k.robot, k.intruder, k.names_check):
             if obj:
                 load_obj(obj)
 
 
-def of(sc_or_data: Any) -> Kind | None:
-    """The registered kind of a scenario (or its TOML/JSON dict); None for intercept."""
-    k = sc_or_data.get("kind") if isinstance(sc_or_data, dict) else getattr(sc_or_data, "kind", "intercept")
-    if not isinstance(k, (str, type(None))):
-        from picket.config import ConfigError
+def of(sc_or_data: Any) -> Kind:
+    """The kind of a scenario (or of its TOML/JSON table). ConfigError for an unknown kind."""
+    from picket.config import ConfigError
 
+    k = sc_or_data.get("kind", DEFAULT) if isinstance(sc_or_data, dict) else getattr(sc_or_data, "kind", DEFAULT)
+    if not isinstance(k, str):
         raise ConfigError("kind", f"must be a string, not {type(k).__name__}")
-    if k in (None, "intercept") or k not in KINDS:
-        return None
+    if k not in KINDS:
+        raise ConfigError("kind", f"unknown scenario kind {k!r}; choose one of {KINDS.names()}")
     return KINDS.get(k)
 
 
 def name_of(sc: Any) -> str:
-    """The kind's name of a scenario: a registered kind's, or "intercept"."""
+    return of(sc).name
+
+
+def node_class(sc: Any, role: str) -> type:
+    """The class of the scenario's ``role`` node: "world", "robot" or "intruder"."""
     k = of(sc)
-    return "intercept" if k is None else k.name
+    path = {"world": k.world, "robot": k.robot, "intruder": k.intruder}[role]
+    if path is None:
+        raise ValueError(f"a {k.name} scenario has no {role} nodes")
+    return load_obj(path)
 
 
-def n_robots(sc: Any) -> int:
-    return sc.n_robots if of(sc) is not None else sc.robots.n
+def check_names(sc: Any) -> None:
+    """The kind's names (laws, policies) checked against the agents' registries; ConfigError."""
+    k = of(sc)
+    if k.names_check:
+        load_obj(k.names_check)(sc)
 
 
 def base_faults(sc: Any) -> tuple:
     """The fault models every robot's link starts with: the kind's own (e.g. IGD's comms range)
     and then the scenario's timeline."""
     k = of(sc)
-    own = k.base_faults(sc) if k is not None and k.base_faults is not None else ()
+    own = k.base_faults(sc) if k.base_faults is not None else ()
     return tuple(own) + tuple(sc.faults)
 
 
-def summary_section(sc: Any, world_result: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
+def summary_fields(sc: Any, world_result: dict[str, Any]) -> dict[str, Any]:
+    """The fields of summary.json the kind's world result gives (see :class:`Kind`)."""
     k = of(sc)
-    if k is None:
-        return None
-    return k.name, {key: world_result.get(key) for key in k.summary_keys}
+    got = {key: world_result.get(key) for key in k.summary_keys}
+    return got if k.summary_section is None else {k.summary_section: got}
 
 
 def _igd_faults(sc: Any) -> tuple:
-    from picket.igd_scenario import comm_range
+    from picket.scenarios.igd import comm_range
 
     return (comm_range(sc),)
 
 
-add(Kind("igd", "picket.igd_scenario", "IgdScenario", "world.igd_node:IgdWorldNode",
+add(Kind("intercept", "picket.scenarios.intercept", "Scenario", "world.intercept.node:WorldNode",
+         "agents.intercept.robot:RobotNode", "agents.intercept.intruder:IntruderNode",
+         ("crossings", "escapes", "intercepted", "not_crossed", "condition_t0", "W", "W_rose"),
+         names_check="agents.intercept.registry:check_names"))
+add(Kind("igd", "picket.scenarios.igd", "IgdScenario", "world.igd.node:IgdWorldNode",
          "agents.igd.robot:IgdRobotNode", "agents.igd.intruder:IgdIntruderNode",
-         ("intruders", "detected", "periods", "mean_epochs_per_period", "scans", "cells", "epoch_s", "epochs_ended",
-          "co_locations"),
-         _igd_faults))
-add(Kind("nav", "picket.nav_scenario", "NavScenario", "world.nav_node:NavWorldNode",
+         ("intruders", "detected", "escapes", "intercepted", "periods", "mean_epochs_per_period", "scans", "cells",
+          "epoch_s", "epochs_ended", "co_locations"),
+         "igd", base_faults=_igd_faults))
+add(Kind("nav", "picket.scenarios.nav", "NavScenario", "world.nav.node:NavWorldNode",
          "agents.nav.robot:NavRobotNode", None,
          ("law", "eps", "mu0", "safety", "collisions", "reached_goal", "min_clearance", "min_robot_separation", "robot_contacts",
           "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands", "moving", "merges",
-          "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2", "clearance_t0")))
+          "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2", "clearance_t0"), "nav"))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+from typing import Any
 
 PARENT_ENV = "PICKET_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
@@ -54,3 +55,35 @@ def usage() -> dict[str, float]:
 
     ru = resource.getrusage(resource.RUSAGE_SELF)
     return {"cpu_s": round(ru.ru_utime + ru.ru_stime, 4), "maxrss_kib": int(ru.ru_maxrss)}
+
+
+#: s an orphaned child (its launcher gone) gets to finish its ``finally`` blocks before it exits hard
+ORPHAN_GRACE = 1.0
+
+
+def install_exit_handlers() -> None:
+    """SIGTERM/SIGINT -> SystemExit, so ``finally`` blocks run and file sinks get their footer.
+
+    A child of the launcher ($PICKET_PARENT_PID) also gets a watchdog thread: once its parent is gone
+    (the kernel's PR_SET_PDEATHSIG SIGTERM may find the main thread blocked, and closing the Zenoh
+    session can block for good — the router lived in the launcher), it ends the process
+    ORPHAN_GRACE s later whatever it is doing. Measured without it: children of a SIGKILLed
+    launcher still alive 15 s later."""
+    want = os.environ.get(PARENT_ENV)
+    if want and want.isdigit():
+        import threading
+        import time
+
+        def _watch() -> None:
+            while os.getppid() == int(want):
+                time.sleep(0.1)
+            time.sleep(ORPHAN_GRACE)
+            os._exit(128 + signal.SIGTERM)
+
+        threading.Thread(target=_watch, name="orphan-watchdog", daemon=True).start()
+
+    def _h(signum: int, _frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _h)
+    signal.signal(signal.SIGINT, _h)

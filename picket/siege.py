@@ -31,7 +31,7 @@ from picket.geometry import Arc, Circle, alpha
 Mode = Literal["thesis", "nearest", "half"]
 ETA_MODES: tuple[str, ...] = get_args(Mode)
 
-#: The control laws of the siege ring (agents/laws/siege.py), by their registry names.
+#: The control laws of the siege ring (agents/intercept/siege.py), by their registry names.
 LAW_NAMES = frozenset({"siege_simplified", "siege_general"})
 
 
@@ -198,7 +198,7 @@ class WRises:
 def w_rises(series: Sequence[float], tol: float = 1e-9) -> WRises:
     """Rises of W over a run, ``series`` (T,) one W per tick in m. NaN entries (W not evaluated:
     before t0, after the intruder is done) are skipped: each value is compared with the last
-    evaluated one, as the world's running count (world/sim.py: WorldCore.track_w) does."""
+    evaluated one, as the world's running count (world/intercept/sim.py: WorldCore.track_w) does."""
     rises, largest, total, climb, first = 0, 0.0, 0.0, 0.0, None
     last, low = math.nan, math.inf
     for i, w in enumerate(series):

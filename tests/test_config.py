@@ -7,7 +7,7 @@ import pytest
 
 from conftest import SCENARIOS, procs_mentioning
 from picket.config import ConfigError
-from picket.scenario import parse, read
+from picket.scenarios.load import parse, read
 
 GOOD = (SCENARIOS / "eps_straight.toml").read_text()
 
@@ -63,7 +63,8 @@ def test_config_errors_name_nested_fields():
     d["intruders"][0]["params"] = {}
     d["intruders"][0]["policy"] = "waypoints"
     with pytest.raises(ConfigError, match=r"^intruders\[0\]\.params\.points"):
-        from picket.scenario import check, load, Scenario
+        from picket.config import load
+        from picket.scenarios.intercept import check, Scenario
         check(load(Scenario, d))
     d = tomllib.loads(GOOD)
     d["curve"]["kind"] = "spiral"

@@ -12,7 +12,7 @@ from comms import telemetry
 from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
-from picket.scenario import resolve
+from picket.scenarios.load import resolve
 
 
 def events(run_dir: Path) -> list[dict]:

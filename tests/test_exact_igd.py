@@ -10,7 +10,7 @@ from launch_scripts import exact_igd
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from launch_scripts.sweep.experiment import merge, scenario_for
-from picket.scenario import resolve
+from picket.scenarios.load import resolve
 
 SCEN = ROOT / "scenarios"
 

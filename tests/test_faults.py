@@ -15,7 +15,7 @@ from conftest import SCENARIOS, load_summary, only_run_dir, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import nodes
-from picket.scenario import resolve
+from picket.scenarios.load import resolve
 
 
 def state(tick, x=0.0, y=0.0, i=1):

@@ -185,7 +185,7 @@ def hostile_scenario(draw):
 def test_a_hostile_scenario_file_gives_a_config_error_and_nothing_else(tmp_path_factory, data):
     from launch_scripts.launcher import validate_file
     from picket.config import ConfigError
-    from picket.scenario import resolve
+    from picket.scenarios.load import resolve
 
     p = tmp_path_factory.getbasetemp() / "hostile.toml"
     p.write_bytes(data)

@@ -5,7 +5,7 @@ import pytest
 
 from conftest import ROOT, SCENARIOS, run_scenario
 from launch_scripts.engine import run_inprocess
-from picket import scenario as S
+from picket.scenarios import load as S
 
 
 def igd(**over):
@@ -115,7 +115,7 @@ def test_killed_teammates_cells_are_taken_over_one_robot_alone_scans_everything(
 
 
 def test_detection_is_continuous_between_ticks():
-    from world.igd_sim import IgdWorldCore
+    from world.igd.sim import IgdWorldCore
 
     sc = igd(robots={"start": [4, 0, 8]}, intruders=[{"kind": "hider", "v": 12.0, "appear_min": 0.0, "appear_max": 0.0}],
              dt=0.5)
@@ -285,7 +285,7 @@ def test_both_methods_give_the_hider_the_same_deadline():
     """The hider's default deadline is one sweep period of the baseline, 8.0 s, whichever method
     plays and whatever the epoch's consensus round (it was the method's own epoch: 8.2 s for IGD at
     k = 0, 8.8 s at k = 1). A hider that no robot reaches is missed at the same tick under both."""
-    from world.igd_sim import IgdWorldCore
+    from world.igd.sim import IgdWorldCore
 
     hider = [{"kind": "hider", "appear_min": 0.0, "appear_max": 0.0}]
     for k in (0, 1):

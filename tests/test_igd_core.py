@@ -282,7 +282,7 @@ def test_lone_robots_meet_at_the_centre_instead_of_piling_onto_it():
 
 
 def test_co_located_counts_live_robots_only():
-    from world.igd_sim import co_located
+    from world.igd.sim import co_located
 
     c = Corridor(1.0, 0)
     xy = np.array([c.centre(4), c.centre(4) + [0.2, 0.0], c.centre(0)])

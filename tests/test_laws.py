@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from agents.laws import LAWS, NEEDS_CELL, SIEGE_LAWS
-from picket.scenario import K1_LAWS
-from agents.laws.intercept import (FLAG_COMPLIANT, InterceptInput, cell_guard, eps_general,
+from agents.intercept.registry import LAWS, NEEDS_CELL, SIEGE_LAWS
+from picket.scenarios.intercept import K1_LAWS
+from agents.intercept.laws import (FLAG_COMPLIANT, InterceptInput, cell_guard, eps_general,
                                    eps_simplified, k_general, k_simplified, sub_segments)
 from picket.geometry import Arc, Polyline
 
@@ -109,7 +109,8 @@ NEC_X0 = (7.5, 7.0)  # the optimal dash's start, V_I = 4.2
 
 
 def _nec_case(law, v_r):
-    from picket.scenario import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario, resolve
+    from picket.scenarios.intercept import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario
+    from picket.scenarios.load import resolve
 
     k = 1 if law in K1_LAWS else 2
     return resolve(Scenario(

@@ -14,7 +14,7 @@ from comms.telemetry import read_entities
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from launch_scripts.sweep import nav_row
-from picket.scenario import resolve
+from picket.scenarios.load import resolve
 from tests.conftest import load_summary, only_run_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -217,7 +217,7 @@ def test_switching_sensing_uses_far_fewer_samples():
 @pytest.mark.timeout(240)
 def test_bad_commands_are_counted_not_applied():
     from comms.mavlink import mav
-    from world.nav_node import NavWorldNode
+    from world.nav.node import NavWorldNode
 
     sc = resolve(validate_file(SCEN / "pesa_one.toml"), None, SCEN)
     w = NavWorldNode(sc, "t", lambda ev: None)
@@ -276,7 +276,7 @@ def test_a_stopped_teammate_is_an_obstacle_to_the_sensor():
     """Ch. 10: a failed robot within range is a static obstacle: it shows in the others' scans."""
     import numpy as np
 
-    from world.nav_sim import DEAD_BODY, NavWorldCore
+    from world.nav.sim import DEAD_BODY, NavWorldCore
 
     sc = resolve(validate_file(SCEN / "trap_table101.toml"), None, SCEN)
     core = NavWorldCore(sc)

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from agents.laws.nav import (NavParams, clusters, follower_target, gaps, make_safe, mpesa_step, pesa_points,
+from agents.nav.laws import (NavParams, clusters, follower_target, gaps, make_safe, mpesa_step, pesa_points,
                              pesa_step, plan, segment_clearance, trap_step, turn_then_drive, widest_gap)
 from picket.config import ConfigError
-from picket.nav_scenario import FieldSpec, parse, random_field, resolve
+from picket.scenarios.nav import FieldSpec, parse, random_field, resolve
 from picket.obstacles import CircleObs, EllipseObs, PolygonObs, gap_between, hit_points, scan
 
 
@@ -235,7 +235,7 @@ def test_safety_extension_turns_away_from_the_wall():
     r, _ = scan((0.0, 0.0), [PolygonObs(((1.0, -3.0), (2.0, -3.0), (2.0, 3.0), (1.0, 3.0)))], 3.0, 360)
     hits = hit_points((0.0, 0.0), r)
     p = NavParams(eps=0.5, R=3.0)
-    from agents.laws.nav import Step
+    from agents.nav.laws import Step
 
     bad = Step("pesa", 0.0, 1.0, (1.0, 0.0))  # straight into the wall
     good = make_safe(bad, np.zeros(2), hits, p)
@@ -276,7 +276,7 @@ def test_random_field_is_a_function_of_the_seed_and_keeps_the_gap():
 
 
 def test_nav_scenario_errors_name_the_field():
-    from picket.scenario import parse as parse_any
+    from picket.scenarios.load import parse as parse_any
 
     with pytest.raises(ConfigError, match="^kind: unknown scenario kind 'navv'"):
         parse_any({"kind": "navv", "name": "x"})
@@ -304,7 +304,7 @@ def test_dm_unit_scales_lengths_and_speeds():
 
 
 def test_navigation_laws_registry_matches_the_scenario_schema():
-    from agents.laws import NAV_LAWS
-    from picket.nav_scenario import LAWS
+    from agents.nav.registry import NAV_LAWS
+    from picket.scenarios.nav import LAWS
 
     assert NAV_LAWS.names() == sorted(LAWS)

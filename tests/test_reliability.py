@@ -20,7 +20,7 @@ import pytest
 from comms import telemetry
 from conftest import ROOT, load_summary, procs_mentioning, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
-from picket.scenario import loads
+from picket.scenarios.load import loads
 
 #: The long intercept scenario of test_e2e.py, shortened: 200 ticks paced at 0.25 (>= 2.5 s of wall).
 _SRC = (ROOT / "tests" / "test_e2e.py").read_text()
@@ -243,12 +243,10 @@ def test_an_impossible_speed_is_counted_and_dropped_by_the_world(name, msg):
     command and is counted per sender; a command within the limits is taken."""
     from launch_scripts.launcher import validate_file
     from picket import kinds
-    from picket.scenario import resolve
-    from world.node import WorldNode
+    from picket.scenarios.load import resolve
 
     sc = resolve(validate_file(ROOT / "scenarios" / f"{name}.toml"), None, ROOT / "scenarios")
-    kd = kinds.of(sc)
-    w = kinds.load_obj(kd.world)(sc, "t", lambda e: None) if kd is not None else WorldNode(sc, "t", lambda e: None)
+    w = kinds.node_class(sc, "world")(sc, "t", lambda e: None)
     w.observations()
     t = w.core.tick if hasattr(w.core, "tick") else w.core.state.tick
     assert w.on_command("r1", [msg(t)])
@@ -283,13 +281,11 @@ def test_a_lost_robot_is_failed_for_its_teammates_and_a_restarted_one_comes_back
     from comms.mavlink import mav
     from launch_scripts.launcher import validate_file
     from picket import kinds, nodes
-    from picket.scenario import resolve
-    from world.node import WorldNode
+    from picket.scenarios.load import resolve
 
     sc = resolve(validate_file(ROOT / "scenarios" / f"{name}.toml"), None, ROOT / "scenarios")
-    kd = kinds.of(sc)
     events: list[dict] = []
-    w = kinds.load_obj(kd.world)(sc, "t", events.append) if kd is not None else WorldNode(sc, "t", events.append)
+    w = kinds.node_class(sc, "world")(sc, "t", events.append)
     failed = (lambda: w.core.failed) if hasattr(w.core, "failed") else (lambda: w.core.state.failed)
     sysid = {v: k for k, v in w.table.items()}["r2"]
 
@@ -321,8 +317,8 @@ def test_a_robot_back_and_gone_again_within_a_tick_stays_lost():
     go, exits — all before the world's next tick. It must stay lost; re-admitting it would make the
     world wait a command deadline every tick for a process that is gone."""
     from launch_scripts.launcher import validate_file
-    from picket.scenario import resolve
-    from world.node import WorldNode
+    from picket.scenarios.load import resolve
+    from world.intercept.node import WorldNode
 
     sc = resolve(validate_file(ROOT / "scenarios" / "eps_straight.toml"), None, ROOT / "scenarios")
     events: list[dict] = []

@@ -7,7 +7,7 @@ import pytest
 
 from conftest import SCENARIOS
 from launch_scripts.engine import run_inprocess
-from picket import scenario as S
+from picket.scenarios import load as S
 
 BASE = {"name": "s", "dt": 0.02, "duration": 10.0,
         "curve": {"kind": "circle", "center": [0.0, 0.0], "radius": 10.0, "theta0_deg": 0.0},
@@ -25,7 +25,7 @@ def siege(seed, eta="nearest", start="random", intruders=(("dash", 4.5),), n=10,
 def test_groups_never_change_order_nor_leave_their_half():
     """Every tick, robots 1..m1 are ordered inside S1 = [0, L] and the others inside S2 = [L, 2L],
     under a coordinated pair, three probers and link dropout."""
-    from world.sim import WorldCore
+    from world.intercept.sim import WorldCore
 
     seen = []
     orig = WorldCore.step
@@ -101,7 +101,7 @@ def test_w_rises_on_siege_one_although_the_dash_is_intercepted():
     (−1.898 to +0.466); the proof's own W (5.12), per half with that half's robots (= max 𝓗), climbs
     2.30 m. The count of :func:`w_rises` over the W series is the world's running count."""
     from picket.siege import max_h, w_rises
-    from world.sim import WorldCore
+    from world.intercept.sim import WorldCore
 
     world_w, proof_w = [], []
     orig = WorldCore.track_w

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.laws.intercept import InterceptInput, eps_simplified
-from agents.laws.siege import SiegeInput, siege_general, siege_simplified
+from agents.intercept.laws import InterceptInput, eps_simplified
+from agents.intercept.siege import SiegeInput, siege_general, siege_simplified
 from picket.siege import ETA_MODES, Ring, eta, h_numbers, max_h, ring_threat, w_rises
 
 R10 = Ring((0.0, 0.0), 10.0 / math.pi, 0.0)  # halves of length L = 10 m

@@ -7,7 +7,8 @@ import pytest
 from launch_scripts.engine import run_inprocess
 from launch_scripts.studies import condition_t0, configs, random_config
 from picket.geometry import cell_condition
-from picket.scenario import IntruderSpec, RobotsSpec, Scenario, resolve
+from picket.scenarios.intercept import IntruderSpec, RobotsSpec, Scenario
+from picket.scenarios.load import resolve
 
 
 @pytest.mark.parametrize("curve", ["straight", "curved"])

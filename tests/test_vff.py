@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.laws.vff import PSI_RULES, VffParams, attraction, repulsion, sink_particles, vff_step
+from agents.nav.vff import PSI_RULES, VffParams, attraction, repulsion, sink_particles, vff_step
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
-from picket.nav_scenario import FieldSpec, ObstacleSpec, parse, random_field, resolve as nav_resolve
+from picket.scenarios.nav import FieldSpec, ObstacleSpec, parse, random_field, resolve as nav_resolve
 from picket.obstacles import hit_points, scan
-from picket.scenario import resolve
+from picket.scenarios.load import resolve
 from tests.conftest import load_summary, only_run_dir
-from world.obstacle_motion import boundary_speed, init_states, make_field, shape_at
+from world.nav.obstacle_motion import boundary_speed, init_states, make_field, shape_at
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
@@ -245,7 +245,7 @@ def test_pinned_counterexample_to_theorem_11_1():
 
 @pytest.mark.timeout(300)
 def test_a_field_breaking_11_2_is_reported_outside_the_theorem():
-    from picket.scenario import read
+    from picket.scenarios.load import read
 
     sc0 = read(SCEN / "vff_random.toml")
     sc0 = dataclasses.replace(sc0, duration=5.0, field=dataclasses.replace(sc0.field, speed_fraction=1.5))

@@ -31,6 +31,9 @@ class FaultApplier:
     ``killed``, ``kill_requests`` from :meth:`_init_faults`. For :meth:`_comms_view`: ``pairs``
     (ordered robot-name pairs), ``link_view`` and ``tel``."""
 
+    #: set by the shell to take each tick's trajectory row (a kind without one never calls it)
+    on_record: Any = None
+
     def _init_world(self, sc: Any, run_id: str, emit: Any, telemetry: Any, n: int, m: int) -> None:
         """The set-up the kind-registered world nodes share: names and system ids of n robots and m
         intruders, the fault timeline with the kind's base faults (picket/kinds.py), every ordered

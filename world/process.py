@@ -23,12 +23,11 @@ from comms import keys
 from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
-from comms.telemetry import Telemetry, install_exit_handlers
+from comms.telemetry import Telemetry
 from picket import nodes, rng, runinfo
-from picket.proc import usage
+from picket.proc import install_exit_handlers, usage
 from picket.runinfo import RunInfo, write_json_atomic
-from picket.scenario import loads
-from world.node import WorldNode
+from picket.scenarios.load import loads
 
 #: s the world waits, after its STOP, for the nodes' liveliness tokens to go before it closes its
 #: own session: a node must see the STOP before it sees the world's token go (else it would take
@@ -123,8 +122,7 @@ def run(run_dir: Path) -> int:
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
     from picket import kinds
 
-    kd = kinds.of(sc)
-    table = nodes.sysid_table(kinds.n_robots(sc), len(sc.intruders))
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
                     info.telemetry and sc.telemetry.enabled)
     events = _EventLog(run_dir / runinfo.EVENTS)
@@ -141,10 +139,7 @@ def run(run_dir: Path) -> int:
     transport.declare_alive(keys.alive(info.run_id, nodes.WORLD))
     link.watch_alive(keys.alive_all(info.run_id))
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
-    if kd is not None:
-        world: Any = kinds.load_obj(kd.world)(sc, info.run_id, emit, node_tel)
-    else:
-        world = WorldNode(sc, info.run_id, emit, node_tel)
+    world: Any = kinds.node_class(sc, "world")(sc, info.run_id, emit, node_tel)
     fault_key = keys.fault(info.run_id)
     # results/trajectory.json is streamed (a JSON list, one tick a line) to a part file and renamed
     # at the end: the world keeps nothing per tick in memory
@@ -159,8 +154,7 @@ def run(run_dir: Path) -> int:
             {"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True)).encode())
         n_rows += 1
 
-    if hasattr(world, "on_record"):
-        world.on_record = on_record
+    world.on_record = on_record
 
     started = False
     alive: set[str] = set()  # the nodes whose liveliness token is up, as far as the world has seen

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from comms import keys
+from agents.peers import NoPeers
 from comms.mavlink import mav
 from picket import nodes, rng
 from picket.corridor import least_risk_cell, least_risk_entry
@@ -43,7 +44,7 @@ class IgdIntruderObs:
     robots_xy: np.ndarray
 
 
-class IgdIntruderNode:
+class IgdIntruderNode(NoPeers):
     def __init__(self, sc: Any, run_id: str, index: int, telemetry: Any = None):
         self.sc = sc
         self.run_id = run_id
@@ -150,6 +151,10 @@ class IgdIntruderNode:
             pass
         self.guard.errors += 1
         return self.c.width / 2, 0.0
+
+    def zero_command(self) -> list[Any]:
+        """The "stop" command of the current tick: zero velocity."""
+        return [mav.MAVLink_velocity_cmd_message(max(0, int(self.tick or 0)), 0.0, 0.0)]
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "kind": self.spec.kind, "appear": self.spec.appear, "last_tick": self.tick,

@@ -34,7 +34,7 @@ from __future__ import annotations
 from typing import Iterable, Mapping
 
 from picket.corridor import MOVES, Corridor
-from picket.igd_scenario import Outsiders
+from picket.scenarios.igd import Outsiders
 
 #: TEAM_CELLS: no record of that robot (cell, age).
 NO_CELL, NO_AGE = 65535, 255

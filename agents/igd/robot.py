@@ -1,4 +1,4 @@
-"""The IGD robot node (and the sweeping baseline): transport-agnostic, like agents/robot.py.
+"""The IGD robot node (and the sweeping baseline): transport-agnostic, like agents/intercept/robot.py.
 
 Every tick the robot tells its teammates where it is (NEIGHBOUR_STATE). An epoch of
 ``epoch_ticks`` ticks is a consensus round of ``relay_ticks`` ticks, then one move:
@@ -452,6 +452,10 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         vel = (0.0, 0.0) if dist < 1e-12 or hold else tuple(d / dist * min(v, dist / self.sc.dt))
         cmd = mav.MAVLink_velocity_cmd_message(self.tick, float(vel[0]), float(vel[1]))
         return [(keys.cmd(self.run_id, self.name), [cmd])]
+
+    def zero_command(self) -> list[Any]:
+        """The "stop" command of the current tick: zero velocity."""
+        return [mav.MAVLink_velocity_cmd_message(max(0, int(self.tick or 0)), 0.0, 0.0)]
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "epochs": self.epochs, "modes": dict(self.modes),

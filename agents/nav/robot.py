@@ -1,10 +1,10 @@
-"""The obstacle-navigation robot node (Ch. 8–10): transport-agnostic, like agents/robot.py.
+"""The obstacle-navigation robot node (Ch. 8–10): transport-agnostic, like agents/intercept/robot.py.
 
 Roles:
 
 - **leader** (robot 1 under ``pesa`` / ``mpesa``) and **alone** (every robot under ``trap``): at a
   switching point it asks the world for a range scan (UNICYCLE_CMD flag REQUEST_SCAN, standing
-  still), waits the sojourn time, plans one segment from that one scan (agents/laws/nav.py), and
+  still), waits the sojourn time, plans one segment from that one scan (agents/nav/laws.py), and
   drives it blind (turn in place, then straight); at its end it scans again.
 - **follower** (robots 2…n): it never scans. Its path is its own start followed by its
   predecessor's path; the predecessor sends that path down the chain as CHAIN_WAYPOINT frames
@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.laws import NAV_LAWS
-from agents.laws.nav import RULES, NavParams, Step, make_safe, turn_then_drive
+from agents.nav.registry import NAV_LAWS
+from agents.nav.laws import RULES, NavParams, Step, make_safe, turn_then_drive
 from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.nav_scenario import LEADER_LAWS, NavScenario
+from picket.scenarios.nav import LEADER_LAWS, NavScenario
 from picket.obstacles import hit_points
 
 ROLE_LEADER, ROLE_FOLLOWER, ROLE_ALONE = 0, 1, 2
@@ -95,7 +95,7 @@ class NavRobotNode(PeerInbox):
         self.finished: str | None = None
         self.goal_step = False  # the current segment ends at the goal
         if r.law == "vff":  # Ch. 11: a scan every sojourn interval, the source/sink field between
-            from agents.laws.vff import VffParams
+            from agents.nav.vff import VffParams
 
             self.vff = VffParams(eps=r.eps, r=max(r.r_body, 1e-3), n_particles=r.n_particles, k_goal=r.k_goal,
                                  psi_rule=r.psi_rule, psi0=r.psi0)
@@ -325,6 +325,10 @@ class NavRobotNode(PeerInbox):
         if self.tel is not None:
             self.tel.set_tick(self.tick, self.sc.dt)
             self.tel.nav_step(self.xy, hits, st)
+
+    def zero_command(self) -> list[Any]:
+        """The "stop" command of the current tick: zero speed and turn rate."""
+        return [mav.MAVLink_unicycle_cmd_message(max(0, int(self.tick or 0)), 0.0, 0.0, 0)]
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "role": ROLE_NAMES[self.role], "steps": self.steps, "scans": self.scans_got,

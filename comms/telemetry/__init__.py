@@ -9,8 +9,7 @@ its own module (intercept.py, igd.py, nav.py), and blueprint.py has the layout a
 
 from __future__ import annotations
 
-from comms.telemetry.core import (APP_ID, LINK_COLOURS, ORPHAN_GRACE, TelemetryCore, exit_if_stuck,
-                                  install_exit_handlers)
+from comms.telemetry.core import APP_ID, LINK_COLOURS, TelemetryCore, exit_if_stuck
 from comms.telemetry.files import merge, recording_ids, read_entities, rerun_exe, timeline_max, verify
 from comms.telemetry.igd import IgdLog
 from comms.telemetry.intercept import InterceptLog
@@ -22,5 +21,5 @@ class Telemetry(InterceptLog, IgdLog, NavLog, TelemetryCore):
     each kind's logging calls."""
 
 
-__all__ = ["APP_ID", "LINK_COLOURS", "ORPHAN_GRACE", "Telemetry", "exit_if_stuck", "install_exit_handlers", "merge",
+__all__ = ["APP_ID", "LINK_COLOURS", "Telemetry", "exit_if_stuck", "merge",
            "recording_ids", "read_entities", "rerun_exe", "timeline_max", "verify"]

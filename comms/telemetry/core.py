@@ -5,7 +5,6 @@ package (comms/telemetry/), so the next rerun-sdk API change touches it alone.""
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -27,40 +26,6 @@ GREY = (150, 150, 150)
 LINK_COLOURS = {"up": (40, 200, 80), "delayed": (230, 210, 40), "drop": (230, 50, 50),
                 "burst": (200, 30, 120), "jam": (160, 60, 230), "partition": (250, 150, 30),
                 "range": (110, 110, 110), "dead": (60, 60, 60)}
-
-#: s an orphaned child (its launcher gone) gets to finish its ``finally`` blocks before it exits hard
-ORPHAN_GRACE = 1.0
-
-
-def install_exit_handlers() -> None:
-    """SIGTERM/SIGINT -> SystemExit, so ``finally`` blocks run and file sinks get their footer.
-
-    A child of the launcher ($PICKET_PARENT_PID) also gets a watchdog thread: once its parent is gone
-    (the kernel's PR_SET_PDEATHSIG SIGTERM may find the main thread blocked, and closing the Zenoh
-    session can block for good — the router lived in the launcher), it ends the process
-    ORPHAN_GRACE s later whatever it is doing. Measured without it: children of a SIGKILLed
-    launcher still alive 15 s later."""
-    from picket.proc import PARENT_ENV
-
-    want = os.environ.get(PARENT_ENV)
-    if want and want.isdigit():
-        import threading
-        import time
-
-        def _watch() -> None:
-            while os.getppid() == int(want):
-                time.sleep(0.1)
-            time.sleep(ORPHAN_GRACE)
-            os._exit(128 + signal.SIGTERM)
-
-        threading.Thread(target=_watch, name="orphan-watchdog", daemon=True).start()
-
-    def _h(signum: int, _frame: Any) -> None:
-        raise SystemExit(128 + signum)
-
-    signal.signal(signal.SIGTERM, _h)
-    signal.signal(signal.SIGINT, _h)
-
 
 class Columns:
     """Rows of one entity buffered for ``send_columns`` (0.4 µs a row instead of tens of µs a

@@ -206,7 +206,7 @@ def scenario_with(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any
 def _load(d: dict[str, Any], base_dir: Path, seed: int) -> Any:
     from launch_scripts.launcher import validate_table
     from launch_scripts.sweep.experiment import scenario_for
-    from picket.scenario import resolve
+    from picket.scenarios.load import resolve
 
     return resolve(validate_table(scenario_for(d, {}, base_dir)), seed, base_dir)
 

@@ -39,7 +39,7 @@ class Search:
     def of(path: str | Path, over: list[str], bounds: dict[str, str], premise: bool, seed: int,
            dt_factor: int = 1) -> "Search":
         from launch_scripts.launcher import validate_file
-        from picket.scenario import resolve
+        from picket.scenarios.load import resolve
 
         p = Path(path)
         data = read_toml(p, "scenario") if p.suffix != ".json" else json.loads(p.read_text())

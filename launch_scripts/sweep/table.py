@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Literal
 
-from agents.laws.nav import RULES
+from agents.nav.laws import RULES
 from picket.runinfo import FILE_MODE, write_text_atomic
 from picket.stats import mean_ci, rate_ci
 

@@ -37,7 +37,7 @@ from picket import rng
 from picket.config import ConfigError, load
 from picket.corridor import Corridor
 from picket.faultspec import FaultSpec
-from picket.scenario import RuntimeSpec, TelemetrySpec
+from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, check_plugin_file
 
 
 def _pos(path: str, v: float) -> None:
@@ -246,6 +246,13 @@ class IgdScenario:
 
 def parse(data: dict[str, Any]) -> IgdScenario:
     return load(IgdScenario, data)
+
+
+def check(sc: IgdScenario, base_dir: Any = None) -> None:
+    check_fault_nodes(sc, sc.n_robots)
+    for j, it in enumerate(sc.intruders):
+        if it.policy == "plugin":
+            check_plugin_file(f"intruders[{j}].plugin", it.plugin, base_dir)
 
 
 def resolve(sc: IgdScenario, seed: int | None = None, base_dir: Any = None) -> IgdScenario:

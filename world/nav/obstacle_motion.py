@@ -1,6 +1,6 @@
 """Moving, rotating, deforming and merging obstacles (thesis Ch. 11): pure, no Zenoh, no Rerun.
 
-Each obstacle (an :class:`picket.nav_scenario.ObstacleSpec`) moves with its ``velocity`` (m/s),
+Each obstacle (an :class:`picket.scenarios.nav.ObstacleSpec`) moves with its ``velocity`` (m/s),
 turns by ``omega`` (rad/s) about its centre, and deforms: its radius / semi-axes / vertex radii are
 scaled by 1 + deform·sin(2π t / deform_period). With ``turn_every`` > 0 it takes a new heading
 (same speed) every turn_every s, drawn from (seed, obstacle, k) only. Obstacles bounce off the

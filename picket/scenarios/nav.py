@@ -16,7 +16,7 @@
     omega_max = 2.0       # rad/s (9.2)
     eps = 1.0             # ε, the minimum allowed distance (m)
     mu0 = 0.05            # μ0 as a fraction of ε (Table 8.1: 5 %)
-    safety = "off"        # "clearance": the safety extension (agents/laws/nav.py make_safe)
+    safety = "off"        # "clearance": the safety extension (agents/nav/laws.py make_safe)
     goal = [x, y]         # where the team goes (Ch. 8-9), the target (Ch. 10)
     [[obstacles]]
     kind = "circle"       # circle (centre, radius) | ellipse (centre, axes, angle) | polygon (vertices)
@@ -39,7 +39,7 @@ from picket import rng
 from picket.config import ConfigError, load
 from picket.faultspec import FaultSpec
 from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
-from picket.scenario import RuntimeSpec, TelemetrySpec
+from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes
 
 LAWS = ("pesa", "mpesa", "trap", "vff")
 LEADER_LAWS = ("pesa", "mpesa")
@@ -77,7 +77,7 @@ class ObstacleSpec:
     axes: tuple[float, float] = (1.0, 0.5)
     angle: float = 0.0  # rad
     vertices: tuple[tuple[float, float], ...] = ()
-    # motion (Ch. 11; world/obstacle_motion.py): all zero is a static obstacle
+    # motion (Ch. 11; world/nav/obstacle_motion.py): all zero is a static obstacle
     velocity: tuple[float, float] = (0.0, 0.0)  # m/s
     omega: float = 0.0  # rad/s, about its centre
     deform: float = 0.0  # relative amplitude of the size's oscillation
@@ -190,12 +190,12 @@ class NavRobotsSpec:
     min_separation: float = -1.0  # m; -1: 2·r_body + 5 cm
     max_steps: int = 200
     goals: tuple[tuple[float, float], ...] = ()  # one goal per robot (overrides goal)
-    # Ch. 11 (law = "vff", agents/laws/vff.py)
+    # Ch. 11 (law = "vff", agents/nav/vff.py)
     k_goal: float = 0.0  # the goal-attraction term's weight (ours); 0 reproduces the thesis
     n_particles: int = 10  # virtual sink particles per passable gap (11.5)
     psi_rule: Literal["step", "bound", "half", "literal"] = "step"  # how (11.16) bounds the move
     psi0: float = 1.0  # ψ of (11.9), length³ per sojourn interval in the file's unit (thesis: 1 dm³)
-    # readings the thesis leaves open (agents/laws/nav.py PESA_POINTS, TRAP_I; docs/nav.md)
+    # readings the thesis leaves open (agents/nav/laws.py PESA_POINTS, TRAP_I; docs/nav.md)
     pesa_points: Literal["extreme", "nearest"] = "extreme"  # (8.2): p1, p2
     trap_I: Literal["length", "quarter"] = "length"  # I_{1j''} of (10.12)-(10.13)
     sense_robots: bool = False  # live teammates are moving obstacles to the sensor
@@ -317,9 +317,7 @@ def parse(data: dict[str, Any]) -> NavScenario:
 
 
 def check(sc: NavScenario, base_dir: Any = None) -> None:
-    from picket.scenario import _check_fault_nodes
-
-    _check_fault_nodes(sc, sc.n_robots)
+    check_fault_nodes(sc, sc.n_robots)
 
 
 def _scale(sc: NavScenario, f: float) -> NavScenario:

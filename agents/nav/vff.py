@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.laws.nav import clusters
+from agents.nav.laws import clusters
 
 SQRT3 = math.sqrt(3.0)
 #: readings of (11.16) (module docstring)

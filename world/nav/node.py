@@ -1,5 +1,5 @@
-"""The obstacle-navigation world node (Ch. 8–10): the lock-step protocol of world/node.py around
-:class:`world.nav_sim.NavWorldCore`.
+"""The obstacle-navigation world node (Ch. 8–10): the lock-step protocol of world/intercept/node.py around
+:class:`world.nav.sim.NavWorldCore`.
 
 Each tick every live robot gets PICKET_TICK, ROBOT_OBS (pose), the RANGE_SCAN blocks of the
 scan it asked for at the previous tick (if any), and the fault frames; it answers UNICYCLE_CMD
@@ -17,10 +17,10 @@ import numpy as np
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.nav_scenario import NavScenario, field_gap_ok
+from picket.scenarios.nav import NavScenario, field_gap_ok
 from world.fault_apply import FaultApplier
 from world.kinematics import impossible
-from world.nav_sim import NavWorldCore
+from world.nav.sim import NavWorldCore
 
 RAYS_PER_BLOCK = 32
 

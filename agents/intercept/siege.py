@@ -21,7 +21,7 @@ from typing import Literal, Mapping
 
 import numpy as np
 
-from agents.laws.intercept import LawOutput, _bang
+from agents.intercept.laws import LawOutput, _bang
 from picket.siege import ETA_MODES, Mode, Ring, eta, h_numbers, half_cell_ends
 
 

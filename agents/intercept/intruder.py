@@ -6,14 +6,15 @@ from typing import Any
 
 import numpy as np
 
+from agents.peers import NoPeers
 from agents.intruders import IntruderContext, IntruderObs, PolicyGuard, make_policy
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.scenario import Scenario
+from picket.scenarios.intercept import Scenario
 
 
-class IntruderNode:
+class IntruderNode(NoPeers):
     def __init__(self, sc: Scenario, run_id: str, index: int, telemetry: Any = None):
         self.sc = sc
         self.run_id = run_id
@@ -72,6 +73,10 @@ class IntruderNode:
             note = f"({self.spec.policy}) heads for ({tgt[0]:.2f}, {tgt[1]:.2f})"
             self._last_target = tgt
         self.tel.intruder_decision(pos, vel, tgt, note)
+
+    def zero_command(self) -> list[Any]:
+        """The "stop" command of the current tick: zero velocity."""
+        return [mav.MAVLink_velocity_cmd_message(max(0, int(self.tick or 0)), 0.0, 0.0)]
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "policy": self.spec.policy, **self.guard.report(), "last_tick": self.tick}

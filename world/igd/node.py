@@ -1,4 +1,4 @@
-"""The IGD world node: the lock-step protocol of world/node.py around :class:`IgdWorldCore`."""
+"""The IGD world node: the lock-step protocol of world/intercept/node.py around :class:`IgdWorldCore`."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import numpy as np
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.igd_scenario import IgdScenario
+from picket.scenarios.igd import IgdScenario
 from world.fault_apply import FaultApplier
 from world.kinematics import impossible
-from world.igd_sim import IgdWorldCore
+from world.igd.sim import IgdWorldCore
 
 
 class IgdWorldNode(FaultApplier):

@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from agents.laws import LAWS, NEEDS_CELL, SIEGE_LAWS
+from agents.intercept.registry import LAWS, NEEDS_CELL, SIEGE_LAWS
 from agents.peers import PeerInbox
-from agents.laws.intercept import InterceptInput, LawOutput
-from agents.laws.siege import SiegeInput
+from agents.intercept.laws import InterceptInput, LawOutput
+from agents.intercept.siege import SiegeInput
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.scenario import Scenario
+from picket.scenarios.intercept import Scenario
 
 
 @dataclass
@@ -150,6 +150,10 @@ class RobotNode(PeerInbox):
             self.tel.agent_tick(mm, mp, self.u, bxy, [f"{self.name}:r{j}" for j in js], thr, age)
         cmd = mav.MAVLink_curve_cmd_message(self.tick, self.u, flags)
         return [(keys.cmd(self.run_id, self.name), [cmd])]
+
+    def zero_command(self) -> list[Any]:
+        """The "stop" command of the current tick: zero speed along S."""
+        return [mav.MAVLink_curve_cmd_message(max(0, int(self.tick or 0)), 0.0, 0)]
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "neighbours": [nodes.robot(j) for j in self.neighbours],

@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from picket import rng
-from picket.nav_scenario import NavScenario
+from picket.scenarios.nav import NavScenario
 from picket.obstacles import CircleObs, Obstacle, clearances, scan
 from world.kinematics import unicycle_step
-from world.obstacle_motion import boundary_speed, make_field
+from world.nav.obstacle_motion import boundary_speed, make_field
 
 #: body radius of a stopped robot as others' sensors see it (pointwise robots: 5 cm)
 DEAD_BODY = 0.05
@@ -84,7 +84,7 @@ class NavWorldCore:
         self.robot_contacts = 0  # bodies touching (radius r_body; a stopped robot max(r_body, 5 cm))
         self.touching: set[tuple[int, int]] = set()
         self.pending_scans: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (ranges, angle0)
-        from picket.nav_scenario import LEADER_LAWS
+        from picket.scenarios.nav import LEADER_LAWS
 
         #: whose arrival ends the run: the leader (Ch. 8-9), every robot (Ch. 10)
         self.goal_robots = [0] if r.law in LEADER_LAWS else list(range(self.n))

@@ -1,4 +1,5 @@
-"""Scenario files: TOML -> frozen dataclasses, validated, resolved.
+"""Scenarios of the intercepting kind (Ch. 3-6, ``kind = "intercept"``, the default): TOML ->
+frozen dataclasses, validated, resolved.
 
 A scenario is *resolved* before a run: random starts are drawn from the seed, ``unit = "dm"`` is
 converted to metres, and the result (concrete numbers only) is written to the run directory and
@@ -8,9 +9,7 @@ handed to every process. See docs/scenarios.md for the file format.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -18,10 +17,11 @@ from typing import Any, Literal
 import numpy as np
 
 from picket import rng
-from picket.config import ConfigError, load, to_dict
-from picket.siege import Mode as EtaMode
+from picket.config import ConfigError, load
 from picket.faultspec import FaultSpec
 from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline
+from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, check_plugin_file, positive
+from picket.siege import Mode as EtaMode
 
 
 #: Laws defined for k = 1 only (robots.k must be 1).
@@ -29,10 +29,6 @@ K1_LAWS = frozenset({"eps_general", "eps_simplified", "cell_guard", "balanced"})
 #: Laws that need V_I >= V_R (Assumptions 3.1 / 4.2).
 NEEDS_FAST_INTRUDER = frozenset({"eps_simplified", "k_simplified", "siege_simplified"})
 
-
-def _pos(path: str, v: float, what: str = "must be > 0") -> None:
-    if not v > 0:
-        raise ConfigError(path, f"{what}, not {v!r}")
 
 
 @dataclass(frozen=True)
@@ -52,7 +48,7 @@ class CurveSpec:
         if self.kind == "polyline" and len(self.points) < 2:
             raise ConfigError("points", "a polyline needs at least 2 points")
         if self.kind in ("arc", "circle"):
-            _pos("radius", self.radius)
+            positive("radius", self.radius)
         if self.kind == "arc" and not 0 < abs(self.theta1_deg - self.theta0_deg) <= 360:
             raise ConfigError("theta1_deg", "the arc must span (0, 360] degrees")
         try:
@@ -85,7 +81,7 @@ class RegionSpec:
 
     def __post_init__(self) -> None:
         if self.kind == "disk":
-            _pos("radius", self.radius)
+            positive("radius", self.radius)
         try:
             self.build()
         except ValueError as e:
@@ -117,16 +113,16 @@ class RobotsSpec:
     m1: int = 0  # robots 1..m1 on S1 (P1 -> P2), the others on S2; 0: n // 2
     eta: EtaMode = "thesis"  # the intruders' distance: (6.9), Σα/2m, or min_k α_k (picket.siege.ETA_MODES)
     d_r: float = 0.0  # D_R of (6.7), m; 0: the ring's diameter
-    s2_sign: Literal["physical", "literal"] = "physical"  # how (5.21)/(6.27) is read (agents/laws/siege.py)
+    s2_sign: Literal["physical", "literal"] = "physical"  # how (5.21)/(6.27) is read (agents/intercept/siege.py)
 
     def __post_init__(self) -> None:
         if self.n < 2:
             raise ConfigError("n", f"must be >= 2, not {self.n}")
         if self.n > 200:
             raise ConfigError("n", f"must be <= 200 (MAVLink system ids), not {self.n}")
-        _pos("v_max", self.v_max)
-        _pos("eps", self.eps)
-        _pos("sup_step", self.sup_step)
+        positive("v_max", self.v_max)
+        positive("eps", self.eps)
+        positive("sup_step", self.sup_step)
         if self.k < 1:
             raise ConfigError("k", f"must be >= 1, not {self.k}")
         if not self.k < self.n / 2:
@@ -152,7 +148,7 @@ class IntruderSpec:
     plugin_class: str = ""
 
     def __post_init__(self) -> None:
-        _pos("v_max", self.v_max)
+        positive("v_max", self.v_max)
         if self.policy == "plugin":
             if not self.plugin:
                 raise ConfigError("plugin", "policy 'plugin' needs plugin = \"path/to/file.py\"")
@@ -170,47 +166,6 @@ class SensingSpec:
         if self.t0 < 0:
             raise ConfigError("t0", f"must be >= 0, not {self.t0}")
 
-
-@dataclass(frozen=True)
-class RuntimeSpec:
-    """Deadlines (s) of the lock-step protocol."""
-
-    command_deadline: float = 5.0
-    neighbour_deadline: float = 5.0
-    startup_timeout: float = 60.0
-    stop_when_done: bool = True
-    real_time: float = 0.0  # > 0: pace the ticks, wall s per simulated s (1 = real time); 0: flat out
-    signing: bool = True  # MAVLink 2 signing of every frame with a per-run key (issue #8)
-    #: the run's own router admits only the run's nodes (Zenoh usrpwd with per-node passwords
-    #: from the run key) and lets each publish only on its own keys (access control; issue #19)
-    auth: bool = True
-    #: a robot process that dies mid-run: "continue" (the world marks it failed and the run goes
-    #: on), "fail" (the run ends, failed), "restart" (a new process re-joins the run)
-    on_robot_crash: str = "continue"
-    max_restarts: int = 3  # per robot, with on_robot_crash = "restart"
-    #: Zenoh session lease (s) of every process of the run: a node silent this long is gone (its
-    #: liveliness token with it). Raise it when many processes share few cores (docs/performance.md).
-    lease: float = 1.0
-
-    def __post_init__(self) -> None:
-        _pos("command_deadline", self.command_deadline)
-        _pos("neighbour_deadline", self.neighbour_deadline)
-        _pos("startup_timeout", self.startup_timeout)
-        if self.real_time < 0:
-            raise ConfigError("real_time", f"must be >= 0 (0: as fast as possible), not {self.real_time}")
-        if self.on_robot_crash not in ("continue", "fail", "restart"):
-            raise ConfigError("on_robot_crash",
-                              f"must be continue, fail or restart, not {self.on_robot_crash!r}")
-        if not 0.1 <= self.lease <= 600:
-            raise ConfigError("lease", f"must be in [0.1, 600] s, not {self.lease}")
-        if self.max_restarts < 0:
-            raise ConfigError("max_restarts", f"must be >= 0, not {self.max_restarts}")
-
-
-@dataclass(frozen=True)
-class TelemetrySpec:
-    enabled: bool = True
-    w_step: float = 0.02  # sampling step (m) of the world's W evaluation
 
 
 @dataclass(frozen=True)
@@ -232,8 +187,8 @@ class Scenario:
     kind: Literal["intercept"] = "intercept"
 
     def __post_init__(self) -> None:
-        _pos("dt", self.dt)
-        _pos("duration", self.duration)
+        positive("dt", self.dt)
+        positive("duration", self.duration)
         if not self.intruders:
             raise ConfigError("intruders", "at least one [[intruders]] is needed")
         if len(self.intruders) > 40:
@@ -254,6 +209,10 @@ class Scenario:
         return Ring(tuple(self.curve.center), self.curve.radius, math.radians(self.curve.theta0_deg))
 
     @property
+    def n_robots(self) -> int:
+        return self.robots.n
+
+    @property
     def m1(self) -> int:
         return self.robots.m1 or self.robots.n // 2
 
@@ -265,80 +224,22 @@ class Scenario:
         return int(round(self.duration / self.dt))
 
 
-#: A scenario name starts every run id, directory and file of its runs: letters, digits, ``_``
-#: and ``-``, at most 40.
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]{0,39}$")
-#: Seeds are 0 .. 2^32 - 1 (at most 10 digits in a run id).
-SEED_MAX = 2**32 - 1
+def parse(data: dict[str, Any]) -> Scenario:
+    return load(Scenario, data)
 
 
-def check_seed(seed: Any, field: str = "seed") -> int:
-    """``seed`` as an int in 0..SEED_MAX, or ConfigError naming ``field``."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
-        raise ConfigError(field, f"a seed is an integer in 0..{SEED_MAX} (2^32 - 1), not {seed!r}")
-    return seed
+def check_names(sc: Scenario, law_names: list[str], policy_names: list[str]) -> None:
+    """The law's and the intruders' policies' names against the agents' registries."""
+    if sc.robots.law not in law_names:
+        raise ConfigError("robots.law", f"unknown law {sc.robots.law!r}; choose one of {sorted(law_names)}")
+    for j, it in enumerate(sc.intruders):
+        if it.policy != "plugin" and it.policy not in policy_names:
+            raise ConfigError(f"intruders[{j}].policy", f"unknown policy {it.policy!r}; choose one of "
+                              f"{sorted(policy_names + ['plugin'])}")
 
 
-def check_common(sc: Any) -> None:
-    """Checks every kind's scenario shares: its name, seed and at least one tick."""
-    if not isinstance(sc.name, str) or not NAME_RE.match(sc.name):
-        raise ConfigError("name", f"a scenario name is 1-40 letters, digits, '_' or '-' (it names "
-                                  f"the run's directory), not {sc.name!r}")
-    check_seed(sc.seed)
-    if sc.duration < sc.dt:
-        raise ConfigError("duration", f"{sc.duration} s is shorter than one tick (dt = {sc.dt} s)")
-
-
-def parse(data: dict[str, Any], base_dir: Path | None = None) -> Any:
-    """Build and check a scenario from a TOML dict. Raises ConfigError naming the field.
-    Another ``kind`` (picket/kinds.py: "igd", "nav") is parsed by that kind's module."""
-    from picket import kinds
-
-    k = kinds.of(data) if isinstance(data, dict) else None
-    if isinstance(data, dict) and data.get("kind") not in (None, "intercept") and k is None:
-        raise ConfigError("kind", f"unknown scenario kind {data.get('kind')!r}; choose one of "
-                                  f"{['intercept'] + kinds.KINDS.names()}")
-    if k is not None:
-        import importlib
-
-        sc = importlib.import_module(k.scenario).parse(data)
-    else:
-        sc = load(Scenario, data)
-    check_common(sc)
-    check(sc, base_dir)
-    return sc
-
-
-def read(path: str | Path) -> Scenario:
-    from picket.config import read_text, read_toml
-
-    p = Path(path)
-    if p.suffix == ".json":  # a scenario table as JSON (what `picket sweep` writes)
-        try:
-            data = json.loads(read_text(p, "scenario"))
-        except (ValueError, RecursionError) as e:
-            raise ConfigError("scenario", f"JSON syntax error: {e}") from None
-        return parse(data, p.parent)
-    return parse(read_toml(p, "scenario"), p.parent)
-
-
-def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | None = None,
-          policy_names: list[str] | None = None) -> None:
+def check(sc: Scenario, base_dir: Path | None = None) -> None:
     """Cross-field checks (the single-field ones run in each dataclass)."""
-    kind = getattr(sc, "kind", "intercept")
-    if kind == "igd":
-        _check_fault_nodes(sc, sc.n_robots)
-        for j, it in enumerate(sc.intruders):
-            if it.policy == "plugin":
-                _check_plugin_file(f"intruders[{j}].plugin", it.plugin, base_dir)
-        return
-    if kind != "intercept":
-        from picket import kinds
-
-        import importlib
-
-        importlib.import_module(kinds.KINDS.get(kind).scenario).check(sc, base_dir)
-        return
     curve = sc.build_curve()
     L = curve.length
     r = sc.robots
@@ -350,16 +251,11 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
         raise ConfigError("robots.law", f"{r.law} is a siege-ring law: it needs curve.kind = \"circle\"")
     if isinstance(r.start, tuple) and (r.start[0] < 0 or r.start[-1] > L + 1e-9):
         raise ConfigError("robots.start", f"arc lengths must lie in [0, L={L:.6g}]")
-    if law_names is not None and r.law not in law_names:
-        raise ConfigError("robots.law", f"unknown law {r.law!r}; choose one of {sorted(law_names)}")
     if r.law in K1_LAWS and r.k != 1:
         raise ConfigError("robots.law", f"{r.law} is the k = 1 law; use k_general or k_simplified for k = {r.k}")
     region = sc.build_region()
     for j, it in enumerate(sc.intruders):
         path = f"intruders[{j}]"
-        if policy_names is not None and it.policy != "plugin" and it.policy not in policy_names:
-            raise ConfigError(f"{path}.policy", f"unknown policy {it.policy!r}; choose one of "
-                              f"{sorted(policy_names + ['plugin'])}")
         if r.law in NEEDS_FAST_INTRUDER and it.v_max < r.v_max:
             raise ConfigError(f"{path}.v_max", f"law {r.law} needs V_I >= V_R (Assumption 3.1/4.2), "
                               f"got V_I={it.v_max} < V_R={r.v_max}")
@@ -369,25 +265,16 @@ def check(sc: Scenario, base_dir: Path | None = None, law_names: list[str] | Non
             raise ConfigError(f"{path}.start", f"{list(it.start)} is on S: an intruder starts inside R, "
                                                "off the boundary it is to cross")
         if it.policy == "plugin":
-            _check_plugin_file(f"{path}.plugin", it.plugin, base_dir)
+            check_plugin_file(f"{path}.plugin", it.plugin, base_dir)
         if it.policy == "waypoints" and not it.params.get("points"):
             raise ConfigError(f"{path}.params.points", "the waypoints policy needs params.points")
-    _check_fault_nodes(sc, r.n)
+    check_fault_nodes(sc, r.n)
 
 
 def _on_curve(curve: Curve, p: tuple[float, ...], tol: float = 1e-9) -> bool:
     """Whether the point ``p`` (m) lies on S (within ``tol`` m)."""
     q = np.asarray(p, float)
     return float(np.hypot(*(curve.point(curve.project(q)) - q))) <= tol
-
-
-def _check_plugin_file(field: str, plugin: str, base_dir: Path | None) -> None:
-    """A plug-in file must exist (relative paths: to the scenario's directory)."""
-    pp = Path(plugin)
-    if not pp.is_absolute() and base_dir is not None:
-        pp = base_dir / pp
-    if not pp.is_file():
-        raise ConfigError(field, f"plug-in file not found: {plugin}")
 
 
 def _check_siege(sc: Scenario) -> None:
@@ -414,22 +301,6 @@ def _check_siege(sc: Scenario) -> None:
                               f"[L, 2L={2 * L:.6g}] (S2)")
 
 
-def _check_fault_nodes(sc: Any, n: int) -> None:
-    names = {f"r{i}" for i in range(1, n + 1)}
-    for j, f in enumerate(sc.faults):
-        path = f"faults[{j}]"
-        if f.kind == "kill" and f.node not in names:
-            raise ConfigError(f"{path}.node", f"no robot {f.node!r} (robots are r1..r{n})")
-        for g in f.groups:
-            for nd in g:
-                if nd not in names:
-                    raise ConfigError(f"{path}.groups", f"no robot {nd!r} (robots are r1..r{n})")
-        for ln in f.links:
-            for nd in ln.replace("->", "-").split("-"):
-                if nd.strip() not in names:
-                    raise ConfigError(f"{path}.links", f"no robot {nd.strip()!r} in link {ln!r}")
-
-
 def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearance: float) -> tuple[float, float]:
     if isinstance(region, Disk):
         lo = np.asarray(region.center) - region.radius
@@ -448,13 +319,6 @@ def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearan
 
 def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> Any:
     """Concrete numbers only: metres, drawn starts, absolute plug-in paths, the run's seed."""
-    from picket import kinds
-
-    k = kinds.of(sc)
-    if k is not None:
-        import importlib
-
-        return importlib.import_module(k.scenario).resolve(sc, seed, base_dir)
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
     if sc.unit == "dm":
@@ -503,17 +367,3 @@ def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> A
             plug = str((base_dir / plug).resolve())
         its.append(dataclasses.replace(it, start=st, plugin=plug))
     return dataclasses.replace(sc, robots=dataclasses.replace(r, start=start), intruders=tuple(its))
-
-
-def dumps(sc: Scenario) -> str:
-    return json.dumps(to_dict(sc), indent=2, sort_keys=True)
-
-
-def loads(s: str) -> Any:
-    d = json.loads(s)
-    from picket import kinds
-
-    k = kinds.of(d)
-    if k is not None:
-        return load(kinds.load_obj(f"{k.scenario}:{k.cls}"), d)
-    return load(Scenario, d)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from picket.corridor import Corridor, first_contact, scanned_cell
-from picket.igd_scenario import IgdScenario
+from picket.scenarios.igd import IgdScenario
 from world.kinematics import clip_speed
 
 

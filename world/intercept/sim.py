@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from picket.geometry import cell_condition, kth_margin, threat
-from picket.scenario import Scenario
+from picket.scenarios.intercept import Scenario
 from world.kinematics import curve_step, point_step
 
 

@@ -4,7 +4,7 @@ Tick protocol (one tick t):
   1. ``observations()``: the world sends each live node its observation batch on
      ``obs/<node>``: PICKET_TICK, then ROBOT_OBS and INTRUDER_SIGHTING (robots, after t0) or
      INTRUDER_SIGHTING of itself and ROBOT_TRUTH of every robot (intruders).
-  2. Robots exchange NEIGHBOUR_STATE among themselves (agents/robot.py), then each live node
+  2. Robots exchange NEIGHBOUR_STATE among themselves (agents/intercept/robot.py), then each live node
      answers with its command batch on ``cmd/<node>`` (CURVE_CMD / VELOCITY_CMD for tick t).
   3. ``integrate(missing)``: commands that did not arrive by the deadline are recorded as events
      and treated as zero; the world integrates dt and detects crossings.
@@ -23,10 +23,10 @@ from comms import keys
 from comms.faults import FaultTimeline
 from comms.mavlink import mav
 from picket import nodes
-from picket.scenario import Scenario
+from picket.scenarios.intercept import Scenario
 from world.fault_apply import FaultApplier
 from world.kinematics import impossible
-from world.sim import WorldCore
+from world.intercept.sim import WorldCore
 
 STATUS_ALIVE = mav.PICKET_NODE_ALIVE
 STATUS_FAILED = mav.PICKET_NODE_FAILED

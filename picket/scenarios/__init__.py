@@ -1,0 +1,1 @@
+"""Scenario files by kind: the shared header (common), loading any kind (load), one module per kind."""

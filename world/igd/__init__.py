@@ -1,0 +1,1 @@
+"""The IGD kind (Ch. 7): the corridor search game."""
