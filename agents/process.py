@@ -52,8 +52,8 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
 
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     idx = nodes.index_of(node_name)
-    tel = Telemetry(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
-                    info.grpc_url, info.telemetry and sc.telemetry.enabled)
+    tel = kinds.node_class(sc, "telemetry")(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
+                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
     session = open_session(ep, **info.credentials(run_dir, node_name))
     transport = ZenohTransport(session)

@@ -83,16 +83,10 @@ def cmd_run(a: argparse.Namespace) -> int:
                        if (a.tls_cert or a.tls_key or a.tls_ca) else None)
     _save(out, a.save)
     s = out.summary
-    cr = s.get("crossings") or []
-    nv = s.get("nav")
-    if nv:
-        line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {nv.get('collisions')} collisions, "
-                f"goal {'reached' if nv.get('reached_goal') else 'not reached'}, minimum clearance "
-                f"{nv.get('min_clearance')} m (ε = {nv.get('eps')} m); outputs in {out.run_dir}")
-    else:
-        line = (f"picket: {s.get('status')}: {s.get('ticks')} ticks, {len(cr)} crossings, "
-                f"{s.get('escapes')} escapes; outputs in {out.run_dir}")
-    print(line, file=sys.stderr)
+    from launch_scripts.kinds import of as outcomes
+
+    brief = outcomes(s["kind"]).brief(s) if s.get("kind") else ""
+    print(f"picket: {s.get('status')}: {s.get('ticks')} ticks, {brief}; outputs in {out.run_dir}", file=sys.stderr)
     if out.code != 0:
         print(f"picket: {out.reason}", file=sys.stderr)
     if out.live.web_url and out.live.proc is not None:

@@ -10,7 +10,9 @@ A kind (``kind = "..."`` in a scenario file; ``intercept`` when absent) register
   ``picket validate`` and before every run);
 - the fault models every robot's link starts with (e.g. IGD's comms range);
 - the fields of summary.json its world's result gives: under ``summary_section``, or at the top
-  level when that is None.
+  level when that is None;
+- its outcomes (launch_scripts/kinds/<kind>.py): sweep columns and metrics, report, figures,
+  ``picket run``'s last line and what ``picket falsify`` searches.
 
 Nothing outside a kind's own folders asks which kind a scenario is: it asks its Kind.
 """
@@ -36,6 +38,8 @@ class Kind:
     world: str  # "module:Class" of its world node
     robot: str  # "module:Class" of its robot node
     intruder: str | None  # "module:Class" of its intruder node; None: a kind without intruders
+    outcomes: str  # "module:obj": what the launch layer shows of its runs (launch_scripts/kinds/)
+    telemetry: str  # "module:Class" of its processes' Rerun stream (comms/telemetry/<kind>.py)
     summary_keys: tuple[str, ...]  # world result keys copied into summary.json
     summary_section: str | None = None  # the summary.json key they go under; None: the top level
     names_check: str | None = None  # "module:function(sc)": names checked against the registries
@@ -68,7 +72,7 @@ def preload() -> None:
     for name in KINDS.names():
         k = KINDS.get(name)
         module(k)
-        for obj in (k.world, k.robot, k.intruder, k.names_check):
+        for obj in (k.world, k.robot, k.intruder, k.names_check, k.telemetry):
             if obj:
                 load_obj(obj)
 
@@ -90,9 +94,10 @@ def name_of(sc: Any) -> str:
 
 
 def node_class(sc: Any, role: str) -> type:
-    """The class of the scenario's ``role`` node: "world", "robot" or "intruder"."""
+    """The class of the scenario's ``role``: its "world", "robot" or "intruder" node, or its
+    processes' "telemetry" stream."""
     k = of(sc)
-    path = {"world": k.world, "robot": k.robot, "intruder": k.intruder}[role]
+    path = {"world": k.world, "robot": k.robot, "intruder": k.intruder, "telemetry": k.telemetry}[role]
     if path is None:
         raise ValueError(f"a {k.name} scenario has no {role} nodes")
     return load_obj(path)
@@ -128,15 +133,18 @@ def _igd_faults(sc: Any) -> tuple:
 
 add(Kind("intercept", "picket.scenarios.intercept", "Scenario", "world.intercept.node:WorldNode",
          "agents.intercept.robot:RobotNode", "agents.intercept.intruder:IntruderNode",
+         "launch_scripts.kinds.intercept:OUTCOMES", "comms.telemetry.intercept:InterceptTelemetry",
          ("crossings", "escapes", "intercepted", "not_crossed", "condition_t0", "W", "W_rose"),
          names_check="agents.intercept.registry:check_names"))
 add(Kind("igd", "picket.scenarios.igd", "IgdScenario", "world.igd.node:IgdWorldNode",
-         "agents.igd.robot:IgdRobotNode", "agents.igd.intruder:IgdIntruderNode",
+         "agents.igd.robot:IgdRobotNode", "agents.igd.intruder:IgdIntruderNode", "launch_scripts.kinds.igd:OUTCOMES",
+         "comms.telemetry.igd:IgdTelemetry",
          ("intruders", "detected", "escapes", "intercepted", "periods", "mean_epochs_per_period", "scans", "cells",
           "epoch_s", "epochs_ended", "co_locations"),
          "igd", base_faults=_igd_faults))
 add(Kind("nav", "picket.scenarios.nav", "NavScenario", "world.nav.node:NavWorldNode",
-         "agents.nav.robot:NavRobotNode", None,
+         "agents.nav.robot:NavRobotNode", None, "launch_scripts.kinds.nav:OUTCOMES",
+         "comms.telemetry.nav:NavTelemetry",
          ("law", "eps", "mu0", "safety", "collisions", "reached_goal", "min_clearance", "min_robot_separation", "robot_contacts",
           "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands", "moving", "merges",
           "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2", "clearance_t0"), "nav"))

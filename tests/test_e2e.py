@@ -12,6 +12,7 @@ from comms import telemetry
 from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
+from picket import kinds
 from picket.scenarios.load import resolve
 
 
@@ -104,8 +105,10 @@ def test_every_scenario_runs_multiprocess(cli, tmp_path, name):
     r = cli.run("run", str(path), "--out", str(out), "--no-telemetry", timeout=180)
     assert r.returncode == 0, r.stderr
     s = load_summary(only_run_dir(out))
-    ref = run_inprocess(resolve(validate_file(path), None, path.parent))
-    assert s["crossings"] == ref["crossings"]
+    sc = resolve(validate_file(path), None, path.parent)
+    ref = run_inprocess(sc)
+    own = json.loads(json.dumps(kinds.summary_fields(sc, ref)))  # the kind's outcome, as JSON
+    assert own and {k: s[k] for k in own} == own
     assert s["trajectory_digest"] == ref["digest"]
     assert not s["missing_commands"]
 

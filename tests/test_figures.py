@@ -14,13 +14,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.container import ErrorbarContainer  # noqa: E402
 
+from launch_scripts.kinds import of as outcomes  # noqa: E402
 from launch_scripts.sweep import figures as F  # noqa: E402
 from launch_scripts.sweep import table as T  # noqa: E402
 from launch_scripts.sweep.experiment import Experiment, PlotSpec  # noqa: E402
 
 GRID = {"faults[0].p": [0.0, 0.5], "intruders[0].policy": ["dash", "prober"]}
 EX = Experiment(name="tiny", scenario="x.toml", grid=GRID, plot=PlotSpec(x="faults[0].p"))
-SPECS = {f[0]: f for f in F.FIGURES["intercept"]}
+SPECS = {f[0]: f for f in outcomes("intercept").figures}
 
 
 def _point(p: float, pol: str) -> dict:

@@ -13,7 +13,7 @@ import pytest
 from comms.telemetry import read_entities
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
-from launch_scripts.sweep import nav_row
+from launch_scripts.kinds.nav import nav_row
 from picket.scenarios.load import resolve
 from tests.conftest import load_summary, only_run_dir
 

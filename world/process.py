@@ -23,7 +23,6 @@ from comms import keys
 from comms.link import Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
-from comms.telemetry import Telemetry
 from picket import nodes, rng, runinfo
 from picket.proc import install_exit_handlers, usage
 from picket.runinfo import RunInfo, write_json_atomic
@@ -123,8 +122,8 @@ def run(run_dir: Path) -> int:
     from picket import kinds
 
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
-    tel = Telemetry(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd", info.grpc_url,
-                    info.telemetry and sc.telemetry.enabled)
+    tel = kinds.node_class(sc, "telemetry")(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd",
+                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
     events = _EventLog(run_dir / runinfo.EVENTS)
     emit = events.emit
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import BLUE, GREY, ORANGE, RED
+from comms.telemetry.core import TelemetryCore, BLUE, GREY, ORANGE, RED
 from comms.telemetry.intercept import events_view, intruder_targets, links_view, per_robot, robot_tabs, swarm_map
 
 #: the value of agents/r<i>/mode per game (agents/igd/robot.py MODE_*)
@@ -42,7 +42,7 @@ def layout(n: int, width: float = 0.0, height: float = 0.0, m: int = 0) -> Layou
 
 
 class IgdLog:
-    """Mixin of comms.telemetry.Telemetry: what the IGD world and robots log."""
+    """Mixin of IgdTelemetry: what the IGD world and robots log."""
 
     def igd_static(self, corridor: Any, n_robots: int, n_intruders: int = 0) -> None:
         if self.rec is None:
@@ -120,3 +120,7 @@ class IgdLog:
             self.rec.log(f"{base}/belief", self.rr.Points2D(
                 np.asarray([belief[j] for j in js], float).reshape(-1, 2), radii=0.1, colors=[ORANGE],
                 labels=[f"{self.node}: r{j}?" for j in js]))
+
+
+class IgdTelemetry(IgdLog, TelemetryCore):
+    """The Rerun stream of an IGD run's process: the core and this kind's logging calls."""

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED
+from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
 
 #: robots that get a "belief against truth" tab of their own (the map shows them all)
 ROBOT_TABS = 6
@@ -77,7 +77,7 @@ def layout(n: int, frame: np.ndarray | None = None, m: int = 0) -> Layout:
 
 
 class InterceptLog:
-    """Mixin of comms.telemetry.Telemetry: what the Ch. 3–6 world and robots log."""
+    """Mixin of InterceptTelemetry: what the Ch. 3–6 world and robots log."""
 
     def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float,
                      n_robots: int = 0, n_intruders: int = 0, groups: list[int] | None = None,
@@ -161,3 +161,5 @@ class InterceptLog:
             self._col(f"{base}/threat", "points").add(t, threat_xy)
 
 
+class InterceptTelemetry(InterceptLog, TelemetryCore):
+    """The Rerun stream of an intercepting or siege run's process: the core and this kind's logging calls."""

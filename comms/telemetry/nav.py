@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED
+from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
 from comms.telemetry.intercept import events_view, links_view, per_robot, robot_tabs
 
 
@@ -46,7 +46,7 @@ def layout(n: int, law: str, frame: np.ndarray | None = None) -> Layout:
 
 
 class NavLog:
-    """Mixin of comms.telemetry.Telemetry: what the obstacle-navigation world and robots log."""
+    """Mixin of NavTelemetry: what the obstacle-navigation world and robots log."""
 
     def nav_static(self, core: Any) -> None:
         """The obstacles (outlines, labelled o0, o1, …), the goals, the robots' style."""
@@ -161,3 +161,7 @@ class NavLog:
                                                                    labels=[f"from r{pred}"]))
         self.text(f"agents/{self.node}/chain_log", f"r{pred} -> r{me}: switching position "
                                                    f"({point[0]:.3f}, {point[1]:.3f})", "DEBUG")
+
+
+class NavTelemetry(NavLog, TelemetryCore):
+    """The Rerun stream of an obstacle-navigation run's process: the core and this kind's logging calls."""

@@ -10,14 +10,14 @@ unit box. Each evaluation is one run of the in-process engine (the nodes, frames
 ``picket run``). The search is deterministic for a seed (CMA-ES's own seed, evaluations in a
 fixed order whatever the number of jobs).
 
-Robustness, by kind (``ROBUSTNESS``):
+Robustness, by kind (its ``robustness`` in launch_scripts/kinds/<kind>.py):
 - intercept (Ch. 3–6): the smallest interception margin ε − d over the run's crossings (Def. 3.1/
   4.1; no crossing: ε, nothing got through);
 - nav (Ch. 8–11): the smallest clearance of a planning robot at its switching steps less ε − μ0
   (the claim of Prop. 8.1/9.1/10.1 as the sweep checks it), or the smallest clearance of any robot
   when that is lower (a collision).
 
-``--premise`` keeps only points where the theorem's premise holds at t0 (``PREMISES``): (3.7) or
+``--premise`` keeps only points where the theorem's premise holds at t0 (the kind's ``premise``): (3.7) or
 (4.9) for the laws of Ch. 3–4, (C) for the cell-guard law, (5.22) on the siege ring, the gap
 condition (9.10)/(10.20) for Ch. 9–10, Assumption 11.2 for Ch. 11. Points where it fails are
 penalised by how far it fails, so the search finds counter-examples to the theorem, not to the
@@ -35,11 +35,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.falsify.problem import PREMISES, ROBUSTNESS, evaluate, free_params, objective
+from launch_scripts.falsify.problem import evaluate, free_params, objective
 from launch_scripts.falsify.search import Search, confirm, search, worst, write_worst
 from picket.config import ConfigError
 
-__all__ = ["PREMISES", "ROBUSTNESS", "Search", "confirm", "evaluate", "falsify", "free_params", "main",
+__all__ = ["Search", "confirm", "evaluate", "falsify", "free_params", "main",
            "objective", "search", "worst", "write_worst"]
 
 

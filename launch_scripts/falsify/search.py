@@ -12,10 +12,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from launch_scripts.falsify.problem import (PENALTY, ROBUSTNESS, Free, _eval_task, evaluate, free_params,
-                                            objective, scenario_with)
+from launch_scripts.falsify.problem import (PENALTY, Free, _eval_task, evaluate, free_params, objective,
+                                            scenario_with, searchable)
 from launch_scripts.sweep.experiment import get_path
-from picket import kinds
+from launch_scripts.kinds import section
 from picket.config import ConfigError, read_toml
 
 
@@ -44,8 +44,7 @@ class Search:
         p = Path(path)
         data = read_toml(p, "scenario") if p.suffix != ".json" else json.loads(p.read_text())
         sc = resolve(validate_file(p), seed, p.parent)
-        if kinds.name_of(sc) not in ROBUSTNESS:
-            raise ConfigError("kind", f"picket falsify has no robustness for the {kinds.name_of(sc)!r} kind")
+        searchable(sc)
         if not over:
             raise ConfigError("--over", "name at least one field to search, e.g. robots.start")
         if dt_factor < 1:
@@ -174,8 +173,7 @@ def confirm(path: Path, premise: bool, factors: tuple[int, ...] = (1, 5, 25), pr
             res = launcher.run(path, out=td, telemetry=False, quiet=True, timeout=600)
             s = res.summary
             sc = launcher.validate_file(path)
-            kind = kinds.name_of(sc)
-            rob = ROBUSTNESS[kind](s if kind == "intercept" else s.get(kind) or {}, sc) if s.get("status") == "finished" else None
+            rob = searchable(sc).robustness(section(sc, s), sc) if s.get("status") == "finished" else None
             out["processes"] = {"status": s.get("status"), "robustness": rob, "digest": s.get("trajectory_digest"),
                                 "same_digest": s.get("trajectory_digest") == out["dt"].get("1", {}).get("digest")}
     robs = [v["robustness"] for v in out["dt"].values()] + ([out["processes"]["robustness"]] if processes else [])

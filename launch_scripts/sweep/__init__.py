@@ -18,7 +18,7 @@ from launch_scripts.sweep.report import compare_metrics, compare_sweeps as compa
 from launch_scripts.sweep.report import report
 from launch_scripts.sweep.rerun import rerun
 from launch_scripts.sweep.runner import sweep
-from launch_scripts.sweep.table import nav_row, read_rows
+from launch_scripts.sweep.table import read_rows
 
-__all__ = ["Experiment", "compare", "compare_metrics", "nav_row", "read_experiment", "read_rows", "report", "rerun", "scenario_for",
+__all__ = ["Experiment", "compare", "compare_metrics", "read_experiment", "read_rows", "report", "rerun", "scenario_for",
            "set_path", "sweep"]

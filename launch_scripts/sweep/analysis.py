@@ -88,7 +88,7 @@ def comparisons(data: SweepData) -> list[dict[str, Any]]:
                 continue
             pb = {**pa, c.key: c.b}
             ra, rb = data.point_rows(pa), data.point_rows(pb)
-            for m in T.METRICS[data.kind]:
+            for m in T.metrics(data.kind):
                 d = compare_arms(m, ra, rb)
                 if d.est != d.est:
                     continue
@@ -124,7 +124,7 @@ def paired_metrics(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[st
         seeds = {r["seed"] for r in rows_a if r["point"] == pj} & {r["seed"] for r in rows_b if r["point"] == pj}
         ra = [r for r in rows_a if r["point"] == pj and r["seed"] in seeds]
         rb = [r for r in rows_b if r["point"] == pj and r["seed"] in seeds]
-        for m in T.METRICS[kind]:
+        for m in T.metrics(kind):
             try:
                 d = compare_arms(m, ra, rb)
                 sa, sb = T.summarise(m, ra), T.summarise(m, rb)
@@ -152,7 +152,7 @@ def dt_convergence(data: SweepData) -> list[dict[str, Any]]:
         fine = data.point_rows(point, data.dt_rows)
         by_f = {1: base, **{f: [r for r in fine if int(r["dt_factor"]) == f] for f in data.ex.dt_factors}}
         seeds = sorted({int(r["seed"]) for r in by_f[data.ex.dt_factors[-1]]})
-        for m in T.METRICS[data.kind]:
+        for m in T.metrics(data.kind):
             if not m.verdict:
                 continue
             vals = {f: _by_seed(m, rs) for f, rs in by_f.items()}
@@ -196,34 +196,29 @@ def seed_words(tags: list[str]) -> str:
 # --------------------------------------------------------------------------- exact forms
 
 
-#: the kinds whose outcome can be an exact function of one drawn variable (exact_points, robustness)
-EXACT_KINDS = ("igd",)
-
-
 def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
-    """Per point whose outcome is a function of the appearance time alone (IGD, the seed drives
-    only ``igd.appear``): its exact detection probability (launch_scripts/exact_igd.py), with
-    ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
-    if data.kind not in EXACT_KINDS:
+    """Per point whose outcome is a function of one drawn variable alone (the kind's
+    ``exact_drive``, e.g. IGD's appearance time): the headline's exact expectation (the kind's
+    ``exact``), with ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
+    from launch_scripts.kinds import of as outcomes
+
+    oc = outcomes(data.kind)
+    if oc.exact is None:
         return {}
-    from launch_scripts import exact_igd
     from launch_scripts.sweep.experiment import _with_sets
 
     drives = seed_drives(data)
     out = {}
     for point in points(data.ex):
         pj = json.dumps(point, sort_keys=True)
-        if set(drives.get(pj, [])) - {"igd.appear"} or not drives.get(pj):
+        if set(drives.get(pj, [])) - {oc.exact_drive} or not drives.get(pj):
             continue
         cfg = _with_sets(data.cfg(point), sets or {})
         cache = data.sd / "exact" / f"{cfg_key(cfg)}.json"
         try:
             res = json.loads(cache.read_text())
         except (OSError, ValueError):
-            try:
-                res = exact_igd.exact_detection(cfg, data.sd / "cfg")
-            except exact_igd.NotExact as e:
-                res = {"exact": False, "why": str(e)}
+            res = oc.exact(cfg, data.sd / "cfg")
             cache.parent.mkdir(exist_ok=True)
             from picket.runinfo import write_json_atomic
 

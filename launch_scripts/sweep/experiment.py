@@ -195,11 +195,12 @@ def scenario_for(base: dict[str, Any], point: dict[str, Any], base_dir: Path) ->
 def _check_robustness_kind(ex: Any, sc: Any) -> None:
     """``[robustness]`` is computed on exact expectations: an experiment of another kind is refused,
     not silently left without its rows."""
-    from launch_scripts.sweep.analysis import EXACT_KINDS
+    from launch_scripts.kinds import of as outcomes
     from picket import kinds
 
-    if ex.robustness and kinds.name_of(sc) not in EXACT_KINDS:
-        raise ConfigError("robustness", f"only for the kinds with an exact expectation ({', '.join(EXACT_KINDS)}); "
+    exact = [k for k in kinds.KINDS.names() if outcomes(k).exact is not None]
+    if ex.robustness and kinds.name_of(sc) not in exact:
+        raise ConfigError("robustness", f"only for the kinds with an exact expectation ({', '.join(exact)}); "
                                         f"this experiment is of kind {kinds.name_of(sc)!r}")
 
 

@@ -24,16 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from launch_scripts.kinds import of as outcomes
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import Experiment
-
-#: (metric, file, y label, title) per kind; a second metric after "+" is drawn dashed with open markers.
-FIGURES: dict[str, list[tuple[str, str, str, str]]] = {
-    "intercept": [("escape_rate", "escape_rate.png", "escape rate (fraction of runs)", "escape rate"),
-                  ("min_margin", "margin.png", "mean minimum margin ε − d_k (m)", "mean minimum margin ε − d_k")],
-    "igd": [("detection_rate", "detection_rate.png", "detection rate (fraction of runs)", "detection rate")],
-    "nav": [("collision_rate+reach_rate", "collisions.png", "fraction of runs", "collisions and goal reached")],
-}
 
 #: Words for the grid keys the shipped experiments use (axis labels are words with units).
 AXIS_WORDS = {
@@ -140,14 +133,14 @@ def series(ex: Experiment, stats: list[dict[str, Any]]) -> Series | None:
     return sr
 
 
-def _ntxt(g: list[dict[str, Any]], name: str) -> str:
+def ntxt(g: list[dict[str, Any]], name: str) -> str:
     ns = sorted({int(r[f"{name}_n"]) for r in g if r[f"{name}_n"] == r[f"{name}_n"]})
     if not ns:
         return "n = 0"
     return f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}–{ns[-1]}"
 
 
-def _err(g: list[dict[str, Any]], name: str) -> list[list[float]]:
+def err_bars(g: list[dict[str, Any]], name: str) -> list[list[float]]:
     """The interval as error-bar lengths below and above (0 where the metric has no value)."""
     def ok(r: dict[str, Any]) -> bool:
         return all(isinstance(r.get(c), (int, float)) and r[c] == r[c] for c in (name, f"{name}_lo", f"{name}_hi"))
@@ -166,9 +159,9 @@ def _draw(ax: Any, sr: Series, kind: str, names: list[str], exact: dict[str, flo
             xs = [sr.pos(r["_x"]) + offs[j * len(sr.groups) + gi] for r in g]
             color, marker = f"C{gi % 10}", MARKERS[gi % len(MARKERS)]
             what = label if one else (m.label if label == "all runs" else f"{m.label}, {label}")
-            ax.errorbar(xs, [r[name] for r in g], yerr=_err(g, name), color=color, marker=marker, capsize=3,
+            ax.errorbar(xs, [r[name] for r in g], yerr=err_bars(g, name), color=color, marker=marker, capsize=3,
                         markersize=6, linestyle="-" if j == 0 else "--", mfc=color if j == 0 else "white",
-                        label=tex(f"{what} ({_ntxt(g, name)})"))
+                        label=tex(f"{what} ({ntxt(g, name)})"))
             pts = [(x, exact[r["point"]]) for x, r in zip(xs, g) if exact and m.headline and r["point"] in exact]
             if pts:
                 ax.plot(*zip(*pts), marker="x", linestyle="none", markersize=10, mew=1.6, color=color,
@@ -244,46 +237,15 @@ def write_figures(sd: Path, ex: Experiment, kind: str, stats: list[dict[str, Any
     if eps is None:
         eps = sorted(set(eps_by_point(Path(sd)).values()))
     made = []
-    for spec, fname, ylabel, title in FIGURES[kind]:
+    oc = outcomes(kind)
+    for spec, fname, ylabel, title in oc.figures:
         fig = metric_figure(sr, ex, kind, spec, ylabel, title, exact, eps, tag)
         fig.savefig(Path(sd) / fname, dpi=110)
         plt.close(fig)
         made.append(Path(sd) / fname)
-    if kind == "igd":
-        made += _modes_figure(Path(sd), sr, plt, tag or ex.name)
+    if oc.extra_figures is not None:
+        made += oc.extra_figures(Path(sd), sr, plt, tag or ex.name)
     return made
-
-
-MODES = (("coop_share", "coop"), ("noncoop_share", "non-coop"), ("absent_share", "absent"))
-
-
-def _modes_figure(sd: Path, sr: Series, plt: Any, tag: str) -> list[Path]:
-    """The share of epochs in each game mode, for the series that play IGD."""
-    playing = {lb: g for lb, g in sr.groups.items() if any((r["coop_share"] or 0) + (r["noncoop_share"] or 0) > 0
-                                                         for r in g if r["coop_share"] == r["coop_share"])}
-    if not playing:
-        return []
-    fig, axs = plt.subplots(1, len(playing), figsize=(max(5.4, 4.4 * len(playing)), 4.4), squeeze=False, sharey=True,
-                            layout="constrained")
-    offs = sr.offsets(len(MODES))
-    for ax, (label, g) in zip(axs[0], playing.items()):
-        for i, (col, name) in enumerate(MODES):
-            xs = [sr.pos(r["_x"]) + offs[i] for r in g]
-            ax.errorbar(xs, [r[col] for r in g], yerr=_err(g, col), marker=MARKERS[i], color=f"C{i}", capsize=3,
-                        markersize=5, label=name)
-        sr.finish(ax, "share of epochs")
-        ax.set_ylim(-0.03, 1.03)
-        ax.set_title(tex(f"{label} ({_ntxt(g, 'coop_share')} runs)"), fontsize=8)
-    for ax in axs[0][1:]:
-        ax.set_ylabel("")
-    fig.suptitle(tex(f"game mode of the epochs against {axis_words(sr.x).split(' (')[0]}") + f"\nsweep {tag}",
-                 fontsize=10)
-    handles, labels = axs[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8, frameon=False,
-               title="mean share of a run's epochs; bars: 95 % Student t interval", title_fontsize=8)
-    fig.savefig(sd / "modes.png", dpi=110)
-    plt.close(fig)
-    return [sd / "modes.png"]
 
 
 # --------------------------------------------------------------------------- redrawing a sweep directory

@@ -13,22 +13,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+from launch_scripts.kinds import of as outcomes
 from launch_scripts.sweep import analysis as A
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.figures import axis_words, short, write_figures
 from launch_scripts.sweep.experiment import points
 from picket.runinfo import write_text_atomic
-
-#: The metrics of each kind's results table in the report (a column only where some point has data).
-SHOWN = {
-    "intercept": ["escape_rate", "min_margin", "escape_rate_when_holds", "escape_rate_when_max_H_holds",
-                  "C_share", "escape_rate_when_C_holds", "W_rose_rate"],
-    "igd": ["detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share",
-            "co_location_share"],
-    "nav": ["collision_rate", "claim_rate", "reach_rate", "min_clearance", "switching_steps", "baseline_samples",
-            "collision_rate_when_gap", "assumption_11_2_share", "collision_rate_when_11_2", "merges"],
-}
-
 
 def pct(x: float) -> str:
     return "–" if x != x else f"{100 * x:.1f} %"
@@ -87,7 +77,7 @@ def write_stats(sd: Path) -> list[dict[str, Any]]:
 
 
 def _results_table(data: A.SweepData, stats: list[dict[str, Any]]) -> list[str]:
-    ms = [T.metric(data.kind, n) for n in SHOWN[data.kind]]
+    ms = [T.metric(data.kind, n) for n in outcomes(data.kind).shown]
     ms = [m for m in ms if any(int(st.get(f"{m.name}_n") or 0) for st in stats)]
     head = [axis_words(k) for k in data.ex.grid] + ["runs"] + [m.label + (f" ({m.unit})" if m.unit else "") for m in ms]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -122,7 +112,7 @@ def _exact_section(data: A.SweepData) -> list[str]:
     ex = A.exact_points(data)
     if not ex:
         return []
-    m = T.metric(data.kind, "detection_rate")
+    m = next(m for m in T.metrics(data.kind) if m.headline)
     lines = ["## Exact expectation over the appearance time", "",
              "Where the seed drives only the intruder's appearance time (no fault draws, fixed deployment), "
              "the robots follow one fixed path and the outcome is a function of that time alone. Its expectation "
@@ -157,7 +147,7 @@ def _compare_section(data: A.SweepData) -> list[str]:
              "A beats B only where the interval of the difference excludes 0.", "",
              "| comparison | at | metric | A | B | A − B (95 % CI) | p | verdict |", "|---|---|---|---|---|---|---|---|"]
     for c in cmp:
-        if c["metric"] not in SHOWN[data.kind] or not c["better"]:
+        if c["metric"] not in outcomes(data.kind).shown or not c["better"]:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["at"]).items()) or "–"
         f = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
@@ -271,7 +261,7 @@ def metrics_table(kind: str, rows_a: list[dict[str, str]], rows_b: list[dict[str
     seed with its interval and test (:func:`analysis.paired_metrics`)."""
     lines = ["| point | metric | A | B | A − B (95 % CI), pairs | p | |", "|---|---|---|---|---|---|---|"]
     for c in A.paired_metrics(kind, rows_a, rows_b):
-        if c["metric"] not in SHOWN[kind]:
+        if c["metric"] not in outcomes(kind).shown:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["point"]).items()) or "–"
         f = fmt_rate if c["kind"] == "rate" else fmt_mean
