@@ -407,7 +407,7 @@ def _add_other_commands(sub: Any) -> None:
     nt.add_argument("--out", default=None, metavar="DIR",
                     help="parent directory; writes DIR/obstacles_tables.md (default: stdout)")
     nt.add_argument("--dt-factors", default="5,25", help="also run each set-up at dt/F ('' for none)")
-    nt.set_defaults(fn=lambda a: __import__("launch_scripts.nav_tables", fromlist=["main"]).main(
+    nt.set_defaults(fn=lambda a: __import__("launch_scripts.kinds.nav_tables", fromlist=["main"]).main(
         (["--out", a.out] if a.out else []) + ["--dt-factors", a.dt_factors]))
 
     sub.add_parser("bench", help="the benchmark suite: comms floor, tick rate vs N, fan-out, Rerun, RSS, "

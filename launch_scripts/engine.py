@@ -98,7 +98,7 @@ def run_inprocess(sc: ScenarioSpec, run_id: str = "inproc", fault_model: FaultMo
     Robots' links get the scenario's fault timeline (one instance each, as in separate processes)
     unless ``fault_model`` is given. Kills are applied by the world (no process to end here).
     ``before_integrate(world)``: called every tick once the world holds the tick's commands (a study
-    that reads them: launch_scripts/exact_igd.py)."""
+    that reads them: launch_scripts/kinds/igd_exact.py)."""
     b = _Bus(sc, run_id, fault_model)
     ticks = 0
     while not b.world.done() and (max_ticks is None or ticks < max_ticks):

@@ -6,7 +6,7 @@ import tomllib
 import pytest
 
 from conftest import ROOT
-from launch_scripts import exact_igd
+from launch_scripts.kinds import igd_exact as exact_igd
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from launch_scripts.sweep.experiment import merge, scenario_for

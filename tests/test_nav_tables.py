@@ -1,6 +1,6 @@
 """picket nav-tables: the clearance claim of a thesis set-up, at dt and at a finer dt."""
 
-from launch_scripts import nav_tables
+from launch_scripts.kinds import nav_tables
 
 
 def test_claim_row_pesa_one_at_two_dts():

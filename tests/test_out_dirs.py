@@ -8,7 +8,8 @@ import json
 
 import pytest
 
-from launch_scripts import bench, bench_comms, nav_tables, outdir, soak, studies
+from launch_scripts import bench, bench_comms, outdir, soak, studies
+from launch_scripts.kinds import nav_tables
 
 FAKE = {"fake": 1}
 

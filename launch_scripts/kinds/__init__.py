@@ -6,7 +6,7 @@ picket/kinds.py; the sweep, the report, the CLI and falsify ask :func:`of` and n
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from launch_scripts.kinds.metric import Metric
@@ -22,11 +22,13 @@ class Outcomes:
     ``brief(summary)``: the end of ``picket run``'s last line; ``extra_figures(sd, series, plt,
     tag)``: figures beyond ``figures`` (paths written); ``exact(cfg, cfg_dir)``: the headline's
     exact expectation where the seed drives only ``exact_drive`` ({"exact": bool, "p_detect", ...};
-    raises the module's NotExact), described in the report by ``exact_words``. For ``picket
+    raises the module's NotExact), described in the report by ``exact_words`` (the variable, how, its column). For ``picket
     falsify``: ``robustness(section, sc)`` (< 0: a counter-example), ``premise(section, sc)`` ->
     (margin >= 0 when the theorem's premise holds, its equation), ``premise_at_t0(sc)`` (the premise
     is known after one tick) and ``free(path, sc)`` (a field searched over its own domain, or None).
-    ``section`` is the kind's part of summary.json (:func:`section`), or the world's result."""
+    ``section`` is the kind's part of summary.json (:func:`section`), or the world's result.
+    ``aliases``: names for ``--record-when`` that are not columns (each row -> value; a row's
+    cells are strings as in results.csv)."""
 
     columns: tuple[str, ...]
     row: Callable[[dict[str, Any]], dict[str, Any]]
@@ -37,11 +39,12 @@ class Outcomes:
     extra_figures: Callable[..., list] | None = None
     exact: Callable[[dict[str, Any], Any], dict[str, Any]] | None = None
     exact_drive: str = ""
-    exact_words: str = ""
+    exact_words: tuple[str, str, str] = ("", "", "")  # over what; how it is computed; its column
     robustness: Callable[[dict[str, Any], Any], float] | None = None
     premise: Callable[[dict[str, Any], Any], tuple[float, str]] | None = None
     premise_at_t0: Callable[[Any], bool] = lambda sc: True
     free: Callable[[str, Any], Any] | None = None
+    aliases: dict[str, Callable[[dict[str, Any]], Any]] = field(default_factory=dict)
 
 
 def of(kind: Any) -> Outcomes:

@@ -58,12 +58,12 @@ def brief(s: dict[str, Any]) -> str:
 
 
 def exact(cfg: dict[str, Any], cfg_dir: Any) -> dict[str, Any]:
-    """The exact detection probability over the appearance time (launch_scripts/exact_igd.py)."""
-    from launch_scripts import exact_igd
+    """The exact detection probability over the appearance time (launch_scripts/kinds/igd_exact.py)."""
+    from launch_scripts.kinds import igd_exact
 
     try:
-        return exact_igd.exact_detection(cfg, cfg_dir)
-    except exact_igd.NotExact as e:
+        return igd_exact.exact_detection(cfg, cfg_dir)
+    except igd_exact.NotExact as e:
         return {"exact": False, "why": str(e)}
 
 
@@ -103,4 +103,10 @@ OUTCOMES = Outcomes(
     COLUMNS, row, METRICS,
     shown=("detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "co_location_share"),
     figures=(("detection_rate", "detection_rate.png", "detection rate (fraction of runs)", "detection rate"),),
-    brief=brief, extra_figures=modes_figure, exact=exact, exact_drive="igd.appear")
+    brief=brief, extra_figures=modes_figure, exact=exact, exact_drive="igd.appear",
+    exact_words=("the appearance time",
+                 "Where the seed drives only the intruder's appearance time (no fault draws, fixed deployment), "
+                 "the robots follow one fixed path and the outcome is a function of that time alone. Its "
+                 "expectation is computed exactly, over every tick the intruder can appear at, weighted by the "
+                 "uniform distribution of the time (launch_scripts/kinds/igd_exact.py)", "appearance ticks"),
+    aliases={"escaped": lambda r: (num(r.get("missed")) or 0) > 0})

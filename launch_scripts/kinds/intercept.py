@@ -145,4 +145,4 @@ OUTCOMES = Outcomes(
            "escape_rate_when_C_holds", "W_rose_rate"),
     figures=(("escape_rate", "escape_rate.png", "escape rate (fraction of runs)", "escape rate"),
              ("min_margin", "margin.png", "mean minimum margin ε − d_k (m)", "mean minimum margin ε − d_k")),
-    brief=brief, robustness=robustness, premise=premise, free=free)
+    brief=brief, robustness=robustness, premise=premise, free=free, aliases={"escaped": _escaped})

@@ -118,4 +118,4 @@ OUTCOMES = Outcomes(
     figures=(("collision_rate+reach_rate", "collisions.png", "fraction of runs", "collisions and goal reached"),),
     brief=brief, robustness=robustness, premise=premise,
     # Ch. 11's premise (11.2) is a property of the whole run: the field is only known by running it
-    premise_at_t0=lambda sc: sc.robots.law != "vff")
+    premise_at_t0=lambda sc: sc.robots.law != "vff", aliases={"collided": _collided})

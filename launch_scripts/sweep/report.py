@@ -113,14 +113,10 @@ def _exact_section(data: A.SweepData) -> list[str]:
     if not ex:
         return []
     m = next(m for m in T.metrics(data.kind) if m.headline)
-    lines = ["## Exact expectation over the appearance time", "",
-             "Where the seed drives only the intruder's appearance time (no fault draws, fixed deployment), "
-             "the robots follow one fixed path and the outcome is a function of that time alone. Its expectation "
-             "is computed exactly, over every tick the intruder can appear at, weighted by the uniform "
-             "distribution of the time (launch_scripts/exact_igd.py), beside the Monte-Carlo estimate of the "
-             "rows:", "",
+    title, words, column = outcomes(data.kind).exact_words
+    lines = [f"## Exact expectation over {title}", "", words + ", beside the Monte-Carlo estimate of the rows:", "",
              "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["Monte Carlo (n, 95 % CI)", "exact",
-                                                                        "appearance ticks", "exact inside the CI"]) + " |",
+                                                                        column, "exact inside the CI"]) + " |",
              "|" + "---|" * (len(data.ex.grid) + 4)]
     for point in points(data.ex):
         pj = json.dumps(point, sort_keys=True)

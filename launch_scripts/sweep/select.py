@@ -1,6 +1,6 @@
 """Row selections for ``--record-when``: a small expression over a row's columns.
 
-    escaped                       a run of the intercept kind where an intruder escaped
+    escaped                       a run where an intruder got through (a kind's alias)
     min_margin < -0.1 and W_rose  names are the row's columns (numbers, true/false) or aliases
     missed > 0 or failed
 
@@ -14,15 +14,11 @@ import ast
 import operator
 from typing import Any, Callable
 
+from launch_scripts.kinds import of as outcomes
 from launch_scripts.sweep.table import columns
 from picket.config import ConfigError
 
-#: Names that are not columns, per kind (each a row -> value).
-ALIASES: dict[str, dict[str, Callable[[dict[str, Any]], Any]]] = {
-    "intercept": {"escaped": lambda r: (_value(r.get("escapes")) or 0) > 0},
-    "igd": {"escaped": lambda r: (_value(r.get("missed")) or 0) > 0},
-    "nav": {"collided": lambda r: (_value(r.get("collisions")) or 0) > 0},
-}
+#: Names that are not columns, for every kind (a kind adds its own: its Outcomes.aliases).
 _COMMON_ALIASES: dict[str, Callable[[dict[str, Any]], Any]] = {
     "failed": lambda r: r.get("status") != "finished",
     "finished": lambda r: r.get("status") == "finished",
@@ -50,7 +46,7 @@ class Selector:
 
     def __init__(self, expr: str, kind: str):
         self.expr = expr
-        names = {**_COMMON_ALIASES, **ALIASES.get(kind, {})}
+        names = {**_COMMON_ALIASES, **outcomes(kind).aliases}
         self._names = names
         self._cols = set(columns(kind))
         try:

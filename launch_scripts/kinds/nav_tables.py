@@ -23,7 +23,7 @@ from typing import Any
 from launch_scripts.outdir import help_text, out_file
 from picket.runinfo import write_text_atomic
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: the file ``--out DIR`` writes: DIR/obstacles_tables.md (the name docs/results/obstacles.md links)
 OUT_NAME = "obstacles_tables.md"
 
