@@ -78,7 +78,7 @@ def _rtt(pings: int) -> dict[str, Any]:
     from comms.link import ZenohTransport
     from comms.mavlink import mav
     from comms.session import ZenohEndpoints, open_session
-    from launch_scripts.launcher import free_port
+    from launch_scripts.router import free_port
 
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"

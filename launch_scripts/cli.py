@@ -55,6 +55,7 @@ def _err(msg: str) -> int:
 
 def cmd_run(a: argparse.Namespace) -> int:
     from launch_scripts import launcher
+    from launch_scripts.kinds import of as outcomes
 
     path = _scenario_path(a.scenario)
     try:
@@ -83,8 +84,6 @@ def cmd_run(a: argparse.Namespace) -> int:
                        if (a.tls_cert or a.tls_key or a.tls_ca) else None)
     _save(out, a.save)
     s = out.summary
-    from launch_scripts.kinds import of as outcomes
-
     brief = outcomes(s["kind"]).brief(s) if s.get("kind") else ""
     print(f"picket: {s.get('status')}: {s.get('ticks')} ticks, {brief}; outputs in {out.run_dir}", file=sys.stderr)
     if out.code != 0:

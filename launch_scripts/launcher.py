@@ -18,7 +18,6 @@ import os
 import secrets
 import shlex
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,19 +26,18 @@ from pathlib import Path
 from typing import Any
 
 from comms import access, keys
-from picket import nodes, runinfo
-from picket.config import ConfigError
-from picket import kinds
+from launch_scripts import router
+from launch_scripts.outdir import writable_dir
 from launch_scripts.progress import RunProgress
+from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
 from launch_scripts.viewer import Live
-from picket.proc import PARENT_ENV, usage
+from picket import kinds, nodes, runinfo
+from picket.config import ConfigError
 from picket.contracts import ScenarioSpec
+from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo
 from picket.scenarios.common import check_seed
 from picket.scenarios.load import dumps, read, resolve
-from launch_scripts.outdir import writable_dir
-
-from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
 #: bytes of disk held from the start for summary.json (runinfo.reserve; 12 KiB for 7 nodes),
 #: plus 2 KiB a node
 SUMMARY_RESERVE = 16 * 1024
@@ -152,12 +150,6 @@ def check_place(place: dict[str, list[str]] | None, sc: ScenarioSpec) -> None:
                                  else f", x1..x{len(sc.intruders)}") + ")")
         if not isinstance(place[n], list) or not place[n] or not all(isinstance(a, str) for a in place[n]):
             raise ConfigError("--place", f"{n}: the prefix must be a non-empty list of strings")
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def make_run_id(sc: ScenarioSpec) -> str:
@@ -285,22 +277,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then), instead of getting their old handlers back.
     Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
-    sc0 = validate_file(scenario_path)
-    if seed is not None:
-        check_seed(seed, "--seed")
-    if listen and connect:
-        raise ConfigError("", "--listen cannot be used with --router (the run either hosts its "
-                          "router or uses an external one)")
-    check_place(place, sc0)
-    _check_tls(listen, tls)
+    sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
     place = place or {}
-    if replay_faults is not None:
-        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
-    from picket import rng
-
-    rng.reset_drawn()
-    sc = resolve(sc0, seed, Path(scenario_path).parent)
-    resolve_draws = rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
     rid = run_id or make_run_id(sc)
     run_dir = _make_run_dir(out, rid, sc)
     live = _live(run_dir, telemetry, viewer, serve, viewer_url, quiet)
@@ -312,39 +290,32 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     run_key = runinfo.create_key(run_dir) if signed or auth else None
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     names = list(table.values())
-    router, endpoints, widened = _open_router(
+    rsession, endpoints, widened = router.open_router(
         connect, listen, place, lease_ms, run_dir,
         (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
     RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth).write(run_dir)
-
-    # The world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key.
-    kills, ctl_sub = _watch_kills(router, rid, run_key if signed else None)
+    # the world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key
+    kills, ctl_sub = router.watch_kills(rsession, rid, run_key if signed else None)
 
     children: list[Child] = []
-    reason = "finished"
-    code = EXIT_OK
-    status = "finished"
+    status, code, reason = "finished", EXIT_OK, "finished"
     t0 = time.monotonic()
     signals = _Signals()
     spawn = _Spawner(widened)
     cpu_spawned: float | None = None
     try:
-        for name, argv in _specs(sc, run_dir, place):
-            log = run_dir / runinfo.LOGS / f"{name}.log"
-            children.append(Child(name, argv, spawn(argv, log), log, prefix=place.get(name, [])))
+        _start(children, sc, run_dir, place, spawn)
         cpu_spawned = usage()["cpu_s"]  # the launcher's CPU from here on is mostly the router's
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
                   f"(world + {sc.n_robots} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
-        # ---- supervise
-        world = children[0]
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
         signals.shutdown = True
-        if code != EXIT_OK and connect and not _router_up(router):
+        if code != EXIT_OK and connect and not router.router_up(rsession):
             reason = f"the external router {', '.join(connect)} went away; then {reason}"
-        # After a normal end the agents get STOP; after the world's death they stop on their own
-        # (its liveliness token goes; issue #8): give them WORLD_LOST_GRACE s before the SIGTERM.
-        world_died = world.exit_code not in (None, 0)
+        # after a normal end the agents get STOP; after the world's death they stop on their own
+        # (its liveliness token goes): WORLD_LOST_GRACE s before the SIGTERM
+        world_died = children[0].exit_code not in (None, 0)
         _stop_all(children, spawn.pgid, graceful=10.0 if code == EXIT_OK else WORLD_LOST_GRACE if world_died else 0.0)
     except _Interrupted as e:
         status, code = "interrupted", EXIT_INTERRUPTED
@@ -352,12 +323,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         _stop_all(children, spawn.pgid, graceful=0.0)
     finally:
         signals.shutdown = True
-        try:
-            ctl_sub.undeclare()
-        except Exception:
-            pass
-        if router is not None:
-            router.close()
+        router.close(rsession, ctl_sub)
         runinfo.remove_key(run_dir)
     try:
         summary = summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,
@@ -367,6 +333,35 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     if live.proc is not None and not serve and not quiet:
         print("picket: the viewer stays open; close it when done", file=sys.stderr)
     return RunOutcome(summary["exit_code"], run_dir, summary["reason"], summary, live)
+
+
+def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ...], listen: tuple[str, ...],
+             place: dict[str, list[str]] | None, tls: tuple[str, str, str] | None,
+             replay_faults: str | Path | None) -> tuple[Any, list[str]]:
+    """The checked and resolved scenario (with replayed injections) and what the seed drew to
+    resolve it; ConfigError on bad input, before anything is made."""
+    from picket import rng
+
+    sc0 = validate_file(scenario_path)
+    if seed is not None:
+        check_seed(seed, "--seed")
+    if listen and connect:
+        raise ConfigError("", "--listen cannot be used with --router (the run either hosts its "
+                          "router or uses an external one)")
+    check_place(place, sc0)
+    router.check_tls(listen, tls)
+    if replay_faults is not None:
+        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
+    rng.reset_drawn()
+    sc = resolve(sc0, seed, Path(scenario_path).parent)
+    return sc, rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
+
+
+def _start(children: list[Child], sc: Any, run_dir: Path, place: dict[str, list[str]], spawn: "_Spawner") -> None:
+    """Every node's process, the world first, each logging to logs/<node>.log."""
+    for name, argv in _specs(sc, run_dir, place):
+        log = run_dir / runinfo.LOGS / f"{name}.log"
+        children.append(Child(name, argv, spawn(argv, log), log, prefix=place.get(name, [])))
 
 
 def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: ScenarioSpec, spawn: Any,
@@ -451,97 +446,6 @@ def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, qu
         elif not quiet:
             print(f"picket: {c.node} died (exit {c.exit_code}); the run goes on without it", file=sys.stderr)
     return bad
-
-
-def _check_tls(listen: tuple[str, ...], tls: tuple[str, str, str] | None) -> None:
-    """``tls/`` endpoints need (certificate, key, CA) files, and the files need a ``tls/`` endpoint."""
-    wants = any(e.startswith("tls/") for e in listen)
-    if tls is None:
-        if wants:
-            raise ConfigError("--listen", "a tls/ endpoint needs --tls-cert, --tls-key and --tls-ca")
-        return
-    if not wants:
-        raise ConfigError("--tls-cert", "TLS files need a --listen tls/IP:PORT endpoint")
-    for flag, f in zip(("--tls-cert", "--tls-key", "--tls-ca"), tls):
-        if not f or not Path(f).is_file():
-            raise ConfigError(flag, f"not a file: {f!r}")
-
-
-def _open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],
-                 lease_ms: int, run_dir: Path, auth: tuple[str, dict] | None = None,
-                 tls: tuple[str, str, str] | None = None) -> tuple[Any, dict[str, Any], bool]:
-    """The run's Zenoh session: a client of an external router (``connect``), a router on the
-    ``listen`` endpoints, or a router on a free loopback port. Returns (session, the endpoints
-    the children connect to, whether the runtime was widened for placed nodes). A ``listen``
-    address this host cannot bind is bad input: ConfigError, and the run directory is removed.
-    ``auth``: (usrpwd dictionary, access control) of the run's own router (comms/access.py);
-    ``tls``: (certificate, key, CA) of a router on ``tls/`` endpoints."""
-    from comms.session import ZenohEndpoints, open_router, open_session
-
-    def _router(ep: ZenohEndpoints) -> Any:
-        return open_router(ep, *auth) if auth is not None else open_session(ep)
-
-    if connect:
-        router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
-        return router, {"connect": list(connect), "listen": [], "mode": "client", "lease_ms": lease_ms}, False
-    if listen:
-        from comms.session import widen_runtime
-
-        # placed nodes reach the router over a network that can be cut: see widen_runtime
-        widened = widen_runtime(len(place)) if place else False
-        try:
-            cert, key, ca = tls or ("", "", "")
-            router = _router(ZenohEndpoints(listen=tuple(listen), mode="router", lease_ms=lease_ms,
-                                            tls_cert=str(Path(cert).resolve()) if cert else "",
-                                            tls_key=str(Path(key).resolve()) if key else ""))
-        except Exception as e:  # e.g. an address not on this host: bad input, nothing started
-            import shutil
-
-            shutil.rmtree(run_dir, ignore_errors=True)
-            raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
-                              f"{str(e).split(' at /')[0]}") from None
-        return router, {"connect": list(listen), "listen": [], "mode": "client", "lease_ms": lease_ms,
-                        **({"tls_ca": str(Path(tls[2]).resolve())} if tls else {})}, widened
-    for _attempt in range(5):
-        port = free_port()
-        try:
-            router = _router(ZenohEndpoints(listen=(f"tcp/127.0.0.1:{port}",), mode="router",
-                                            lease_ms=lease_ms))
-        except Exception:
-            continue
-        return router, {"connect": [f"tcp/127.0.0.1:{port}"], "listen": [], "mode": "client",
-                        "lease_ms": lease_ms}, False
-    raise RuntimeError("could not open the run's Zenoh router on loopback")
-
-
-def _router_up(session: Any) -> bool:
-    """Whether this client session still reaches a router (Zenoh's own view of its links)."""
-    try:
-        return bool(list(session.info.routers_zid()))
-    except Exception:
-        return False
-
-
-def _watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
-    """A queue of the node numbers the world asks the launcher to end (NODE_STATUS KILLED on the
-    ctl key, from the world's system id only), and its subscriber."""
-    import queue as _queue
-
-    from comms.mavlink import Decoder, mav
-
-    kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
-    dec = Decoder(run_key, bound=True)
-
-    def _on_ctl(sample: Any) -> None:
-        try:
-            for m in dec.decode(sample.payload.to_bytes(), str(sample.key_expr)):
-                if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
-                        and m.get_srcSystem() == nodes.WORLD_SYSID:
-                    kills.put(int(m.node))
-        except Exception:
-            pass
-
-    return kills, router.declare_subscriber(keys.ctl(rid), _on_ctl)
 
 
 def _live(run_dir: Path, telemetry: bool, viewer: bool, serve: bool, viewer_url: str | None, quiet: bool) -> Live:

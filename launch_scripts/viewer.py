@@ -114,7 +114,7 @@ def open_live(viewer: bool, serve: bool, viewer_url: str | None, log: Path | Non
     if viewer_url:
         why = probe(viewer_url)
         return Live(note=why) if why else Live(grpc_url=viewer_url)
-    from launch_scripts.launcher import free_port  # launcher imports this module at its top
+    from launch_scripts.router import free_port  # launcher imports this module at its top
 
     if serve:
         port, web = free_port(), free_port()

@@ -166,7 +166,7 @@ def test_live_streaming_to_a_viewer(cli, tmp_path):
     import sys
 
     from comms import telemetry
-    from launch_scripts.launcher import free_port
+    from launch_scripts.router import free_port
 
     port = free_port()
     rerun = Path(sys.executable).with_name("rerun")

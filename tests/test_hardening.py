@@ -207,7 +207,7 @@ def test_a_run_over_tls_and_a_plain_client_refused(cli, tmp_path):
     """--listen tls/127.0.0.1:PORT with a CA and a certificate: every node connects over TLS,
     trusting that CA only, and the run finishes; a plain-TCP client of that port is refused."""
     from comms.session import ZenohEndpoints, open_session
-    from launch_scripts.launcher import free_port
+    from launch_scripts.router import free_port
 
     cert, key, ca = _tls_files(tmp_path)
     port = free_port()
@@ -257,7 +257,7 @@ def test_a_robot_dead_before_the_start_fails_the_run_at_once(cli, tmp_path):
 
 
 def test_an_external_router_that_dies_is_named(cli, tmp_path):
-    from launch_scripts.launcher import free_port
+    from launch_scripts.router import free_port
 
     port = free_port()
     router = cli.start("router", "--listen", f"tcp/127.0.0.1:{port}")

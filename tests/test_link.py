@@ -267,7 +267,7 @@ def test_zenoh_publisher_matches_only_once_a_subscriber_is_known():
 
     from comms.link import ZenohTransport
     from comms.session import ZenohEndpoints, open_session
-    from launch_scripts.launcher import free_port
+    from launch_scripts.router import free_port
 
     port = free_port()
     ep = ZenohEndpoints(connect=(f"tcp/127.0.0.1:{port}",), mode="client")

@@ -115,20 +115,68 @@ def _await_ready(want: set[str], link: Any, transport: Any, run_id: str, timeout
     return True
 
 
-def run(run_dir: Path) -> int:
-    install_exit_handlers()
-    info = RunInfo.read(run_dir)
-    sc = loads((run_dir / runinfo.SCENARIO).read_text())
-    from picket import kinds
+class _Trajectory:
+    """results/trajectory.json streamed to a part file (a JSON list, one tick a line; renamed at the
+    end by :func:`_write_results`): the world keeps nothing per tick in memory. Each row is one
+    write, so on a full disk the file ends with a whole row. Called with each TickRecord."""
 
-    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
-    tel = kinds.node_class(sc, "telemetry")(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd",
-                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
-    events = _EventLog(run_dir / runinfo.EVENTS)
-    emit = events.emit
-    runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
-                    required=False)
+    def __init__(self, run_dir: Path):
+        self.part = run_dir / runinfo.RESULTS / ".trajectory.json.part"
+        self.fd = os.open(self.part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
+        runinfo.append_whole(self.fd, b"[")
+        self.rows = 0
 
+    def __call__(self, r: Any) -> None:
+        runinfo.append_whole(self.fd, (("\n" if self.rows == 0 else ",\n") + json.dumps(
+            {"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True)).encode())
+        self.rows += 1
+
+
+class _Arrivals:
+    """What the world does with each arrival, and the frames it sends after a tick's observations."""
+
+    def __init__(self, world: Any, link: Link, run_id: str):
+        self.world, self.link, self.run_id = world, link, run_id
+        self.fault_key = keys.fault(run_id)
+        self.started = False  # node losses count from tick 0 on
+        self.alive: set[str] = set()  # the nodes whose liveliness token is up, as far as the world has seen
+
+    def note_alive(self, a: Any) -> None:
+        if a.alive is not None and a.sender != nodes.WORLD:
+            (self.alive.add if a.alive else self.alive.discard)(a.sender)
+
+    def take(self, a: Any) -> bool:
+        """One arrival during a tick: a command (True if it answered the tick), an injection, or a
+        node's liveliness change (a robot whose token goes is lost: see FaultApplier.on_node_lost)."""
+        if a.alive is not None:
+            self.note_alive(a)
+            if self.started:
+                (self.world.on_node_back if a.alive else self.world.on_node_lost)(a.sender, time.time())
+            return False
+        if a.key == self.fault_key:
+            self.world.on_fault_event(a.delivered)
+            self.send_acks()
+            return False
+        return self.world.on_command(a.sender, a.delivered)
+
+    def send_acks(self) -> None:
+        if self.world.fault_acks:
+            self.link.send(keys.fault_ack(self.run_id), self.world.fault_acks)
+            self.world.fault_acks = []
+
+    def after_obs(self) -> None:
+        """Kill requests to the launcher (it ends those processes) and fault acknowledgements."""
+        w = self.world
+        for node in w.kill_requests:
+            self.link.send(keys.ctl(self.run_id), [mav.MAVLink_node_status_message(
+                w.core.tick, w.sysid_of[node], mav.PICKET_NODE_KILLED)])
+        w.kill_requests.clear()
+        self.send_acks()
+
+
+def _open_link(info: RunInfo, run_dir: Path, table: dict[int, str]) -> tuple[Any, Any, Link]:
+    """The world's Zenoh session, transport and link: commands and injections in, every node's
+    liveliness watched, its own token declared."""
     ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
     session = open_session(ep, **info.credentials(run_dir, nodes.WORLD))
     transport = ZenohTransport(session)
@@ -137,78 +185,40 @@ def run(run_dir: Path) -> int:
     link.subscribe(keys.fault(info.run_id))
     transport.declare_alive(keys.alive(info.run_id, nodes.WORLD))
     link.watch_alive(keys.alive_all(info.run_id))
+    return session, transport, link
+
+
+def run(run_dir: Path) -> int:
+    from picket import kinds
+
+    install_exit_handlers()
+    info = RunInfo.read(run_dir)
+    sc = loads((run_dir / runinfo.SCENARIO).read_text())
+    table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
+    tel = kinds.node_class(sc, "telemetry")(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd",
+                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
+    events = _EventLog(run_dir / runinfo.EVENTS)
+    runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
+                    required=False)
+    session, transport, link = _open_link(info, run_dir, table)
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
-    world: Any = kinds.node_class(sc, "world")(sc, info.run_id, emit, node_tel)
-    fault_key = keys.fault(info.run_id)
-    # results/trajectory.json is streamed (a JSON list, one tick a line) to a part file and renamed
-    # at the end: the world keeps nothing per tick in memory
-    traj_part = run_dir / runinfo.RESULTS / ".trajectory.json.part"
-    traj = os.open(traj_part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
-    runinfo.append_whole(traj, b"[")  # a row per write: on a full disk the file ends with a whole row
-    n_rows = 0
-
-    def on_record(r: Any) -> None:
-        nonlocal n_rows
-        runinfo.append_whole(traj, (("\n" if n_rows == 0 else ",\n") + json.dumps(
-            {"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True)).encode())
-        n_rows += 1
-
-    world.on_record = on_record
-
-    started = False
-    alive: set[str] = set()  # the nodes whose liveliness token is up, as far as the world has seen
-
-    def note_alive(a: Any) -> None:
-        if a.alive is not None and a.sender != nodes.WORLD:
-            (alive.add if a.alive else alive.discard)(a.sender)
-
-    def take(a: Any) -> bool:
-        """One arrival during a tick: a command (True if it answered the tick), an injection, or a
-        node's liveliness change (a robot whose token goes is lost: see FaultApplier.on_node_lost)."""
-        if a.alive is not None:
-            note_alive(a)
-            if started and not a.alive:
-                world.on_node_lost(a.sender, time.time())
-            elif started and a.alive:
-                world.on_node_back(a.sender, time.time())
-            return False
-        if a.key == fault_key:
-            world.on_fault_event(a.delivered)
-            send_acks()
-            return False
-        return world.on_command(a.sender, a.delivered)
-
-    def send_kills() -> None:
-        for node in world.kill_requests:  # the launcher ends these processes
-            link.send(keys.ctl(info.run_id), [mav.MAVLink_node_status_message(
-                world.core.tick, world.sysid_of[node], mav.PICKET_NODE_KILLED)])
-        world.kill_requests.clear()
-
-    def send_acks() -> None:
-        if world.fault_acks:
-            link.send(keys.fault_ack(info.run_id), world.fault_acks)
-            world.fault_acks = []
-
-    def after_obs() -> None:
-        send_kills()
-        send_acks()
+    world: Any = kinds.node_class(sc, "world")(sc, info.run_id, events.emit, node_tel)
+    world.on_record = traj = _Trajectory(run_dir)
+    arr = _Arrivals(world, link, info.run_id)
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR
     timing = {"startup_s": None, "loop_s": None, "ticks": 0}
     try:
-        # ---- start-up: every node on standby
         t_start = time.monotonic()
         want = set(world.robots) | set(world.intruders)
-        if not _await_ready(want, link, transport, info.run_id, sc.runtime.startup_timeout, fault_key,
-                            world, send_acks, note_alive):
+        if not _await_ready(want, link, transport, info.run_id, sc.runtime.startup_timeout, arr.fault_key,
+                            world, arr.send_acks, arr.note_alive):
             status, code = "startup_failed", EXIT_STARTUP
             return code
         timing["startup_s"] = time.monotonic() - t_start
-        started = True
-        emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed,
-              "nodes": sorted(want)})
-        # ---- lock-step
+        arr.started = True
+        events.emit({"type": "run_start", "tick": 0, "run_id": info.run_id, "seed": sc.seed, "nodes": sorted(want)})
         timing["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
-        _lock_step(world, link, sc, run_dir, timing, take, after_obs)
+        _lock_step(world, link, sc, run_dir, timing, arr.take, arr.after_obs)
         status, reason, code = "finished", REASON_FINISHED, EXIT_OK
         return code
     except SystemExit as e:
@@ -225,21 +235,27 @@ def run(run_dir: Path) -> int:
         except Exception:
             pass
         try:
-            world.log_link_table()
-            try:
-                emit({"type": "run_end", "tick": world.core.tick, "status": status})
-            except OSError:  # a full disk: the file ends with the last whole event
-                pass
-            _write_results(run_dir, {**world.result(), "status": status, "exit_code": code, "timing": timing,
-                                     "trajectory_digest": world.trajectory_digest(), "events_written": events.n,
-                                     "link": link.report(), "usage": usage(), "draws": rng.drawn()},
-                           traj, traj_part)
-            _await_stopped(link, alive, note_alive)
+            _finish(run_dir, world, events, link, traj, arr, {"status": status, "exit_code": code, "timing": timing})
         finally:
             events.close()
             tel.close()
             transport.close()
             session.close()
+
+
+def _finish(run_dir: Path, world: Any, events: "_EventLog", link: Link, traj: _Trajectory, arr: _Arrivals,
+            verdict: dict[str, Any]) -> None:
+    """The run's end: the link table logged, run_end in events.jsonl, results/world.json and the
+    trajectory written, then up to STOP_GRACE s for the nodes to end."""
+    world.log_link_table()
+    try:
+        events.emit({"type": "run_end", "tick": world.core.tick, "status": verdict["status"]})
+    except OSError:  # a full disk: the file ends with the last whole event
+        pass
+    _write_results(run_dir, {**world.result(), **verdict, "trajectory_digest": world.trajectory_digest(),
+                             "events_written": events.n, "link": link.report(), "usage": usage(),
+                             "draws": rng.drawn()}, traj.fd, traj.part)
+    _await_stopped(link, arr.alive, arr.note_alive)
 
 
 class _EventLog:
