@@ -20,6 +20,7 @@ Nothing outside a kind's own folders asks which kind a scenario is: it asks its 
 from __future__ import annotations
 
 import importlib
+import os
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, Callable
@@ -28,6 +29,9 @@ from picket.registry import Registry
 
 #: the kind of a scenario file without ``kind = ...``
 DEFAULT = "intercept"
+#: modules (comma-separated) that register kinds from outside picket, each calling :func:`add`
+#: when imported; imported once, when this module is, in every process of a run (they inherit it)
+PLUGIN_ENV = "PICKET_KINDS"
 
 
 @dataclass(frozen=True)
@@ -148,3 +152,5 @@ add(Kind("nav", "picket.scenarios.nav", "NavScenario", "world.nav.node:NavWorldN
          ("law", "eps", "mu0", "safety", "collisions", "reached_goal", "min_clearance", "min_robot_separation", "robot_contacts",
           "gap_condition", "n_obstacles", "obstacles", "robots", "bad_commands", "moving", "merges",
           "obstacles_final", "obstacle_speed_ratio_max", "assumption_11_2", "clearance_t0"), "nav"))
+for _mod in filter(None, (m.strip() for m in os.environ.get(PLUGIN_ENV, "").split(","))):
+    importlib.import_module(_mod)

@@ -50,14 +50,14 @@ class Cli:
         self.out = out
         self.procs: list[subprocess.Popen] = []
 
-    def start(self, *args: str) -> subprocess.Popen:
+    def start(self, *args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
         p = subprocess.Popen([*PICKET, *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, start_new_session=True, preexec_fn=_default_signals)
+                             text=True, start_new_session=True, preexec_fn=_default_signals, env=env)
         self.procs.append(p)
         return p
 
-    def run(self, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-        p = self.start(*args)
+    def run(self, *args: str, timeout: float = 120.0, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+        p = self.start(*args, env=env)
         try:
             out, err = p.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:

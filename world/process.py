@@ -200,9 +200,10 @@ def run(run_dir: Path) -> int:
     events = _EventLog(run_dir / runinfo.EVENTS)
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
                     required=False)
-    session, transport, link = _open_link(info, run_dir, table)
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
+    # built before any Zenoh session: a node that fails to build ends the process at once
     world: Any = kinds.node_class(sc, "world")(sc, info.run_id, events.emit, node_tel)
+    session, transport, link = _open_link(info, run_dir, table)
     world.on_record = traj = _Trajectory(run_dir)
     arr = _Arrivals(world, link, info.run_id)
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR

@@ -135,7 +135,7 @@ class IgdWorldNode(FaultApplier):
                 "mean_epochs_per_period": (float(np.mean([p["epochs"] for p in core.periods]))
                                            if core.periods else None),
                 "epochs_ended": core.epochs_ended, "co_locations": core.co_locations,
-                "crossings": [], "intercepted": det, "condition_t0": None, "W": [], "W_rose": None,
+                "intercepted": det,
                 "impossible_commands": self.impossible_commands,
                 **self.fault_summary()}
 

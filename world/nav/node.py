@@ -176,7 +176,6 @@ class NavWorldNode(FaultApplier):
                 "obstacles": [_ob_dict(o) for o in sc.obstacles], "robots": robots,
                 "bad_commands": self.bad_commands,
                 "impossible_commands": self.impossible_commands,
-                "crossings": [], "intercepted": None, "escapes": None, "condition_t0": None, "W": [], "W_rose": None,
                 **self.fault_summary()}
 
     def trajectory_digest(self) -> str:
