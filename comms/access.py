@@ -1,4 +1,4 @@
-"""Who may join a run's Zenoh router, and what each node may do there (issue #19).
+"""Who may join a run's Zenoh router, and what each node may do there.
 
 The run's router (the launcher's session) admits only the run's processes: Zenoh ``usrpwd``
 authentication with one user per node (``world``, ``r<i>``, ``x<j>``, ``operator``), each password

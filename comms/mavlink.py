@@ -149,7 +149,7 @@ def key_secret(run_key: bytes, keyexpr: str) -> bytes:
     """The 32-byte MAVLink 2 signing secret of frames published on the Zenoh key ``keyexpr``:
     HKDF-SHA256 of the run's key with the key expression as ``info``. A frame signed for one key
     fails the signature check on every other key, so a genuine frame relayed onto another key is
-    refused (issue #19). Cached: a node uses a handful of keys (bounded LRU, hostile keys included)."""
+    refused. Cached: a node uses a handful of keys (bounded LRU, hostile keys included)."""
     if len(run_key) != 32:
         raise ValueError(f"the run key must be 32 bytes, not {len(run_key)}")
     return hkdf_sha256(run_key, _KEY_SALT, keyexpr.encode())

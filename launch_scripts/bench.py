@@ -1,4 +1,4 @@
-"""The benchmark suite (issue #9): every figure from one invocation on this machine.
+"""The benchmark suite: every figure from one invocation on this machine.
 
     picket bench [--sizes 5,10,30,100] [--ticks 400] [--repeat 3] [--igd-seeds 100] [--no-igd]
                  [--out DIR]

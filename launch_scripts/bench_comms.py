@@ -1,4 +1,4 @@
-"""The comms floor (a benchmark, issue #9's first figure): what one hop and one frame cost.
+"""The comms floor (a benchmark, the first figure of `picket bench`): what one hop and one frame cost.
 
     picket bench-comms [--pings 2000] [--frames 20000] [--out DIR]
 

@@ -1,4 +1,4 @@
-"""The soak benchmark (issue #8): a long multi-process run with its memory watched.
+"""The soak benchmark: a long multi-process run with its memory watched.
 
     picket soak [--ticks 100000] [--robots 10] [--telemetry] [--out DIR]
 
@@ -121,7 +121,7 @@ def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: flo
         t0 = time.monotonic()
         err_log = Path(td) / "stderr.log"  # a file, not a pipe: the run prints a progress line a
         # second, and a pipe nobody reads while the RSS is sampled fills (64 KiB: ~15 min) and
-        # blocks the launcher (issue #19: found by the first 100k-tick soak with telemetry)
+        # blocks the launcher
         p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=open(err_log, "w"), text=True,
                              start_new_session=True)
         series: dict[str, list[int]] = {}

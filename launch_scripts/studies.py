@@ -37,7 +37,7 @@ from picket.scenarios.load import resolve
 OUT_NAMES = {"intercept": "intercept.json", "dropout": "dropout_inprocess.json", "igd": "igd_inprocess.json"}
 
 CURVES = {
-    # The reference setting of issue #2: straight S of length 20.
+    # The reference setting: straight S of length 20.
     "straight": (CurveSpec("segment", points=((0.0, 0.0), (20.0, 0.0))),
                  RegionSpec("polygon", vertices=((0.0, 0.0), (20.0, 0.0), (20.0, 15.0), (0.0, 15.0)))),
     # A curved S: the lower 140 degrees of a circle of radius 10 (arc length 24.43 m); R the disk.

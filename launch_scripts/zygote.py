@@ -1,5 +1,5 @@
-"""A warm worker for in-process sweep runs (issue #9): it imports the engine once, then forks one
-fresh child per run, so a run no longer pays the ~0.47 s of interpreter start-up and imports.
+"""A warm worker for in-process sweep runs: it imports the engine once, then forks one fresh
+child per run, so a run does not pay the ~0.47 s of interpreter start-up and imports.
 
 Each run is still its own process: a child forked from a zygote that has imported but never run
 anything, so no state passes from one run to the next (every run starts from the same memory).

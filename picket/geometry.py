@@ -231,7 +231,6 @@ class ConvexPolygon:
 
     def _v(self) -> np.ndarray:
         v = np.asarray(self.vertices, float)
-        e = np.roll(v, -1, axis=0) - v
         area2 = float(np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1]))
         return v if area2 > 0 else v[::-1]
 

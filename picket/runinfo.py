@@ -92,7 +92,7 @@ def remove_key(run_dir: Path) -> None:
         pass
 
 
-#: errno values of a full disk (or quota): outputs say so in one line (issue #19)
+#: errno values of a full disk (or quota): outputs say so in one line
 DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 

@@ -13,7 +13,7 @@ observations to learn the current tick, and for SECONDS sends, every time it lea
   published again;
 - ``relay``: every genuine batch it overheard, published on the same kind of key of the next node
   (``obs/r1`` -> ``obs/r2``, ``cmd/r2`` -> ``cmd/r3``, ``nbr/idx/3`` -> ``nbr/idx/4``): the attack
-  that turned an interception into an escape before frames were bound to their keys (issue #19).
+  that turned an interception into an escape before frames were bound to their keys.
 
 With ``--as NODE`` it connects with NODE's Zenoh credentials (a compromised node's: derived from
 the run key, which the test hands it; it still signs nothing with it) and also holds the

@@ -1,13 +1,12 @@
 """Bad scenarios: one clear line naming the field, exit 2, no process left behind."""
 
-import re
 from pathlib import Path
 
 import pytest
 
 from conftest import SCENARIOS, procs_mentioning
 from picket.config import ConfigError
-from picket.scenarios.load import parse, read
+from picket.scenarios.load import parse
 
 GOOD = (SCENARIOS / "eps_straight.toml").read_text()
 

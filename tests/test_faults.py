@@ -1,4 +1,4 @@
-"""Comms fault models (issue #3): deterministic under a seed, statistically right, exact where
+"""Comms fault models: deterministic under a seed, statistically right, exact where
 they are geometric; and the whole chain in real processes."""
 
 import json

@@ -1,4 +1,4 @@
-"""Hostile input on the bus (issue #8, first part): 10,000 mutated batches through the frame decoder
+"""Hostile input on the bus: 10,000 mutated batches through the frame decoder
 and the link layer. Nothing raises, and every batch is accounted for: its frames are delivered (or
 dropped / held by the fault model, counted per sender), or the batch is counted as bad (bad frame,
 truncated, garbage, unknown message id, oversize, non-finite value, unsigned, forged, replayed)

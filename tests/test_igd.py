@@ -1,4 +1,4 @@
-"""IGD in the runtime (issue #4, in progress): the world, the agents, the game modes under faults."""
+"""IGD in the runtime: the world, the agents, the game modes under faults."""
 
 import numpy as np
 import pytest

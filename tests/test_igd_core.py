@@ -1,4 +1,4 @@
-"""IGD's pure core (issue #4, in progress): corridor geometry, payoff (7.23), the cooperative
+"""IGD's pure core: corridor geometry, payoff (7.23), the cooperative
 joint action (checked against brute force), the non-cooperative best response, link state."""
 
 import itertools

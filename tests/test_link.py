@@ -129,7 +129,7 @@ def test_frames_of_a_future_tick_wait_for_the_receiver():
     assert len(arr) == 1 and arr[0].tick == 5
 
 
-# ---- issue #8: signing and the publisher check
+# ---- signing and the publisher check
 
 KEY = bytes(range(32))
 

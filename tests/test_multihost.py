@@ -1,4 +1,4 @@
-"""Several hosts (issue #9): one run spread over three network namespaces joined by veth pairs.
+"""Several hosts: one run spread over three network namespaces joined by veth pairs.
 
 W holds a bridge, the launcher (its Zenoh router listens on W's bridge address), the world and the
 intruder; namespace A holds robots r1, r2, namespace B robots r3, r4 (``picket run --listen

@@ -280,7 +280,7 @@ def test_a_lost_robot_is_failed_for_its_teammates_and_a_restarted_one_comes_back
     robot's sensor sees it as a static body); on_node_back re-admits it a tick later."""
     from comms.mavlink import mav
     from launch_scripts.launcher import validate_file
-    from picket import kinds, nodes
+    from picket import kinds
     from picket.scenarios.load import resolve
 
     sc = resolve(validate_file(ROOT / "scenarios" / f"{name}.toml"), None, ROOT / "scenarios")

@@ -1,4 +1,4 @@
-"""The siege ring of Ch. 5–6 in the runtime (issue #5, in progress): the groups stay on their
+"""The siege ring of Ch. 5–6 in the runtime: the groups stay on their
 halves and in order; Theorem 5.1/5.2 necessity over many seeds; sufficiency measured, with pinned
 counter-examples; for several intruders, the guarantee that holds and the one that does not."""
 

@@ -3,7 +3,6 @@
 import json
 import os
 
-import pytest
 import signal
 import time
 

@@ -13,7 +13,7 @@ import pytest
 from agents.nav.vff import PSI_RULES, VffParams, attraction, repulsion, sink_particles, vff_step
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
-from picket.scenarios.nav import FieldSpec, ObstacleSpec, parse, random_field, resolve as nav_resolve
+from picket.scenarios.nav import FieldSpec, ObstacleSpec, random_field, resolve as nav_resolve
 from picket.obstacles import hit_points, scan
 from picket.scenarios.load import resolve
 from tests.conftest import load_summary, only_run_dir

@@ -64,7 +64,7 @@ class FaultApplier:
         self.rejoined: list[dict[str, Any]] = []  # restarted robots: node, tick lost, tick back
 
     def on_node_lost(self, node: str, wall: float) -> bool:
-        """A robot's process is gone (its Zenoh liveliness token disappeared; issue #8). From now on
+        """A robot's process is gone (its Zenoh liveliness token disappeared). From now on
         its command is not awaited; from the next tick on it is failed, like a killed robot: it
         stays where it is, a static body, and every teammate gets NODE_STATUS KILLED for it (IGD
         re-plans without it by Alg. 7.2; Ch. 10–11 robots see it as an obstacle). ``wall``: Unix

@@ -98,5 +98,5 @@ SPEED_TOL = 1e-5
 def impossible(value: float, limit: float) -> bool:
     """True when a commanded speed (m/s or rad/s) is beyond what the robot can do: |value| above
     ``limit`` by more than SPEED_TOL (relative). Our laws saturate at the limit; a command past it
-    comes from a broken or hostile sender, and the world counts and drops it (issue #8)."""
+    comes from a broken or hostile sender, and the world counts and drops it."""
     return abs(value) > limit * (1.0 + SPEED_TOL) + 1e-12

@@ -1,4 +1,4 @@
-"""Teammates outside a robot's component (igd.md, issue #17) as pure functions.
+"""Teammates outside a robot's component (igd.md) as pure functions.
 
 A robot knows where each teammate last was even when the link is down: a *record* (cell, age) —
 the cell, and the number of decision epochs since it held (0: at this epoch's start). Records come
@@ -20,7 +20,7 @@ cell and the king moves from it — and nobody tells i which:
   meet there instead of piling onto it, or keeping each other off it for ever);
 - ``"reach"``: i keeps free the reach of every outsider (both of a pair give way);
 - ``"cell"``: the cell of every outsider (it is taken to stay);
-- ``"ignore"``: outsiders are not there (the behaviour before issue #17).
+- ``"ignore"``: outsiders are not there.
 
 How age enters: a record counts while it is younger than ``absent_timeout_epochs`` — the clock
 after which a silent teammate is absent (Alg. 7.2): its cells then keep their high μ4 and nobody

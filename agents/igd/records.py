@@ -1,8 +1,8 @@
 """The IGD robot's records of its teammates' cells (agents/igd/outside.py): kept from their frames
 and from the joint actions it computed, shared in the epoch's snapshot (TEAM_CELLS), merged in a
 component, and what they give μ1 (cells kept free) and μ4 (other robots' positions). A mix-in of
-:class:`agents.igd.robot.IgdRobotNode`; ``robots.outsiders = "ignore"`` keeps the behaviour before
-issue #17 exactly (no TEAM_CELLS sent, records kept as before, outsiders not used)."""
+:class:`agents.igd.robot.IgdRobotNode`; with ``robots.outsiders = "ignore"`` no TEAM_CELLS is sent
+and outsiders are not used (a record is the latest direct frame, or relayed snapshot, of a teammate)."""
 
 from __future__ import annotations
 
@@ -26,8 +26,7 @@ class TeamRecords:
 
     def _note_cell(self, j: int, cell: int, tick: int, relayed: bool = False) -> None:
         """Teammate j was on ``cell`` at ``tick``: its record, unless it has a younger one (rule
-        "ignore": as before issue #17 — a direct frame always, a relayed one when its snapshot is
-        the latest of j)."""
+        "ignore": a direct frame always, a relayed one when its snapshot is the latest of j)."""
         tm = self.team[j]
         if self.outsiders == "ignore":
             if not relayed or tick >= tm.snap_tick:
@@ -38,7 +37,7 @@ class TeamRecords:
     def _seen_at(self, j: int, xy: tuple[float, float], tick: int) -> None:
         """j's NEIGHBOUR_STATE of ``tick``: a record of the cell it is heading for
         (picket/corridor.py: heading_cell, from its position a tick before), which it reaches
-        before the next epoch starts (rule "ignore": the cell it is in, as before issue #17)."""
+        before the next epoch starts (rule "ignore": the cell it is in)."""
         tm = self.team[j]
         if self.outsiders == "ignore":
             self._note_cell(j, self.c.cell_of(np.asarray(xy)), tick)

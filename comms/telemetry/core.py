@@ -67,7 +67,7 @@ class Columns:
 
 
 #: bytes that must stay free beside a recording file: below, the recording stops (rerun's batcher
-#: writes up to ~1 MiB at a time, and the run's results must still fit: issue #19)
+#: writes up to ~1 MiB at a time, and the run's results must still fit)
 LOW_SPACE = 2 * 1024 * 1024
 
 
@@ -103,7 +103,7 @@ class TelemetryCore:
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             # No footer on a part: the footer's manifest (one entry per chunk) is held in memory
-            # for the whole run (+1.1 KB a tick in the world, issue #19). The merge writes
+            # for the whole run (+1.1 KB a tick in the world). The merge writes
             # recording.rrd with its footer; a part reads back with RrdReader.stream().
             sinks.append(rr.FileSink(str(path), write_footer=False))
         if grpc_url:

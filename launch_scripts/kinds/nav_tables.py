@@ -127,7 +127,7 @@ def table_91(sc: Any, r: dict[str, Any]) -> list[str]:
                      f" | {'yes' if s['min_clearance'] >= eps - mu0 - 1e-9 else 'no'} |")
     low = min(s["min_clearance"] for s in segs)
     rc = r["agents"]["r1"]["rule_counts"]
-    lines += ["", f"The leader's rules: " + ", ".join(f"{k} {v}" for k, v in rc.items() if v) +
+    lines += ["", "The leader's rules: " + ", ".join(f"{k} {v}" for k, v in rc.items() if v) +
               f" — {rc['mpesa']} of {sum(rc.values())} steps are modified PESA (9.13)–(9.15); goal/free are "
               "our rule (straight at the goal when that clears every visible obstacle by ε).", "",
               f"{len(segs)} switching steps (thesis: 11); smallest distance {low * dm:.2f} dm against "

@@ -25,9 +25,9 @@ class RuntimeSpec:
     startup_timeout: float = 60.0
     stop_when_done: bool = True
     real_time: float = 0.0  # > 0: pace the ticks, wall s per simulated s (1 = real time); 0: flat out
-    signing: bool = True  # MAVLink 2 signing of every frame with a per-run key (issue #8)
+    signing: bool = True  # MAVLink 2 signing of every frame with a per-run key
     #: the run's own router admits only the run's nodes (Zenoh usrpwd with per-node passwords
-    #: from the run key) and lets each publish only on its own keys (access control; issue #19)
+    #: from the run key) and lets each publish only on its own keys (access control)
     auth: bool = True
     #: a robot process that dies mid-run: "continue" (the world marks it failed and the run goes
     #: on), "fail" (the run ends, failed), "restart" (a new process re-joins the run)

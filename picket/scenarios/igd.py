@@ -63,7 +63,7 @@ class CorridorSpec:
 #: outside.py, docs/igd.md): "yield" — of two robots that do not play together the higher id keeps
 #: the lower one's reach (its cell and king moves) free, the lower one keeps the other's cell free;
 #: "reach" — every robot keeps every outsider's reach free; "cell" — only its cell; "ignore" — not
-#: at all (the behaviour before issue #17).
+#: at all.
 Outsiders = Literal["yield", "reach", "cell", "ignore"]
 
 

@@ -48,7 +48,7 @@ def _shortest_scenario(kind: str) -> Path:
 def toy_registered():
     """The toy kind in this process's switchboard, as PICKET_KINDS would put it; gone after."""
     sys.path.insert(0, str(HERE))
-    import pursuit  # noqa: F401  (registers the kind)
+    import pursuit  # noqa: F401  (importing it registers the kind)
 
     yield
     kinds.KINDS.remove(TOY)
