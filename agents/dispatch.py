@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from comms.link import Arrival, Link
+from picket import nodes
 
 
 class Stop(Exception):
@@ -21,7 +22,7 @@ class WorldLost(Exception):
 def _addressed_to(name: str, msgs: list[Any]) -> bool:
     """Whether an observation batch is robot ``name``'s own: every ROBOT_OBS in it names that robot
     (an intruder's observation names no robot). Pure."""
-    i = int(name[1:]) if name.startswith("r") and name[1:].isdigit() else None
+    i = int(name[1:]) if nodes.is_robot(name) else None
     return all(m.index == i for m in msgs if m.get_type() == "ROBOT_OBS")
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 from comms import keys
+from picket import nodes
 
 #: HKDF salt of the Zenoh passwords (distinct from the MAVLink key secrets').
 _PW_SALT = b"picket/zenoh-usrpwd/v1"
@@ -49,7 +50,7 @@ def _reads(run: str, node: str) -> list[str]:
     if node == "operator":
         return [keys.fault_ack(run)]
     own = [keys.obs(run, node), keys.ctl(run)]
-    return own + [f"{root}/nbr/**"] if node.startswith("r") else own
+    return own + [f"{root}/nbr/**"] if nodes.is_robot(node) else own
 
 
 def _writes(run: str, node: str) -> list[str]:
@@ -59,7 +60,7 @@ def _writes(run: str, node: str) -> list[str]:
     if node == "operator":
         return [keys.fault(run)]
     out = [keys.cmd(run, node)]
-    if node.startswith("r"):
+    if nodes.is_robot(node):
         i = int(node[1:])
         out.append(keys.nbr_idx(run, i))
     return out

@@ -109,6 +109,6 @@ def origins(key: str, sender: str, names: "list[str] | tuple[str, ...]") -> list
     if sender == "operator":
         return [fault(run)]
     out = [cmd(run, sender)]
-    if sender.startswith("r") and sender[1:].isdigit():
+    if nodes.is_robot(sender):
         out.append(nbr_idx(run, int(sender[1:])))
     return out

@@ -20,6 +20,14 @@ def intruder(j: int) -> str:
     return f"x{int(j)}"
 
 
+def is_robot(node: str) -> bool:
+    return node[:1] == "r" and node[1:].isdigit()
+
+
+def is_intruder(node: str) -> bool:
+    return node[:1] == "x" and node[1:].isdigit()
+
+
 def sysid_table(n_robots: int, n_intruders: int) -> dict[int, str]:
     t = {WORLD_SYSID: WORLD}
     for i in range(1, n_robots + 1):

@@ -23,6 +23,7 @@ import numpy as np
 from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import TelemetryCore, BLUE, GREY, ORANGE, RED
 from comms.telemetry.intercept import events_view, intruder_targets, links_view, per_robot, robot_tabs, swarm_map
+from picket import nodes
 
 #: the value of agents/r<i>/mode per game (agents/igd/robot.py MODE_*)
 MODE_LEGEND = "0 coop, 1 non-coop, 2 absent, 3 sweep, 4 deploy"
@@ -51,7 +52,7 @@ class IgdLog:
         self._flip("world", "agents")
         self.rec.log("world/cells_grid", rr.Boxes2D(mins=[[0.0, 0.0]], sizes=[[corridor.width, corridor.height]],
                                                     colors=[GREY]), static=True)
-        self._style("world/robots", labels=[f"r{i + 1}" for i in range(n_robots)], colors=[BLUE],
+        self._style("world/robots", labels=[nodes.robot(i + 1) for i in range(n_robots)], colors=[BLUE],
                     radii=[0.15], class_ids=list(range(1, n_robots + 1)))
         self.send_views(layout(n_robots, corridor.width, corridor.height, n_intruders))
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
+from picket import nodes
 
 #: robots that get a "belief against truth" tab of their own (the map shows them all)
 ROBOT_TABS = 6
@@ -97,7 +98,7 @@ class InterceptLog:
         if marks:
             self.rec.log("world/ends", rr.Points2D([m[1] for m in marks], labels=[m[0] for m in marks],
                                                    colors=[GREY], radii=0.3), static=True)
-        self._style("world/intruders", labels=[f"x{j + 1}" for j in range(n_intruders)], radii=[0.25])
+        self._style("world/intruders", labels=[nodes.intruder(j + 1) for j in range(n_intruders)], radii=[0.25])
         self.send_views(layout(n_robots, np.vstack([region_outline, curve_pts]), n_intruders))
 
     def world_tick(self, robots_xy: np.ndarray, intruders_xy: np.ndarray, active: np.ndarray,

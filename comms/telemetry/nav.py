@@ -23,6 +23,7 @@ import numpy as np
 from comms.telemetry.blueprint import Layout, View, framed
 from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
 from comms.telemetry.intercept import events_view, links_view, per_robot, robot_tabs
+from picket import nodes
 
 
 def layout(n: int, law: str, frame: np.ndarray | None = None) -> Layout:
@@ -59,7 +60,7 @@ class NavLog:
             self.rec.log("world/obstacles", rr.LineStrips2D(outl, colors=[GREY], radii=0.03,
                                                             labels=[f"o{j}" for j in range(len(outl))]), static=True)
         self.rec.log("world/goals", rr.Points2D(core.goals, radii=0.12, colors=[GREEN]), static=True)
-        self._style("world/robots", labels=[f"r{i + 1}" for i in range(core.n)], colors=[BLUE],
+        self._style("world/robots", labels=[nodes.robot(i + 1) for i in range(core.n)], colors=[BLUE],
                     radii=[0.1], class_ids=list(range(1, core.n + 1)))
         self.rec.log("world/eps", rr.TextDocument(f"ε = {core.sc.robots.eps} m, μ0 = {core.sc.mu0} m, "
                                                   f"law {core.sc.robots.law}, safety {core.sc.robots.safety}"),

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from picket.config import ConfigError
+from picket import nodes
 
 
 def positive(path: str, v: float, what: str = "must be > 0") -> None:
@@ -94,7 +95,7 @@ def check_plugin_file(field: str, plugin: str, base_dir: Path | None) -> None:
 
 
 def check_fault_nodes(sc: Any, n: int) -> None:
-    names = {f"r{i}" for i in range(1, n + 1)}
+    names = {nodes.robot(i) for i in range(1, n + 1)}
     for j, f in enumerate(sc.faults):
         path = f"faults[{j}]"
         if f.kind == "kill" and f.node not in names:

@@ -79,15 +79,15 @@ class IgdWorldNode(FaultApplier):
                 continue
             typ = m.get_type()
             if typ == "VELOCITY_CMD" and math.isfinite(m.vx) and math.isfinite(m.vy):
-                if sender.startswith("r") and impossible(math.hypot(m.vx, m.vy), self.sc.robots.v):
+                if nodes.is_robot(sender) and impossible(math.hypot(m.vx, m.vy), self.sc.robots.v):
                     self.impossible_commands[sender] = self.impossible_commands.get(sender, 0) + 1
                     self._rv[nodes.index_of(sender) - 1] = (0.0, 0.0)  # counted, dropped: 0 this tick
-                elif sender.startswith("r"):
+                elif nodes.is_robot(sender):
                     self._rv[nodes.index_of(sender) - 1] = (m.vx, m.vy)
                 else:
                     self._iv[nodes.index_of(sender) - 1] = (m.vx, m.vy)
                 took = True
-            elif typ == "INTRUDER_ENTRY" and sender.startswith("x") and math.isfinite(m.x) and math.isfinite(m.y):
+            elif typ == "INTRUDER_ENTRY" and nodes.is_intruder(sender) and math.isfinite(m.x) and math.isfinite(m.y):
                 j = nodes.index_of(sender) - 1
                 if self.core.place(j, (m.x, m.y)):
                     st = self.core.intr[j]

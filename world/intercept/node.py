@@ -148,7 +148,7 @@ class WorldNode(FaultApplier):
             if getattr(m, "tick", -1) != t:
                 self.stale_commands += 1
                 continue
-            if typ == "CURVE_CMD" and sender.startswith("r"):
+            if typ == "CURVE_CMD" and nodes.is_robot(sender):
                 i = nodes.index_of(sender) - 1
                 if not _finite(m.u) or not 0 <= i < self.n:
                     self.bad_commands += 1
@@ -161,7 +161,7 @@ class WorldNode(FaultApplier):
                 self._u[i] = m.u
                 self._compliant[i] = bool(m.flags & mav.PICKET_CMD_COMPLIANT)
                 took = True
-            elif typ == "VELOCITY_CMD" and sender.startswith("x"):
+            elif typ == "VELOCITY_CMD" and nodes.is_intruder(sender):
                 j = nodes.index_of(sender) - 1
                 if not _finite(m.vx, m.vy) or not 0 <= j < self.m:
                     self.bad_commands += 1

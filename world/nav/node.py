@@ -82,7 +82,7 @@ class NavWorldNode(FaultApplier):
     def on_command(self, sender: str, msgs: list[Any]) -> bool:
         t = self.core.tick
         took = False
-        if not sender.startswith("r"):
+        if not nodes.is_robot(sender):
             return False
         i = nodes.index_of(sender) - 1
         if not 0 <= i < self.n:
