@@ -3,6 +3,7 @@ runtime and telemetry tables, and the checks of fault nodes and plug-in files.""
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,8 +13,9 @@ from picket.config import ConfigError
 from picket import nodes
 
 
-def positive(path: str, v: float, what: str = "must be > 0") -> None:
-    if not v > 0:
+def positive(path: str, v: float, what: str = "must be > 0", finite: bool = False) -> None:
+    """ConfigError naming ``path`` unless ``v`` is a number > 0 (and finite, with ``finite``)."""
+    if not (isinstance(v, (int, float)) and v > 0 and (not finite or math.isfinite(v))):
         raise ConfigError(path, f"{what}, not {v!r}")
 
 

@@ -37,12 +37,7 @@ from picket import rng
 from picket.config import ConfigError, load
 from picket.corridor import Corridor
 from picket.faultspec import FaultSpec
-from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, check_plugin_file
-
-
-def _pos(path: str, v: float) -> None:
-    if not v > 0:
-        raise ConfigError(path, f"must be > 0, not {v!r}")
+from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, check_plugin_file, positive
 
 
 @dataclass(frozen=True)
@@ -51,7 +46,7 @@ class CorridorSpec:
     k: int = 0
 
     def __post_init__(self) -> None:
-        _pos("R", self.R)
+        positive("R", self.R)
         if not 0 <= self.k <= 8:
             raise ConfigError("k", f"must be in 0..8, not {self.k}")
 
@@ -97,8 +92,8 @@ class IgdRobotsSpec:
     def __post_init__(self) -> None:
         if self.n < 0:
             raise ConfigError("n", f"must be >= 0, not {self.n}")
-        _pos("v", self.v)
-        _pos("lam", self.lam)
+        positive("v", self.v)
+        positive("lam", self.lam)
         if not 0 < self.w1 < 1:
             raise ConfigError("w1", f"must be in (0, 1) (thesis: w1 ∈ (0,1)), not {self.w1}")
         if self.link_timeout_epochs < 1 or self.absent_timeout_epochs < 1:
@@ -134,7 +129,7 @@ class IgdIntruderSpec:
     appear: float = -1.0
 
     def __post_init__(self) -> None:
-        _pos("v", self.v)
+        positive("v", self.v)
         if self.deadline < 0:
             raise ConfigError("deadline", f"must be >= 0 s (0: one sweep period), not {self.deadline!r}")
         if self.appear_min < 0:
@@ -161,8 +156,8 @@ class IgdScenario:
     faults: tuple[FaultSpec, ...] = ()
 
     def __post_init__(self) -> None:
-        _pos("dt", self.dt)
-        _pos("duration", self.duration)
+        positive("dt", self.dt)
+        positive("duration", self.duration)
         if not self.intruders:
             raise ConfigError("intruders", "at least one [[intruders]] is needed")
         c = self.corridor.build()

@@ -39,15 +39,14 @@ from picket import rng
 from picket.config import ConfigError, load
 from picket.faultspec import FaultSpec
 from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
-from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes
+from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, positive
 
 LAWS = ("pesa", "mpesa", "trap", "vff")
 LEADER_LAWS = ("pesa", "mpesa")
 
 
 def _pos(path: str, v: float) -> None:
-    if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
-        raise ConfigError(path, f"must be > 0, not {v!r}")
+    positive(path, v, finite=True)
 
 
 def _nonneg(path: str, v: float) -> None:
