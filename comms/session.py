@@ -11,6 +11,8 @@ import json
 import os
 from dataclasses import dataclass
 
+from typing import Any
+
 import zenoh
 
 #: Default lease (ms) of every session: a frozen process is declared gone after about this long.
@@ -110,3 +112,17 @@ def open_router(ep: ZenohEndpoints, dictionary: str, acl: dict) -> zenoh.Session
         return zenoh.open(c)
     finally:
         os.unlink(path)
+
+
+def reaches_router(session: zenoh.Session) -> bool:
+    """Whether this client session still reaches a router (Zenoh's own view of its links)."""
+    try:
+        return bool(list(session.info.routers_zid()))
+    except Exception:
+        return False
+
+
+def subscribe(session: zenoh.Session, key: str, on_payload: Any) -> Any:
+    """A subscriber on ``key`` calling ``on_payload(payload bytes, key)`` for each put; the caller
+    undeclares it (``.undeclare()``)."""
+    return session.declare_subscriber(key, lambda sample: on_payload(sample.payload.to_bytes(), str(sample.key_expr)))

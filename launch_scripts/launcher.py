@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from comms import access, keys
+from comms.session import reaches_router
 from launch_scripts import router
 from launch_scripts.outdir import writable_dir
 from launch_scripts.progress import RunProgress
@@ -275,8 +276,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     ``tls``: (certificate, private key, CA) PEM files of a router listening on ``tls/`` endpoints;
     the children trust that CA only (docs/multihost.md).
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
-    prints its last lines then), instead of getting their old handlers back.
-    Raises ConfigError (nothing started) for a bad ``place`` or ``listen`` with ``connect``."""
+    prints its last lines then). ConfigError (nothing started) for bad ``place``/``listen``."""
     sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
     place = place or {}
     rid = run_id or make_run_id(sc)
@@ -311,7 +311,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
                   f"(world + {sc.n_robots} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
         status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
         signals.shutdown = True
-        if code != EXIT_OK and connect and not router.router_up(rsession):
+        if code != EXIT_OK and connect and not reaches_router(rsession):
             reason = f"the external router {', '.join(connect)} went away; then {reason}"
         # after a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes): WORLD_LOST_GRACE s before the SIGTERM

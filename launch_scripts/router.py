@@ -1,6 +1,6 @@
 """The run's Zenoh router as the launcher holds it: opened on loopback, on given endpoints (with
 TLS and the run's access control) or as a client of an external router; whether it is still up;
-and the world's kill requests it hears on the ctl key."""
+and the world's kill requests it hears on the ctl key. Zenoh itself is behind comms/session.py."""
 
 from __future__ import annotations
 
@@ -80,14 +80,6 @@ def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[s
     raise RuntimeError("could not open the run's Zenoh router on loopback")
 
 
-def router_up(session: Any) -> bool:
-    """Whether this client session still reaches a router (Zenoh's own view of its links)."""
-    try:
-        return bool(list(session.info.routers_zid()))
-    except Exception:
-        return False
-
-
 def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
     """A queue of the node numbers the world asks the launcher to end (NODE_STATUS KILLED on the
     ctl key, from the world's system id only), and its subscriber."""
@@ -98,16 +90,18 @@ def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]
     kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
     dec = Decoder(run_key, bound=True)
 
-    def _on_ctl(sample: Any) -> None:
+    def _on_ctl(payload: bytes, key: str) -> None:
         try:
-            for m in dec.decode(sample.payload.to_bytes(), str(sample.key_expr)):
+            for m in dec.decode(payload, key):
                 if m.get_type() == "NODE_STATUS" and m.status == mav.PICKET_NODE_KILLED \
                         and m.get_srcSystem() == nodes.WORLD_SYSID:
                     kills.put(int(m.node))
         except Exception:
             pass
 
-    return kills, router.declare_subscriber(keys.ctl(rid), _on_ctl)
+    from comms.session import subscribe
+
+    return kills, subscribe(router, keys.ctl(rid), _on_ctl)
 
 
 def close(session: Any, ctl_sub: Any) -> None:
