@@ -95,10 +95,9 @@ def replayed_faults(events: str | Path) -> tuple:
     from picket.faultspec import FaultSpec
 
     out = []
-    p = Path(events)
-    if not p.is_file():
-        raise ConfigError("--replay-faults", f"file not found: {events}")
-    for n, line in enumerate(p.read_text().splitlines(), 1):
+    from picket.config import read_text
+
+    for n, line in enumerate(read_text(events, "--replay-faults").splitlines(), 1):
         try:
             ev = json.loads(line)
         except ValueError:

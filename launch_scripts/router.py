@@ -29,8 +29,12 @@ def check_tls(listen: tuple[str, ...], tls: tuple[str, str, str] | None) -> None
     if not wants:
         raise ConfigError("--tls-cert", "TLS files need a --listen tls/IP:PORT endpoint")
     for flag, f in zip(("--tls-cert", "--tls-key", "--tls-ca"), tls):
-        if not f or not Path(f).is_file():
-            raise ConfigError(flag, f"not a file: {f!r}")
+        try:
+            ok = bool(f) and Path(f).is_file()
+        except (OSError, ValueError):
+            ok = False
+        if not ok:
+            raise ConfigError(flag, f"not a file: {f[:80]!r}")
 
 
 def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],

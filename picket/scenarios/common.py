@@ -87,11 +87,16 @@ def check_common(sc: Any) -> None:
 
 
 def check_plugin_file(field: str, plugin: str, base_dir: Path | None) -> None:
-    """A plug-in file must exist (relative paths: to the scenario's directory)."""
+    """A plug-in file must exist (relative paths: to the scenario's directory); a path the system
+    cannot even look up (too long, a NUL) is a ConfigError too."""
     pp = Path(plugin)
     if not pp.is_absolute() and base_dir is not None:
         pp = base_dir / pp
-    if not pp.is_file():
+    try:
+        found = pp.is_file()
+    except (OSError, ValueError) as e:
+        raise ConfigError(field, f"bad plug-in path {plugin[:80]!r}: {getattr(e, 'strerror', None) or e}") from None
+    if not found:
         raise ConfigError(field, f"plug-in file not found: {plugin}")
 
 
