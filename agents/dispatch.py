@@ -22,7 +22,7 @@ class WorldLost(Exception):
 def _addressed_to(name: str, msgs: list[Any]) -> bool:
     """Whether an observation batch is robot ``name``'s own: every ROBOT_OBS in it names that robot
     (an intruder's observation names no robot). Pure."""
-    i = int(name[1:]) if nodes.is_robot(name) else None
+    i = nodes.index_of(name) if nodes.is_robot(name) else None
     return all(m.index == i for m in msgs if m.get_type() == "ROBOT_OBS")
 
 

@@ -54,7 +54,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     idx = nodes.index_of(node_name)
     tel = kinds.node_class(sc, "telemetry")(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
                                             info.grpc_url, info.telemetry and sc.telemetry.enabled)
-    ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
+    ep = ZenohEndpoints.from_dict(info.endpoints)
     session = open_session(ep, **info.credentials(run_dir, node_name))
     transport = ZenohTransport(session)
     node: Any = None

@@ -61,8 +61,7 @@ def _writes(run: str, node: str) -> list[str]:
         return [keys.fault(run)]
     out = [keys.cmd(run, node)]
     if nodes.is_robot(node):
-        i = int(node[1:])
-        out.append(keys.nbr_idx(run, i))
+        out.append(keys.nbr_idx(run, nodes.index_of(node)))
     return out
 
 

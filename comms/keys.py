@@ -110,5 +110,5 @@ def origins(key: str, sender: str, names: "list[str] | tuple[str, ...]") -> list
         return [fault(run)]
     out = [cmd(run, sender)]
     if nodes.is_robot(sender):
-        out.append(nbr_idx(run, int(sender[1:])))
+        out.append(nbr_idx(run, nodes.index_of(sender)))
     return out

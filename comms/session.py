@@ -36,6 +36,11 @@ class ZenohEndpoints:
     tls_cert: str = ""
     tls_key: str = ""
 
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "ZenohEndpoints":
+        """The endpoints as runtime.json holds them (JSON lists for the tuples)."""
+        return ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
 
 #: The environment variable zenoh reads its runtime thread counts from (RON), once per process.
 RUNTIME_ENV = "ZENOH_RUNTIME"

@@ -177,7 +177,7 @@ class _Arrivals:
 def _open_link(info: RunInfo, run_dir: Path, table: dict[int, str]) -> tuple[Any, Any, Link]:
     """The world's Zenoh session, transport and link: commands and injections in, every node's
     liveliness watched, its own token declared."""
-    ep = ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in info.endpoints.items()})
+    ep = ZenohEndpoints.from_dict(info.endpoints)
     session = open_session(ep, **info.credentials(run_dir, nodes.WORLD))
     transport = ZenohTransport(session)
     link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table, signing_key=info.key(run_dir))
