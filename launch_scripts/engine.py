@@ -122,7 +122,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     from pathlib import Path
 
     from launch_scripts.launcher import validate_file
-    from launch_scripts.summary import build, policy_verdict
+    from launch_scripts.summary import build, link_counts, policy_verdict
     from picket import runinfo
     from picket.scenarios.load import resolve
 
@@ -134,10 +134,10 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     rd = Path(out) / run_id
     rd.mkdir(parents=True, exist_ok=True)
     r = run_inprocess(sc, run_id)
-    links = {f"{s}->{name}": c for name, rep in r["links"].items() for s, c in rep["links_in"].items()}
+    links, decode = link_counts({}, {name: {"link": rep} for name, rep in r["links"].items()})
     verdict = policy_verdict(r["agents"]) or ("finished", 0, "")
     summary = {**build(sc, run_id, rng.drawn(), verdict, time.monotonic() - t0, {**r, "trajectory_digest": r["digest"]},
-                       links, {name: rep["decode"] for name, rep in r["links"].items()}, r["agents"]),
+                       links, decode, r["agents"]),
                "engine": "inprocess", "recording": None}
     runinfo.write_text_atomic(rd / runinfo.EVENTS, "".join(json.dumps(ev, sort_keys=True) + "\n" for ev in r["events"]))
     runinfo.write_json_atomic(rd / runinfo.SUMMARY, summary)

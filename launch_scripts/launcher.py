@@ -33,12 +33,13 @@ from launch_scripts.progress import RunProgress
 from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
 from launch_scripts.viewer import Live
 from picket import kinds, nodes, runinfo
-from picket.config import ConfigError
+from picket.config import ConfigError, read_text
 from picket.contracts import ScenarioSpec
 from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo
 from picket.scenarios.common import check_seed
 from picket.scenarios.load import dumps, read, resolve
+
 #: bytes of disk held from the start for summary.json (runinfo.reserve; 12 KiB for 7 nodes),
 #: plus 2 KiB a node
 SUMMARY_RESERVE = 16 * 1024
@@ -95,8 +96,6 @@ def replayed_faults(events: str | Path) -> tuple:
     from picket.faultspec import FaultSpec
 
     out = []
-    from picket.config import read_text
-
     for n, line in enumerate(read_text(events, "--replay-faults").splitlines(), 1):
         try:
             ev = json.loads(line)

@@ -1,6 +1,6 @@
 """The run's Zenoh router as the launcher holds it: opened on loopback, on given endpoints (with
-TLS and the run's access control) or as a client of an external router; whether it is still up;
-and the world's kill requests it hears on the ctl key. Zenoh itself is behind comms/session.py."""
+TLS and the run's access control) or as a client of an external router, and the world's kill
+requests it hears on the ctl key. Zenoh itself is behind comms/session.py."""
 
 from __future__ import annotations
 

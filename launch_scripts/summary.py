@@ -28,7 +28,7 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
     res_dir = run_dir / runinfo.RESULTS
     world = _load_json(res_dir / "world.json") or {}
     agents = {ch.node: _load_json(res_dir / f"{ch.node}.json") for ch in children[1:]}
-    links, decode = _link_counts(world, agents)
+    links, decode = link_counts(world, agents)
     security = _security({"world": world, **agents}, sc)
     rec = run_dir / runinfo.RECORDING
     rec_err = _merge_recording(run_dir, rec)
@@ -100,7 +100,7 @@ def policy_verdict(agents: dict[str, Any]) -> tuple[str, int, str] | None:
         for n, (e, c) in errs.items()) + f"; the first traceback is in {runinfo.LOGS}/<node>.log"
 
 
-def _link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+def link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """Frames per directed link ("sender->receiver") and each node's decode counters, from the
     results the nodes wrote."""
     links: dict[str, Any] = {}

@@ -30,7 +30,6 @@ K1_LAWS = frozenset({"eps_general", "eps_simplified", "cell_guard", "balanced"})
 NEEDS_FAST_INTRUDER = frozenset({"eps_simplified", "k_simplified", "siege_simplified"})
 
 
-
 @dataclass(frozen=True)
 class CurveSpec:
     """The boundary segment S. Angles in degrees."""
