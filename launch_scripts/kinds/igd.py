@@ -14,18 +14,22 @@ COLUMNS = ("appeared", "detected", "missed", "epochs_per_full_scan", "coop_share
            "absent_share", "appear_time", "epochs_ended", "co_locations")
 
 
-def row(s: dict[str, Any]) -> dict[str, Any]:
+def _appeared_detected(intruders: list[dict[str, Any]]) -> tuple[int, int]:
     """An intruder "appeared" or not; a run's appeared intruders are detected, or missed (a crosser
-    that escaped, a hider not found in time)."""
+    that escaped, a hider not found in time). Returns (appeared, detected)."""
+    appeared = [x for x in intruders if x["appeared"] is not None]
+    return len(appeared), sum(1 for x in appeared if x["status"] == "detected")
+
+
+def row(s: dict[str, Any]) -> dict[str, Any]:
     g = s["igd"]
-    appeared = [x for x in g["intruders"] if x["appeared"] is not None]
-    det = sum(1 for x in appeared if x["status"] == "detected")
+    appeared, det = _appeared_detected(g["intruders"])
     modes: dict[str, int] = {}
     for a in (s.get("agents") or {}).values():
         for k, v in (a or {}).get("modes", {}).items():
             modes[k] = modes.get(k, 0) + v
     tot = sum(modes.values()) or 1
-    return {"appeared": len(appeared), "detected": det, "missed": len(appeared) - det,
+    return {"appeared": appeared, "detected": det, "missed": appeared - det,
             "epochs_per_full_scan": g.get("mean_epochs_per_period") or "",
             "coop_share": round(modes.get("coop", 0) / tot, 6), "noncoop_share": round(modes.get("noncoop", 0) / tot, 6),
             "absent_share": round(modes.get("absent", 0) / tot, 6),
@@ -50,11 +54,8 @@ METRICS = (
 
 
 def brief(s: dict[str, Any]) -> str:
-    g = s.get("igd") or {}
-    its = g.get("intruders") or []
-    appeared = [x for x in its if x.get("appeared") is not None]
-    det = sum(1 for x in appeared if x.get("status") == "detected")
-    return f"{len(appeared)} intruders appeared, {det} detected"
+    appeared, det = _appeared_detected((s.get("igd") or {}).get("intruders") or [])
+    return f"{appeared} intruders appeared, {det} detected"
 
 
 def exact(cfg: dict[str, Any], cfg_dir: Any) -> dict[str, Any]:

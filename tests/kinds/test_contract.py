@@ -38,7 +38,7 @@ def _shortest_scenario(kind: str) -> Path:
     found = []
     for p in sorted(SCENARIOS.glob("*.toml")):
         d = tomllib.loads(p.read_text())
-        if d.get("kind", kinds.DEFAULT) == kind and d.get("robots", {}).get("policy") != "plugin":
+        if d.get("kind", kinds.DEFAULT) == kind:
             found.append((float(d.get("duration", 1e9)), p.name, p))
     assert found, f"kind {kind!r} has no shipped scenario"
     return min(found)[2]

@@ -31,7 +31,6 @@ def step(st: PursuitState, vel: np.ndarray, target_v: np.ndarray, dt: float) -> 
 class PursuitWorld(FaultApplier):
     def __init__(self, sc: Any, run_id: str, emit: Callable[[dict[str, Any]], None], telemetry: Any = None):
         self.state = PursuitState(0, np.asarray(sc.robots.start, float), np.asarray(sc.target.start, float))
-        self.core = self.state  # what the shell reads: core.tick
         n = sc.n_robots
         self._init_world(sc, run_id, emit, telemetry, n, 0)
         self._vel = np.zeros((n, 2))
@@ -44,6 +43,11 @@ class PursuitWorld(FaultApplier):
         if self.tel is not None:
             self.tel.set_tick(0, sc.dt)
             self.tel.pursuit_static(n)
+
+    @property
+    def core(self) -> PursuitState:
+        """What the shells read (``core.tick``): the state itself."""
+        return self.state
 
     def _distance(self) -> float:
         return float(np.min(np.hypot(*(self.state.robots - self.state.target).T)))
@@ -84,7 +88,7 @@ class PursuitWorld(FaultApplier):
     def integrate(self, missing: set[str]) -> None:
         for n in sorted(missing):
             self.missing_commands[n] = self.missing_commands.get(n, 0) + 1
-        self.state = self.core = step(self.state, self._vel, np.asarray(self.sc.target.velocity, float), self.sc.dt)
+        self.state = step(self.state, self._vel, np.asarray(self.sc.target.velocity, float), self.sc.dt)
         self._digest.update(repr((self.state.tick, self.state.robots.round(12).tolist())).encode())
         self.min_distance = min(self.min_distance, self._distance())
         if self.captured_at is None and self.min_distance <= self.sc.capture_radius:
