@@ -33,11 +33,13 @@ def test_falsify_finds_a_premise_satisfying_start_that_law_3_15_fails_on_and_its
     s = load_summary(only_run_dir(out))
     assert s["escapes"] == 1 and s["condition_t0"][0]["holds"] is True
     assert s["crossings"][0]["margin"] == pytest.approx(b["robustness"], abs=1e-12)
-    # deterministic for a seed: the same search again gives the same evaluations
-    r = cli.run(*args[:-1], str(tmp_path / "b"), "--no-confirm", timeout=300)
+    # deterministic for a seed: the same search again, its generations on a Dask LocalCluster of
+    # two workers, gives the same evaluations and so the same worst case
+    r = cli.run(*args[:-1], str(tmp_path / "b"), "--no-confirm", "--cluster", "local:2", timeout=300)
     assert r.returncode == 0, r.stderr
     h = [(x["f"], x["values"]) for x in csv.DictReader(open(od / "history.csv"))]
     assert h == [(x["f"], x["values"]) for x in csv.DictReader(open(tmp_path / "b" / "eps_straight" / "history.csv"))]
+    assert json.loads((tmp_path / "b" / "eps_straight" / "result.json").read_text())["best"] == b
     assert wait_gone(str(tmp_path), 5) == []
 
 

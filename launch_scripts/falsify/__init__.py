@@ -1,7 +1,8 @@
 """``picket falsify``: search a scenario's free parameters for the run that does worst.
 
     picket falsify SCENARIO --over robots.start,intruders[0].start --budget 300 [--premise]
-                   [--bounds FIELD=LO:HI[,LO:HI]] [--seed S] [--jobs N] [--out DIR] [--dt-factor F]
+                   [--bounds FIELD=LO:HI[,LO:HI]] [--seed S] [--jobs N | --cluster ADDRESS] [--out DIR]
+                   [--dt-factor F]
 
 In the spirit of the falsification tools of ARCH-COMP (S-TaLiRo, Breach, PSY-TaLiRo): the
 *robustness* of a run is a number that is negative exactly when the claim under test fails, and
@@ -45,9 +46,11 @@ __all__ = ["Search", "confirm", "evaluate", "falsify", "free_params", "main",
 
 def falsify(path: str | Path, over: list[str], budget: int, premise: bool = False, seed: int = 0,
             out: str | Path = "falsify", bounds: dict[str, str] | None = None, jobs: int = 1,
-            quiet: bool = False, do_confirm: bool = True, dt_factor: int = 1) -> dict[str, Any]:
-    """The whole command: search, write history.csv, worst.toml and result.json under
-    ``<out>/<scenario name>/``, and re-run the worst case."""
+            quiet: bool = False, do_confirm: bool = True, dt_factor: int = 1,
+            cluster: str | None = None) -> dict[str, Any]:
+    """The whole command: search (on the Dask cluster at ``cluster``, if given), write
+    history.csv, worst.toml and result.json under ``<out>/<scenario name>/``, and re-run the
+    worst case (here)."""
     from launch_scripts.sweep import table as T
     from picket.runinfo import write_json_atomic
 
@@ -60,7 +63,18 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
     def save(h: list[dict[str, Any]]) -> None:
         T.write_csv(od / "history.csv", [{**e, "values": json.dumps(e["values"])} for e in h], cols)
 
-    history = search(s, budget, jobs, quiet, on_generation=save)
+    cl = None
+    if cluster is not None:
+        from launch_scripts.sweep.cluster import Cluster
+
+        cl = Cluster(cluster)
+        if not quiet:
+            print(cl.describe(), file=sys.stderr, flush=True)
+    try:
+        history = search(s, budget, jobs, quiet, on_generation=save, cluster=cl)
+    finally:
+        if cl is not None:
+            cl.close()
     save(history)
     best = worst(history, premise)
     res: dict[str, Any] = {"scenario": str(Path(path).resolve()), "over": over, "bounds": bounds or {},
@@ -93,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--premise", action="store_true", help="only points where the theorem's premise holds at t0")
     ap.add_argument("--bounds", action="append", default=[], metavar="FIELD=LO:HI[,LO:HI]")
     ap.add_argument("--seed", type=int, default=0, help="the search's seed (and the scenario's run seed)")
-    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=1, help="evaluations at once on this machine")
+    ap.add_argument("--cluster", default=None, metavar="ADDRESS",
+                    help="evaluate each generation on a Dask cluster: tcp://HOST:8786 or local:N (docs/cluster.md)")
     ap.add_argument("--out", default="falsify", help="parent directory of the outputs")
     ap.add_argument("--no-confirm", action="store_true", help="do not re-run the worst case at dt/5, dt/25, as processes")
     ap.add_argument("--dt-factor", type=int, default=1, metavar="F",
@@ -109,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError("--bounds", f"wants FIELD=LO:HI, not {b!r}")
             bounds[k.strip()] = v
         res = falsify(a.scenario, [f.strip() for f in a.over.split(",") if f.strip()], a.budget, a.premise, a.seed,
-                      a.out, bounds, a.jobs, do_confirm=not a.no_confirm, dt_factor=a.dt_factor)
+                      a.out, bounds, a.jobs, do_confirm=not a.no_confirm, dt_factor=a.dt_factor, cluster=a.cluster)
     except ConfigError as e:
         print(f"picket: error: {a.scenario}: {e}", file=sys.stderr)
         return 2

@@ -75,16 +75,19 @@ class Search:
 
 
 def search(s: Search, budget: int, jobs: int = 1, quiet: bool = False, sigma0: float = 0.3,
-           on_generation: Callable[[list[dict[str, Any]]], None] | None = None) -> list[dict[str, Any]]:
+           on_generation: Callable[[list[dict[str, Any]]], None] | None = None,
+           cluster: Any = None) -> list[dict[str, Any]]:
     """CMA-ES (IPOP restarts, the population doubling) over the unit box until ``budget``
-    evaluations: every evaluation, in order, as {"eval", "generation", "x", "values", ...}."""
+    evaluations: every evaluation, in order, as {"eval", "generation", "x", "values", ...}.
+    A generation's candidates run on ``jobs`` processes here, or on ``cluster``
+    (launch_scripts/sweep/cluster.py: ``Cluster``); the history is the same either way."""
     import cma
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     history: list[dict[str, Any]] = []
     best = math.inf
     pool = None
-    if jobs > 1:
+    if jobs > 1 and cluster is None:
         import multiprocessing as mp
 
         pool = mp.get_context("spawn").Pool(jobs)
@@ -105,7 +108,8 @@ def search(s: Search, budget: int, jobs: int = 1, quiet: bool = False, sigma0: f
                 while not es.stop() and len(history) < budget:
                     X = es.ask()[: budget - len(history)]
                     args = [(s.data, s.base_dir, s.values(x), s.sc.seed, s.premise, s.dt_factor) for x in X]
-                    evs = pool.map(_eval_task, args) if pool else [_eval_task(a) for a in args]
+                    evs = (cluster.map(_eval_task, args) if cluster is not None else pool.map(_eval_task, args)
+                           if pool else [_eval_task(a) for a in args])
                     fs = [objective(ev, s.premise) for ev in evs]
                     for x, ev, f in zip(X, evs, fs):
                         history.append({"eval": len(history), "generation": gen, "restart": restart,

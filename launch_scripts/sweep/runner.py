@@ -25,17 +25,23 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from collections import Counter
+from typing import Any, Iterator, NamedTuple
 
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import Loaded, Task, build_id, dialect_id, read_experiment, tasks_of
+from launch_scripts.sweep.display import progress
 from launch_scripts.sweep.select import Selector
 from launch_scripts.sweep.workers import Stop, Zygotes, run_forked, run_spawned
 from picket.config import to_dict
 from picket.runinfo import write_json_atomic, write_text_atomic
 
 IDENTITY = "identity.json"
+#: timings.csv: each run this invocation made, its wall time (s), the worker that ran it ("" here)
+#: and when (epoch s)
+TIMINGS = ["run_id", "wall_s", "worker", "started", "ended"]
 
 
 def prepare(ld: Loaded, out: str | Path, record: bool, record_when: str | None, formats: tuple[str, ...],
@@ -44,6 +50,8 @@ def prepare(ld: Loaded, out: str | Path, record: bool, record_when: str | None, 
     sd = Path(out) / ld.ex.name
     (sd / "cfg").mkdir(parents=True, exist_ok=True)
     (sd / "runs").mkdir(exist_ok=True)
+    for part in (sd / "runs").glob(".in-*"):  # a run directory a killed driver was unpacking
+        shutil.rmtree(part, ignore_errors=True)
     for t in tasks_of(ld):
         c = sd / "cfg" / f"{t.cfg_key}.json"
         if not c.exists():
@@ -70,173 +78,158 @@ def _finished(rd: Path, identity: str) -> dict[str, Any] | None:
     return s if s.get("status") == "finished" else None
 
 
-def _argv(ld: Loaded, task: Task, cfg: Path, runs: Path, record: bool) -> list[str]:
-    if ld.ex.engine == "inprocess":
+@dataclass(frozen=True)
+class RowSpec:
+    """What running a row needs of its experiment: the kind (its row's columns), the engine
+    (``inprocess`` or ``processes``), the timeout (s) and whether processes rows record."""
+
+    kind: str
+    engine: str
+    timeout: float
+    record: bool = False
+
+    @staticmethod
+    def of(ld: Loaded, record: bool) -> "RowSpec":
+        return RowSpec(ld.kind, ld.ex.engine, float(ld.ex.timeout), record and ld.ex.engine == "processes")
+
+
+def _argv(spec: RowSpec, task: Task, cfg: Path, runs: Path) -> list[str]:
+    if spec.engine == "inprocess":
         return [sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", str(task.seed),
                 "--out", str(runs), "--run-id", task.run_id]
     argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
             "--out", str(runs), "--run-id", task.run_id]
-    return argv if record else argv + ["--no-telemetry"]
+    return argv if spec.record else argv + ["--no-telemetry"]
 
 
-def run_task(task: Task, ld: Loaded, sd: Path, procs: dict[int, Any], stopping: Any = None,
-             zygotes: Zygotes | None = None, record: bool = False) -> tuple[dict[str, Any], float]:
-    """One task: its row, and its wall time (−1 when an identical finished run was reused)."""
+def reused(task: Task, spec: RowSpec, sd: Path) -> dict[str, Any] | None:
+    """The row of a finished run of this task's identity already in ``sd``, or None."""
+    s = _finished(sd / "runs" / task.run_id, task.identity)
+    return None if s is None else T.row_from_summary(task, spec.kind, s, "finished", "")
+
+
+def run_task(task: Task, spec: RowSpec, sd: Path, procs: dict[int, Any], stopping: Any = None,
+             zygotes: Zygotes | None = None) -> tuple[dict[str, Any], float]:
+    """One task: its row, and its wall time (−1 when an identical finished run was reused).
+    Runs into ``sd/runs/<run_id>`` from the scenario ``sd/cfg/<cfg_key>.json``."""
     rd = sd / "runs" / task.run_id
-    s = _finished(rd, task.identity)
-    if s is not None:
-        return T.row_from_summary(task, ld.kind, s, "finished", ""), -1.0
+    row = reused(task, spec, sd)
+    if row is not None:
+        return row, -1.0
     if stopping is not None and stopping.is_set():
         raise Stop()
     if rd.exists():
         shutil.rmtree(rd)  # interrupted, failed, or another configuration's: run it again
     t0 = time.monotonic()
-    argv = _argv(ld, task, sd / "cfg" / f"{task.cfg_key}.json", sd / "runs", record)
-    if ld.ex.engine == "inprocess" and zygotes is not None:  # forked by a warm worker (same run)
-        code, err = run_forked(zygotes.get(), argv[3:], rd, ld.ex.timeout, procs, task.index, stopping)
+    argv = _argv(spec, task, sd / "cfg" / f"{task.cfg_key}.json", sd / "runs")
+    if spec.engine == "inprocess" and zygotes is not None:  # forked by a warm worker (same run)
+        code, err = run_forked(zygotes.get(), argv[3:], rd, spec.timeout, procs, task.index, stopping)
     else:
-        code, err = run_spawned(argv, ld.ex.timeout, procs, task.index, stopping)
+        code, err = run_spawned(argv, spec.timeout, procs, task.index, stopping)
     wall = time.monotonic() - t0
     try:
         s = json.loads((rd / "summary.json").read_text())
     except (OSError, ValueError):
         s = None
     if code == 0 and s and s.get("status") == "finished":
-        write_json_atomic(rd / IDENTITY, {"identity": task.identity, "engine": ld.ex.engine, "seed": task.seed,
+        write_json_atomic(rd / IDENTITY, {"identity": task.identity, "engine": spec.engine, "seed": task.seed,
                                           "point": task.point, "dt_factor": task.dt_factor, "picket": build_id()})
-        return T.row_from_summary(task, ld.kind, s, "finished", ""), wall
+        return T.row_from_summary(task, spec.kind, s, "finished", ""), wall
     reason = (s or {}).get("reason") or (err or "").strip().splitlines()[-1:] or ["failed"]
     if isinstance(reason, list):
         reason = reason[0] if reason else "failed"
     if code in (-signal.SIGINT, 130) or (s or {}).get("status") == "interrupted":
         raise Stop()
-    return T.row_from_summary(task, ld.kind, s, "failed", str(reason)), wall
+    return T.row_from_summary(task, spec.kind, s, "failed", str(reason)), wall
 
 
-#: s between progress lines of a sweep off a terminal (CI, nohup, a log file)
-LINE_EVERY = float(os.environ.get("PICKET_PROGRESS_EVERY", "5"))
+class Done(NamedTuple):
+    """A row as an executor gives it: its task and row, its wall time (s; −1: not run now), the
+    worker that ran it ("" here) and when (epoch s; 0 when not run now)."""
+
+    task: Task
+    row: dict[str, Any]
+    wall: float
+    worker: str
+    started: float
+    ended: float
 
 
-class _Lines:
-    """A sweep's progress off a terminal: one line every LINE_EVERY s (done, failed, ETA) on
-    stderr, from a timer thread, so a log shows the sweep alive even while every run is long."""
+class LocalPool:
+    """The rows on this host: ``jobs`` threads, each with a warm worker for in-process rows
+    (launch_scripts/sweep/cluster.py: ``ClusterRows`` is the same three calls on a cluster)."""
 
-    def __init__(self, name: str, total: int):
-        self.name, self.total = name, total
-        self.done = self.failed = 0
-        self.t0 = time.monotonic()
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, name="sweep-progress", daemon=True)
+    def __init__(self, spec: RowSpec, sd: Path, jobs: int):
+        self.spec, self.sd = spec, sd
+        self.procs: dict[int, Any] = {}
+        self.stopping = threading.Event()
+        self.interrupted = False
+        self.pool = ThreadPoolExecutor(max_workers=max(1, jobs))
+        self.zygotes = Zygotes(sd) if spec.engine == "inprocess" else None
+        self.futs: dict[Any, Task] = {}
 
-    def update(self, done: int, failed: int) -> None:
-        self.done, self.failed = done, failed
+    def _one(self, t: Task) -> Done:
+        t0 = time.time()
+        row, wall = run_task(t, self.spec, self.sd, self.procs, self.stopping, self.zygotes)
+        return Done(t, row, wall, "", t0 if wall >= 0 else 0.0, time.time() if wall >= 0 else 0.0)
 
-    def line(self) -> str:
-        el = time.monotonic() - self.t0
-        eta = f"{el / self.done * (self.total - self.done):.0f} s" if self.done else "?"
-        return (f"picket: sweep {self.name}: {self.done}/{self.total} runs done, {self.failed} failed, "
-                f"{el:.0f} s elapsed, ETA {eta}")
+    def run(self, tasks: list[Task]) -> Iterator[Done]:
+        self.futs = {self.pool.submit(self._one, t): t for t in tasks}
+        for f in as_completed(self.futs):
+            try:
+                yield f.result()
+            except Stop:
+                self.interrupted = True
 
-    def _run(self) -> None:
-        while not self.stop.wait(LINE_EVERY):
-            print(self.line(), file=sys.stderr, flush=True)
+    def stop(self) -> None:
+        """Ctrl-C: nothing new starts, and every running run's group gets SIGINT."""
+        self.stopping.set()
+        for f in self.futs:
+            f.cancel()
+        for p in list(self.procs.values()):
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
 
-    def __enter__(self) -> "_Lines":
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.stop.set()
-        self.thread.join(1.0)
-        print(self.line(), file=sys.stderr, flush=True)
-
-
-class _Bar:
-    """A sweep's progress on a terminal: rich's bar (done of total, failed, elapsed, ETA)."""
-
-    def __init__(self, name: str, total: int):
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
-
-        self.p = Progress(TextColumn(f"[bold]{name}"), BarColumn(), MofNCompleteColumn(),
-                          TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
-                          TimeRemainingColumn(), transient=False)
-        self.task = self.p.add_task("runs", total=total, info="")
-
-    def update(self, done: int, failed: int) -> None:
-        self.p.update(self.task, completed=done, info=f"{failed} failed")
-
-    def __enter__(self) -> "_Bar":
-        self.p.__enter__()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.p.__exit__(*exc)
-
-
-class _Silent:
-    def update(self, done: int, failed: int) -> None:
-        pass
-
-    def __enter__(self) -> "_Silent":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        pass
-
-
-def _progress(name: str, total: int, quiet: bool) -> Any:
-    """The sweep's progress display: none (quiet), a bar (a terminal) or timed lines (otherwise)."""
-    return _Silent() if quiet else _Bar(name, total) if sys.stderr.isatty() else _Lines(name, total)
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        if self.zygotes is not None:
+            self.zygotes.close()
 
 
 def run_tasks(ld: Loaded, sd: Path, tasks: list[Task], jobs: int, quiet: bool, record: bool,
-              on_row: Any = None) -> tuple[dict[int, dict[str, Any]], dict[int, float]]:
-    """Run ``tasks`` on ``jobs`` threads (each a warm worker for in-process runs). Rows by task
-    index and wall times of the runs made. ``on_row(rows)`` after each row (the table on disk).
-    Raises KeyboardInterrupt after Ctrl-C, with every running run's group stopped."""
+              on_row: Any = None, cluster: Any = None) -> tuple[dict[int, dict[str, Any]], list[Done]]:
+    """Run ``tasks`` on ``jobs`` threads here, or on ``cluster`` (launch_scripts/sweep/cluster.py).
+    Rows by task index, and the runs made (each a :class:`Done`). ``on_row(rows)`` after each row
+    (the table on disk). Raises KeyboardInterrupt after Ctrl-C, with every running run stopped."""
+    spec = RowSpec.of(ld, record)
     rows: dict[int, dict[str, Any]] = {}
-    walls: dict[int, float] = {}
-    procs: dict[int, Any] = {}
-    stopping = threading.Event()
+    made: list[Done] = []
+    ex = LocalPool(spec, sd, jobs) if cluster is None else cluster.rows(spec, sd)
     interrupted = False
-    prog = _progress(ld.ex.name, len(tasks), quiet)
-    with prog:
-        pool = ThreadPoolExecutor(max_workers=max(1, jobs))
-        zygotes = Zygotes(sd) if ld.ex.engine == "inprocess" else None
-        futs = {pool.submit(run_task, t, ld, sd, procs, stopping, zygotes, record): t for t in tasks}
+    with progress(ld.ex.name, len(tasks), quiet) as prog:
         try:
-            for f in as_completed(futs):
-                t = futs[f]
-                try:
-                    row, wall = f.result()
-                except Stop:
-                    interrupted = True
-                    continue
-                rows[t.index] = row
-                if wall >= 0:
-                    walls[t.index] = wall
-                prog.update(len(rows), sum(1 for r in rows.values() if r["status"] != "finished"))
+            for d in ex.run(tasks):
+                rows[d.task.index] = d.row
+                if d.wall >= 0:
+                    made.append(d)
+                prog.update(len(rows), sum(1 for r in rows.values() if r["status"] != "finished"),
+                            Counter(d.worker for d in made if d.worker))
                 if on_row is not None:
                     on_row(rows)
         except KeyboardInterrupt:
             interrupted = True
+        except BaseException:
+            ex.stop()
+            raise
         finally:
             if interrupted:
-                stopping.set()
-                for f in futs:
-                    f.cancel()
-                for p in list(procs.values()):
-                    try:
-                        os.killpg(p.pid, signal.SIGINT)
-                    except ProcessLookupError:
-                        pass
-            pool.shutdown(wait=True, cancel_futures=True)
-            if zygotes is not None:
-                zygotes.close()
-    if interrupted:
+                ex.stop()
+            ex.close()
+    if interrupted or ex.interrupted:
         raise KeyboardInterrupt
-    return rows, walls
+    return rows, made
 
 
 def write_tables(sd: Path, ld: Loaded, tasks: list[Task], rows: dict[int, dict[str, Any]],
@@ -266,25 +259,39 @@ def _record_asked(ex: Any, sets: dict[str, Any] | None) -> bool:
 def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bool = False,
           seeds: int | None = None, sets: dict[str, Any] | None = None, engine: str | None = None,
           record: bool | None = None, record_when: str | None = None, formats: tuple[str, ...] = ("csv",),
-          argv: list[str] | None = None) -> Path:
+          argv: list[str] | None = None, cluster: str | None = None) -> Path:
     """Run an experiment (resuming what an earlier run of the same configuration finished) and
     write its tables and statistics. ``record``: a recording of every row (default: the
     experiment's ``telemetry``, or ``--set telemetry.enabled``); ``record_when``: of the rows an
-    expression selects (launch_scripts/sweep/select.py), re-run with recording after the table."""
+    expression selects (launch_scripts/sweep/select.py), re-run with recording after the table.
+    ``cluster``: run the rows on a Dask cluster (launch_scripts/sweep/cluster.py: its address);
+    the re-runs with recording run here."""
     ld = read_experiment(path, seeds, sets, engine)
     selector = Selector(record_when, ld.kind) if record_when else None
     if record is None:
         record = _record_asked(ld.ex, sets)
-    sd = prepare(ld, out, record, record_when, formats, argv)
-    tasks = tasks_of(ld)
+    cl = None
+    if cluster is not None:
+        from launch_scripts.sweep.cluster import Cluster
 
-    def on_row(rows: dict[int, dict[str, Any]]) -> None:
-        write_tables(sd, ld, tasks, rows)
+        cl = Cluster(cluster)
+        if not quiet:
+            print(cl.describe(), file=sys.stderr, flush=True)
+    try:
+        sd = prepare(ld, out, record, record_when, formats, argv)
+        tasks = tasks_of(ld)
 
-    rows, walls = run_tasks(ld, sd, tasks, jobs, quiet, record and ld.ex.engine == "processes", on_row)
+        def on_row(rows: dict[int, dict[str, Any]]) -> None:
+            write_tables(sd, ld, tasks, rows)
+
+        rows, made = run_tasks(ld, sd, tasks, jobs, quiet, record, on_row, cl)
+    finally:
+        if cl is not None:
+            cl.close()
     write_tables(sd, ld, tasks, rows, formats)
-    T.write_csv(sd / "timings.csv", [{"run_id": tasks[i].run_id, "wall_s": f"{w:.3f}"} for i, w in sorted(walls.items())],
-                ["run_id", "wall_s"])
+    T.write_csv(sd / "timings.csv", [{"run_id": d.task.run_id, "wall_s": f"{d.wall:.3f}", "worker": d.worker,
+                                      "started": f"{d.started:.3f}", "ended": f"{d.ended:.3f}"}
+                                     for d in sorted(made, key=lambda d: d.task.index)], TIMINGS)
     main = [(t, rows[t.index]) for t in tasks if t.dt_factor == 1 and t.index in rows]
     want = [(t, r) for t, r in main if r["status"] == "finished" and (record or (selector and selector(r)))]
     from launch_scripts.sweep.rerun import record_rows
