@@ -98,11 +98,12 @@ def _running(driver: int, run_id: str | None, exclude: set[str]) -> tuple[int, s
 
 
 def _wait_running(driver: subprocess.Popen, run_id: str | None = None, exclude: set[str] = frozenset(),
-                  timeout: float = 60.0) -> tuple[int, str]:
+                  timeout: float = 60.0, root: int | None = None) -> tuple[int, str]:
+    """(worker pid, run id) of a row running under ``root`` (default: the driver's own workers)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         assert driver.poll() is None, driver.communicate()[1]
-        hit = _running(driver.pid, run_id, set(exclude))
+        hit = _running(root or driver.pid, run_id, set(exclude))
         if hit:
             return hit
         time.sleep(0.02)
@@ -161,6 +162,29 @@ def test_an_address_where_nothing_listens_is_one_line_and_exit_2_at_once(cli, tm
     assert r.returncode == 2 and "--cluster: local:N wants" in r.stderr and r.stderr.strip().count("\n") == 0
 
 
+def _wait_rows(p: subprocess.Popen, csv_path: Path, n: int, timeout: float = 120.0) -> None:
+    """Until the driver has written n rows (results.csv is rewritten atomically after each)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert p.poll() is None, p.communicate()[1]
+        if csv_path.is_file() and len(list(csv.DictReader(open(csv_path)))) >= n:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"fewer than {n} rows in {csv_path} after {timeout} s")
+
+
+def _wait_no_runs(worker: int, timeout: float = 30.0) -> None:
+    """Until no run is forked under the worker (its warm workers idle)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        zygotes = [c for c in psutil.Process(worker).children(recursive=True)
+                   if "launch_scripts.zygote" in " ".join(c.cmdline())]
+        if not any(z.children() for z in zygotes):
+            return
+        time.sleep(0.02)
+    raise AssertionError("a row kept running on the worker after the driver's Ctrl-C")
+
+
 class _Dask:
     """A scheduler and workers as separate processes (``dask scheduler``, ``dask worker``), on
     127.0.0.1, each in its own process group; ``close`` kills them all."""
@@ -213,7 +237,8 @@ def dask_cluster(tmp_path):
     d.close()
 
 
-def test_a_running_scheduler_places_rows_by_procs_and_refuses_a_worker_of_another_build(cli, tmp_path, dask_cluster):
+def test_a_running_scheduler_resumes_after_ctrl_c_places_rows_by_procs_and_refuses_another_build(cli, tmp_path,
+                                                                                                 dask_cluster):
     d = dask_cluster
     d.worker(nthreads=3, procs=2 * PROCS_PER_CORE)  # three threads, two cores' worth: two rows at once
     d.wait_workers(1)
@@ -221,7 +246,23 @@ def test_a_running_scheduler_places_rows_by_procs_and_refuses_a_worker_of_anothe
             "--set", "runtime.stop_when_done=false"]
     r = cli.run(*base, "--out", str(tmp_path / "pool"), "--jobs", "2", timeout=300)
     assert r.returncode == 0, r.stderr
+    # Ctrl-C stops the rows running on the worker: rows of ~36 s are gone within 10 s
+    p = cli.start(*base[:-3], "duration=1200", *base[-2:], "--out", str(tmp_path / "long"), "--cluster", d.address,
+                  env=_env(tmp_path))
+    _, first = _wait_running(p, root=d.procs[1].pid)
+    _wait_running(p, exclude={first}, root=d.procs[1].pid)  # two rows at once
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "interrupted" in err, err
+    _wait_no_runs(d.procs[1].pid, timeout=10)
+    # interrupted, then resumed on the cluster: the local pool's table
     out = tmp_path / "cl"
+    p = cli.start(*base, "--out", str(out), "--cluster", d.address, env=_env(tmp_path))
+    _wait_rows(p, out / "smoke" / "results.csv", 3)
+    p.send_signal(signal.SIGINT)  # Ctrl-C: the rows running on the worker are stopped too
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "interrupted" in err, err
+    _wait_no_runs(d.procs[1].pid)
     r = cli.run(*base, "--out", str(out), "--cluster", d.address, env=_env(tmp_path), timeout=300)
     assert r.returncode == 0, r.stderr
     assert "note:" not in r.stderr  # the scheduler retries a row once
@@ -249,3 +290,14 @@ def test_a_running_scheduler_places_rows_by_procs_and_refuses_a_worker_of_anothe
     assert not (tmp_path / "mm").exists()
     d.close()
     assert wait_gone(str(tmp_path), 10) == []  # the workers' warm workers and runs went with them
+
+
+@pytest.mark.parametrize("system,header", [("slurm", "#SBATCH --cpus-per-task=32"), ("pbs", "#PBS -l select=1:ncpus=32")])
+def test_the_hpc_example_asks_the_batch_system_for_workers_with_their_procs(system, header):
+    r = subprocess.run([sys.executable, str(ROOT / "docs" / "examples" / "hpc_cluster.py"), "--system", system,
+                        "--cores", "32", "--dry-run", "--host", "127.0.0.1"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert header in r.stdout and "export TMPDIR=" in r.stdout
+    assert f"{sys.executable} -m distributed.cli.dask_worker tcp://127.0.0.1:" in r.stdout
+    assert f"--nthreads 32 " in r.stdout and f"--resources procs={32 * PROCS_PER_CORE}" in r.stdout

@@ -1,14 +1,15 @@
 """The experiment runner: a grid of scenario parameters × seeds, resumable, each row the run it
 claims to be (launch_scripts/sweep/experiment.py: a run's identity).
 
-    picket sweep EXPERIMENT.toml [--jobs N] [--out DIR] [--engine E] [--seeds N] [--set K=V ...]
+    picket sweep EXPERIMENT.toml [--jobs N | --cluster ADDRESS] [--out DIR] [--engine E] [--seeds N] [--set K=V ...]
                  [--record | --record-when EXPR] [--format csv,parquet]
     picket report SWEEP_DIR
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]
     picket compare SWEEP_A SWEEP_B [--metrics]
 
 Modules: ``experiment`` (the file, the grid, identities, tasks), ``runner`` (running the tasks,
-resuming), ``workers`` (forked and spawned runs), ``table`` (rows and metrics per kind),
+resuming; the local pool), ``cluster`` and ``remote`` (the rows on a Dask cluster: the driver's
+and the worker's side), ``display`` (progress), ``cli`` (the commands), ``workers`` (forked and spawned runs), ``table`` (rows and metrics per kind),
 ``analysis`` and ``report`` (statistics, comparisons, dt convergence, what the seed varies, exact
 forms), ``figures``, ``select`` (``--record-when``), ``rerun`` (re-running rows).
 """

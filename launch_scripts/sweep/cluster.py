@@ -29,6 +29,7 @@ import math
 import os
 import socket
 import uuid
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -46,6 +47,7 @@ FORMS = "tcp://HOST:PORT (a running Dask scheduler) or local:N (N worker process
 PROCS_PER_CORE = int(os.environ.get("PICKET_PROCS_PER_CORE", "4"))
 RESOURCE = "procs"
 CONNECT_S = 5.0  # s: a scheduler that does not answer within this is an error
+WORKERS_S = 60.0  # s: a cluster that has no worker after this is an error
 KILLED_REASON = "its worker died twice while running it (Dask KilledWorker)"
 
 
@@ -131,8 +133,15 @@ class Cluster:
 
     def check(self) -> None:
         """ConfigError (one line) unless every worker runs the driver's build and dialect."""
-        self.client.wait_for_workers(1, timeout=60)
-        for w, ids in sorted(self.client.run(remote.identity).items()):
+        try:
+            self.client.wait_for_workers(1, timeout=WORKERS_S)
+            ids_of = self.client.run(remote.identity)
+        except TimeoutError:
+            raise ConfigError("--cluster", f"the scheduler at {self.address} has no worker "
+                              f"(waited {WORKERS_S:.0f} s)") from None
+        except Exception as e:  # a worker without picket (ModuleNotFoundError), or one that died
+            raise ConfigError("--cluster", f"a worker cannot run picket: {type(e).__name__}: {e}") from None
+        for w, ids in sorted(ids_of.items()):
             if tuple(ids) != self.expect:
                 raise ConfigError("--cluster", f"worker {w} runs picket {ids[0]} (dialect {ids[1]}), this "
                                   f"driver {self.expect[0]} (dialect {self.expect[1]}): install the driver's "
@@ -152,7 +161,15 @@ class Cluster:
         off = self.offers()
         line = (f"picket: cluster {self.address}: {len(off)} workers, {sum(off.values()):g} {RESOURCE} "
                 f"(picket {self.expect[0]})")
-        fails = self.client.run_on_scheduler(_allowed_failures)
+        def allowed_failures(dask_scheduler: Any = None) -> int:  # by value: the scheduler needs no picket
+            import dask
+
+            return int(dask.config.get("distributed.scheduler.allowed-failures"))
+
+        try:
+            fails = self.client.run_on_scheduler(allowed_failures)
+        except Exception:
+            fails = 1  # a scheduler that will not run code: nothing to say about its retries
         if fails != 1:
             line += f"; note: the scheduler retries a row {fails} times on worker deaths, not once (docs/cluster.md)"
         return line + (f"; dashboard {self.dashboard}" if self.dashboard else "")
@@ -160,7 +177,10 @@ class Cluster:
     def map(self, fn: Callable[..., Any], args: list[Any]) -> list[Any]:
         """``[fn(a) for a in args]`` on the workers, in order (falsify: one generation)."""
         futs = [self.client.submit(_checked, fn, self.expect, a, pure=False, retries=1) for a in args]
-        return self.client.gather(futs)
+        try:
+            return self.client.gather(futs)
+        except remote.Mismatch as e:
+            raise ConfigError("--cluster", str(e)) from None
 
     def rows(self, spec: RowSpec, sd: Path) -> "ClusterRows":
         return ClusterRows(self, spec, sd)
@@ -171,12 +191,6 @@ class Cluster:
             c.close(timeout=10)
         if self.local is not None:
             self.local.close(timeout=10)
-
-
-def _allowed_failures(dask_scheduler: Any = None) -> int:
-    import dask
-
-    return int(dask.config.get("distributed.scheduler.allowed-failures"))
 
 
 @dataclass
@@ -250,7 +264,7 @@ class ClusterRows:
             res = f.result()
         except remote.Mismatch as e:
             raise ConfigError("--cluster", str(e)) from None
-        except Stop:
+        except (Stop, CancelledError):  # the driver stopped it, or the scheduler lost it: resume redoes it
             self.interrupted = True
             return
         except Exception as e:  # the row raised twice, or its workers died twice
