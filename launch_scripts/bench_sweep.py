@@ -12,7 +12,11 @@ scheduler. Per configuration it prints:
   row written on the driver; the statistics afterwards are not timed, they are the same work);
 - ``overhead_ms``: per row, the row phase's slot time not spent inside a run,
   ``(wall × slots − Σ run walls) / rows``, where slots is the rows that can run at once;
-- ``same_table``: results.csv byte-identical to the first configuration's.
+- ``same_table``: results.csv byte-identical to the first configuration's;
+- ``task_ms`` (clusters): the cost of one task that does nothing through the same path (submit,
+  the worker's version check, the result back), over 400 such tasks;
+- ``packed_bytes``, ``unpack_ms``: a row's run directory as a worker sends it, and the driver's
+  time to write it into place (mean over the rows).
 
 With ``--out DIR`` the figures are also written to DIR/bench_sweep.json.
 """
@@ -31,7 +35,25 @@ from typing import Any
 from launch_scripts.outdir import help_text, out_file
 
 OUT_NAME = "bench_sweep.json"
+TRIVIAL = 400  # tasks that do nothing, to time the cluster path's per-task cost
 DEFAULT = Path(__file__).resolve().parent.parent / "experiments" / "igd_table71.toml"
+
+
+def _writes(sd: Path) -> dict[str, float]:
+    """What the driver writes per row on a cluster: the packed run directory (bytes, mean) and
+    the time to unpack it into place (ms, mean), over this sweep's run directories."""
+    from launch_scripts.sweep import remote
+
+    sizes, times = [], []
+    with tempfile.TemporaryDirectory(prefix="picket-bench-unpack-") as td:
+        for i, rd in enumerate(sorted(p for p in (sd / "runs").iterdir() if p.is_dir())):
+            data = remote.pack(rd)
+            t = time.perf_counter()
+            remote.unpack(data, Path(td) / f"r{i}")
+            times.append(time.perf_counter() - t)
+            sizes.append(len(data))
+    n = max(1, len(sizes))
+    return {"packed_bytes": round(sum(sizes) / n), "unpack_ms": round(1000 * sum(times) / n, 2)}
 
 
 def measure(path: Path, seeds: int, config: str, out: Path) -> dict[str, Any]:
@@ -51,20 +73,26 @@ def measure(path: Path, seeds: int, config: str, out: Path) -> dict[str, Any]:
 
         cl = Cluster(config)
     t1 = time.monotonic()
+    extra: dict[str, Any] = {}
     try:
         rows, made = run_tasks(ld, sd, tasks, jobs, True, False, None, cl)
+        t2 = time.monotonic()
+        if cl is not None:
+            t = time.perf_counter()
+            cl.map(abs, list(range(TRIVIAL)))  # the cluster path's cost of one task that does nothing
+            extra["task_ms"] = round(1000 * (time.perf_counter() - t) / TRIVIAL, 2)
     finally:
         if cl is not None:
             cl.close()
-    t2 = time.monotonic()
     write_tables(sd, ld, tasks, rows)
     wall = t2 - t1
     slots = max((sum(1 for e in made if e.started <= d.started < e.ended) for d in made), default=1)
+    extra.update(_writes(sd))
     return {"config": config, "rows": len(made), "slots": slots, "start_s": round(t1 - t0, 2),
             "row_phase_s": round(wall, 2), "rows_per_min": round(60 * len(made) / wall, 2),
             "mean_run_s": round(sum(d.wall for d in made) / max(1, len(made)), 3),
             "overhead_ms": round(1000 * (wall * slots - sum(d.wall for d in made)) / max(1, len(made)), 1),
-            "failed": sum(1 for r in rows.values() if r["status"] != "finished"),
+            "failed": sum(1 for r in rows.values() if r["status"] != "finished"), **extra,
             "table": (sd / "results.csv").read_text()}
 
 

@@ -122,7 +122,7 @@ def add_parsers(sub: Any) -> None:
     """sweep, rerun, report, compare, review."""
     sw = sub.add_parser("sweep", help="run an experiment: a parameter grid x seeds, resumable")
     sw.add_argument("experiment")
-    sw.add_argument("--jobs", type=int, default=1, help="runs at once (each is a multi-process run)")
+    sw.add_argument("--jobs", type=int, default=1, help="runs at once on this machine (with --cluster: the re-runs with recording)")
     sw.add_argument("--out", default="sweeps")
     sw.add_argument("--seeds", type=int, default=None, help="override the number of seeds (reduced runs)")
     sw.add_argument("--engine", choices=["processes", "inprocess"], default=None,

@@ -142,10 +142,9 @@ class Cluster:
         except Exception as e:  # a worker without picket (ModuleNotFoundError), or one that died
             raise ConfigError("--cluster", f"a worker cannot run picket: {type(e).__name__}: {e}") from None
         for w, ids in sorted(ids_of.items()):
-            if tuple(ids) != self.expect:
-                raise ConfigError("--cluster", f"worker {w} runs picket {ids[0]} (dialect {ids[1]}), this "
-                                  f"driver {self.expect[0]} (dialect {self.expect[1]}): install the driver's "
-                                  f"commit on every worker (docs/cluster.md)")
+            line = remote.mismatch(w, ids, self.expect)
+            if line:
+                raise ConfigError("--cluster", line)
 
     def offers(self) -> dict[str, float]:
         """Each worker's ``procs`` resource (0 when it declares none)."""
@@ -161,6 +160,7 @@ class Cluster:
         off = self.offers()
         line = (f"picket: cluster {self.address}: {len(off)} workers, {sum(off.values()):g} {RESOURCE} "
                 f"(picket {self.expect[0]})")
+
         def allowed_failures(dask_scheduler: Any = None) -> int:  # by value: the scheduler needs no picket
             import dask
 

@@ -67,13 +67,20 @@ def identity() -> tuple[str, str]:
     return _ids
 
 
+def mismatch(worker: str, theirs: tuple[str, str], expect: tuple[str, str]) -> str | None:
+    """The one line refusing a worker that runs ``theirs`` (build, dialect) for a driver that
+    runs ``expect``; None when they are the same."""
+    if tuple(theirs) == tuple(expect):
+        return None
+    return (f"worker {worker} runs picket {theirs[0]} (dialect {theirs[1]}), the driver {expect[0]} "
+            f"(dialect {expect[1]}): install the driver's commit on every worker (docs/cluster.md)")
+
+
 def check(expect: tuple[str, str]) -> None:
-    """Raise :class:`Mismatch` (one line naming both sides) unless this worker runs ``expect``."""
-    mine = identity()
-    if tuple(expect) != mine:
-        raise Mismatch(f"worker {socket.gethostname()} runs picket {mine[0]} (dialect {mine[1]}), the driver "
-                       f"{expect[0]} (dialect {expect[1]}): install the driver's commit on every worker "
-                       f"(docs/cluster.md)")
+    """Raise :class:`Mismatch` unless this worker runs ``expect``."""
+    line = mismatch(socket.gethostname(), identity(), expect)
+    if line:
+        raise Mismatch(line)
 
 
 def _state(token: str) -> tuple[dict[int, Any], threading.Event, Zygotes]:

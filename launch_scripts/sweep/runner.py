@@ -224,7 +224,7 @@ def run_tasks(ld: Loaded, sd: Path, tasks: list[Task], jobs: int, quiet: bool, r
             ex.stop()
             raise
         finally:
-            if interrupted:
+            if interrupted or ex.interrupted:
                 ex.stop()
             ex.close()
     if interrupted or ex.interrupted:
