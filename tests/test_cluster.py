@@ -84,14 +84,16 @@ def _running(driver: int, run_id: str | None, exclude: set[str]) -> tuple[int, s
         kids = psutil.Process(driver).children(recursive=True)
     except psutil.NoSuchProcess:
         return None
+    live = {k.pid for k in kids if k.status() != psutil.STATUS_ZOMBIE}
     for p in kids:
         try:
             zygote = p.parent()
-            if "launch_scripts.zygote" not in " ".join(zygote.cmdline()) or zygote.pid == driver:
-                continue
+            worker = zygote.parent()  # the Dask worker; once it is killed, its zygote's parent is another
+            if "launch_scripts.zygote" not in " ".join(zygote.cmdline()) or worker is None or worker.pid not in live:
+                continue  # not a run, or the dying run of a worker already killed
             rid = Path(os.readlink(f"/proc/{p.pid}/fd/2")).parent.name  # .../runs/<run id>/engine.stderr
             if (run_id is None or rid == run_id) and rid not in exclude:
-                return zygote.parent().pid, rid  # the zygote's parent: the Dask worker
+                return worker.pid, rid
         except (psutil.NoSuchProcess, psutil.AccessDenied, OSError, AttributeError):
             continue
     return None
@@ -194,7 +196,7 @@ class _Dask:
         self.port = _free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self._start(["scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard"],
-                    DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1")
+                    DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")
         deadline = time.monotonic() + 60
         while True:  # the scheduler is up when it accepts a connection
             try:
@@ -265,7 +267,7 @@ def test_a_running_scheduler_resumes_after_ctrl_c_places_rows_by_procs_and_refus
     _wait_no_runs(d.procs[1].pid)
     r = cli.run(*base, "--out", str(out), "--cluster", d.address, env=_env(tmp_path), timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "note:" not in r.stderr  # the scheduler retries a row once
+    assert "note:" not in r.stderr  # the scheduler leaves retries to the driver
     assert _table(out / "smoke") == _table(tmp_path / "pool" / "smoke")
     t = [(float(x["started"]), float(x["ended"])) for x in csv.DictReader(open(out / "smoke" / "timings.csv"))]
     at_once = max(sum(1 for s, e in t if s <= s0 < e) for s0, _ in t)

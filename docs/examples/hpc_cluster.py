@@ -23,7 +23,7 @@ def cluster(system: str, cores: int, memory: str, walltime: str, queue: str | No
 
     from launch_scripts.sweep.cluster import PROCS_PER_CORE, RESOURCE
 
-    dask.config.set({"distributed.scheduler.allowed-failures": 1})  # one retry per row
+    dask.config.set({"distributed.scheduler.allowed-failures": 0})  # picket counts the retries
     cls, tmp = {"slurm": (dask_jobqueue.SLURMCluster, "${SLURM_TMPDIR:-/tmp}"),
                 "pbs": (dask_jobqueue.PBSCluster, "${TMPDIR:-/tmp}")}[system]
     return cls(cores=cores, processes=1, memory=memory, walltime=walltime, queue=queue,

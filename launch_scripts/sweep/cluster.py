@@ -10,10 +10,11 @@ Rules the driver keeps whatever the cluster does:
 - **Nothing lost, nothing doubled.** A row is written by the driver only (its run directory,
   unpacked atomically, with identity.json: the row's identity hash); a finished row is never
   submitted again, so a resumed sweep, with or without ``--cluster``, runs only what is missing.
-- **Retries.** A row whose worker dies is run again elsewhere by the scheduler; one that fails
-  twice (its workers died twice, or it raised twice) is recorded as failed with the reason. The
-  local cluster's scheduler is started with ``distributed.scheduler.allowed-failures = 1``; a
-  remote scheduler should be too (docs/cluster.md), and the driver says so when it is not.
+- **Retries.** A row whose worker dies while running it is submitted again (another worker, or
+  the dead one's replacement); one whose workers died twice, or that raised twice, is recorded
+  as failed with the reason. The driver counts the deaths itself: the local cluster's scheduler
+  runs with ``distributed.scheduler.allowed-failures = 0`` (a death ends the task at once), and
+  a remote scheduler should too (docs/cluster.md); the driver says so when it does not.
 - **Resources.** Each row asks for ``procs`` (:func:`demand`): the processes it runs at once. A
   worker offers what its share of a host carries (``--resources procs=N``; ``local:N`` gives each
   worker ``cores × PROCS_PER_CORE / N``), so the scheduler never places more rows on a host than
@@ -29,6 +30,7 @@ import math
 import os
 import socket
 import uuid
+from collections import Counter
 from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +51,7 @@ RESOURCE = "procs"
 CONNECT_S = 5.0  # s: a scheduler that does not answer within this is an error
 WORKERS_S = 60.0  # s: a cluster that has no worker after this is an error
 KILLED_REASON = "its worker died twice while running it (Dask KilledWorker)"
+DEATHS = 2  # worker deaths that fail a row
 
 
 def parse(address: str) -> tuple[str, Any]:
@@ -87,7 +90,7 @@ def _local(n: int) -> Any:
     import dask
     from distributed import LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": 1})
+    dask.config.set({"distributed.scheduler.allowed-failures": 0})  # the driver retries (ClusterRows)
     offer = max(1, math.floor((os.cpu_count() or 1) * PROCS_PER_CORE / n))
     return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                         dashboard_address="127.0.0.1:0", resources={RESOURCE: offer}, silence_logs=logging.ERROR)
@@ -169,18 +172,30 @@ class Cluster:
         try:
             fails = self.client.run_on_scheduler(allowed_failures)
         except Exception:
-            fails = 1  # a scheduler that will not run code: nothing to say about its retries
-        if fails != 1:
-            line += f"; note: the scheduler retries a row {fails} times on worker deaths, not once (docs/cluster.md)"
+            fails = 0  # a scheduler that will not run code: nothing to say about its retries
+        if fails != 0:
+            line += (f"; note: the scheduler itself reruns a row up to {fails} times when its worker dies "
+                     f"(allowed-failures), and picket retries on top (docs/cluster.md)")
         return line + (f"; dashboard {self.dashboard}" if self.dashboard else "")
 
     def map(self, fn: Callable[..., Any], args: list[Any]) -> list[Any]:
         """``[fn(a) for a in args]`` on the workers, in order (falsify: one generation)."""
-        futs = [self.client.submit(_checked, fn, self.expect, a, pure=False, retries=1) for a in args]
+        from distributed import KilledWorker
+
+        def submit(a: Any) -> Any:
+            return self.client.submit(_checked, fn, self.expect, a, pure=False, retries=1)
+
+        futs = [submit(a) for a in args]
+        out = []
         try:
-            return self.client.gather(futs)
+            for a, f in zip(args, futs):
+                try:
+                    out.append(f.result())
+                except KilledWorker:  # its worker died while running it: once more (DEATHS)
+                    out.append(submit(a).result())
         except remote.Mismatch as e:
             raise ConfigError("--cluster", str(e)) from None
+        return out
 
     def rows(self, spec: RowSpec, sd: Path) -> "ClusterRows":
         return ClusterRows(self, spec, sd)
@@ -203,6 +218,8 @@ class ClusterRows:
     sd: Path
     interrupted: bool = False
     futs: dict[Any, Task] = field(default_factory=dict)
+    waiting: list[Task] = field(default_factory=list)
+    deaths: Counter[int] = field(default_factory=Counter)  # task index -> its workers that died running it
 
     def _prepare(self, todo: list[Task]) -> None:
         """Each row's job and ``procs``; ``self.want``, the most any row asks for."""
@@ -223,8 +240,8 @@ class ClusterRows:
     def slots(self) -> int:
         """Rows the workers can run at once now: per worker its threads, or fewer when its
         ``procs`` carry fewer of the largest row. The driver keeps no more than this submitted,
-        so a worker's death marks only the rows it was running (Dask counts every row assigned
-        to a dead worker towards its retries, started or not)."""
+        so a row is not queued behind another on a worker, and a worker's death ends only the
+        row it was running."""
         ws = self.cl.client.scheduler_info(n_workers=-1)["workers"].values()
         n = 0
         for w in ws:
@@ -234,8 +251,8 @@ class ClusterRows:
 
     def _submit(self, t: Task) -> Any:
         job, res = self.jobs[t.index]
-        return self.cl.client.submit(_row, job, key=f"picket-row-{t.run_id}-{self.cl.token[:8]}",
-                                     resources=res, retries=1, pure=False)
+        key = f"picket-row-{t.run_id}-{self.cl.token[:8]}-{self.deaths[t.index]}"
+        return self.cl.client.submit(_row, job, key=key, resources=res, retries=1, pure=False)
 
     def run(self, tasks: list[Task]) -> Iterator[Done]:
         from distributed import as_completed
@@ -248,11 +265,11 @@ class ClusterRows:
             else:
                 yield Done(t, row, -1.0, "", 0.0, 0.0)
         self._prepare(todo)
-        waiting, self.futs = list(reversed(todo)), {}
+        self.waiting, self.futs = list(reversed(todo)), {}
         ac = as_completed()
-        while waiting or self.futs:
-            while waiting and len(self.futs) < self.slots():
-                t = waiting.pop()
+        while self.waiting or self.futs:
+            while self.waiting and len(self.futs) < self.slots():
+                t = self.waiting.pop()
                 f = self._submit(t)
                 self.futs[f] = t
                 ac.add(f)
@@ -260,6 +277,8 @@ class ClusterRows:
             yield from self._done(self.futs.pop(f), f)
 
     def _done(self, t: Task, f: Any) -> Iterator[Done]:
+        from distributed import KilledWorker
+
         try:
             res = f.result()
         except remote.Mismatch as e:
@@ -267,7 +286,14 @@ class ClusterRows:
         except (Stop, CancelledError):  # the driver stopped it, or the scheduler lost it: resume redoes it
             self.interrupted = True
             return
-        except Exception as e:  # the row raised twice, or its workers died twice
+        except KilledWorker:  # its worker died while running it: once more, elsewhere, then failed
+            self.deaths[t.index] += 1
+            if self.deaths[t.index] < DEATHS:
+                self.waiting.append(t)
+                return
+            yield Done(t, T.row_from_summary(t, self.spec.kind, None, "failed", KILLED_REASON), -1.0, "", 0.0, 0.0)
+            return
+        except Exception as e:  # the row raised twice
             yield Done(t, T.row_from_summary(t, self.spec.kind, None, "failed", _reason(e)), -1.0, "", 0.0, 0.0)
             return
         remote.unpack(res["tar"], self.sd / "runs" / t.run_id)
@@ -293,9 +319,5 @@ class ClusterRows:
 
 
 def _reason(e: BaseException) -> str:
-    from distributed import KilledWorker
-
-    if isinstance(e, KilledWorker):
-        return KILLED_REASON
     first = (str(e).strip().splitlines() or [""])[0]
     return f"{type(e).__name__}: {first}"[:200]
