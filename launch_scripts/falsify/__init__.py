@@ -63,18 +63,10 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
     def save(h: list[dict[str, Any]]) -> None:
         T.write_csv(od / "history.csv", [{**e, "values": json.dumps(e["values"])} for e in h], cols)
 
-    cl = None
-    if cluster is not None:
-        from launch_scripts.sweep.cluster import Cluster
+    from launch_scripts.sweep.cluster import connected
 
-        cl = Cluster(cluster)
-        if not quiet:
-            print(cl.describe(), file=sys.stderr, flush=True)
-    try:
+    with connected(cluster, quiet) as cl:
         history = search(s, budget, jobs, quiet, on_generation=save, cluster=cl)
-    finally:
-        if cl is not None:
-            cl.close()
     save(history)
     best = worst(history, premise)
     res: dict[str, Any] = {"scenario": str(Path(path).resolve()), "over": over, "bounds": bounds or {},

@@ -29,9 +29,11 @@ import logging
 import math
 import os
 import socket
+import sys
 import uuid
 from collections import Counter
 from concurrent.futures import CancelledError
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -206,6 +208,22 @@ class Cluster:
             c.close(timeout=10)
         if self.local is not None:
             self.local.close(timeout=10)
+
+
+@contextmanager
+def connected(address: str | None, quiet: bool = False) -> Iterator[Cluster | None]:
+    """The cluster at ``address`` (its line printed unless ``quiet``), closed afterwards; None
+    for no address (the caller's local pool)."""
+    if address is None:
+        yield None
+        return
+    cl = Cluster(address)
+    try:
+        if not quiet:
+            print(cl.describe(), file=sys.stderr, flush=True)
+        yield cl
+    finally:
+        cl.close()
 
 
 @dataclass

@@ -270,14 +270,9 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     selector = Selector(record_when, ld.kind) if record_when else None
     if record is None:
         record = _record_asked(ld.ex, sets)
-    cl = None
-    if cluster is not None:
-        from launch_scripts.sweep.cluster import Cluster
+    from launch_scripts.sweep.cluster import connected
 
-        cl = Cluster(cluster)
-        if not quiet:
-            print(cl.describe(), file=sys.stderr, flush=True)
-    try:
+    with connected(cluster, quiet) as cl:
         sd = prepare(ld, out, record, record_when, formats, argv)
         tasks = tasks_of(ld)
 
@@ -285,9 +280,6 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
             write_tables(sd, ld, tasks, rows)
 
         rows, made = run_tasks(ld, sd, tasks, jobs, quiet, record, on_row, cl)
-    finally:
-        if cl is not None:
-            cl.close()
     write_tables(sd, ld, tasks, rows, formats)
     T.write_csv(sd / "timings.csv", [{"run_id": d.task.run_id, "wall_s": f"{d.wall:.3f}", "worker": d.worker,
                                       "started": f"{d.started:.3f}", "ended": f"{d.ended:.3f}"}
