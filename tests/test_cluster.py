@@ -84,7 +84,13 @@ def _running(driver: int, run_id: str | None, exclude: set[str]) -> tuple[int, s
         kids = psutil.Process(driver).children(recursive=True)
     except psutil.NoSuchProcess:
         return None
-    live = {k.pid for k in kids if k.status() != psutil.STATUS_ZOMBIE}
+    live = set()
+    for k in kids:
+        try:
+            if k.status() != psutil.STATUS_ZOMBIE:
+                live.add(k.pid)
+        except psutil.NoSuchProcess:  # ended since it was listed
+            pass
     for p in kids:
         try:
             zygote = p.parent()
@@ -177,11 +183,18 @@ def _wait_rows(p: subprocess.Popen, csv_path: Path, n: int, timeout: float = 120
 
 def _wait_no_runs(worker: int, timeout: float = 30.0) -> None:
     """Until no run is forked under the worker (its warm workers idle)."""
+    def runs() -> bool:
+        for c in psutil.Process(worker).children(recursive=True):
+            try:
+                if "launch_scripts.zygote" in " ".join(c.cmdline()) and c.children():
+                    return True
+            except psutil.NoSuchProcess:  # ended since it was listed
+                continue
+        return False
+
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        zygotes = [c for c in psutil.Process(worker).children(recursive=True)
-                   if "launch_scripts.zygote" in " ".join(c.cmdline())]
-        if not any(z.children() for z in zygotes):
+        if not runs():
             return
         time.sleep(0.02)
     raise AssertionError("a row kept running on the worker after the driver's Ctrl-C")
