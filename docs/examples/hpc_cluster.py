@@ -1,5 +1,5 @@
 """A Dask cluster on SLURM or PBS for ``picket sweep --cluster`` and ``picket falsify --cluster``
-(docs/cluster.md#hpc). Run it on the login node, inside tmux or screen; it keeps the scheduler
+(docs/cluster.md, "HPC"). Run it on the login node, inside tmux or screen; it keeps the scheduler
 up and ``--jobs`` worker jobs queued, and prints the address to give picket.
 
     python docs/examples/hpc_cluster.py --system slurm --jobs 8 --cores 32 --memory 64GB \\

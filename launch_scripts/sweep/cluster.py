@@ -46,7 +46,7 @@ from launch_scripts.sweep.workers import Stop
 from picket.config import ConfigError
 
 FORMS = "tcp://HOST:PORT (a running Dask scheduler) or local:N (N worker processes on this machine)"
-#: lock-step processes a core carries at once within the Zenoh lease (docs/cluster.md#resources):
+#: lock-step processes a core carries at once within the Zenoh lease (docs/cluster.md, "Resources"):
 #: an in-process row, CPU-bound, asks for a whole core's worth
 PROCS_PER_CORE = int(os.environ.get("PICKET_PROCS_PER_CORE", "4"))
 RESOURCE = "procs"
