@@ -151,10 +151,15 @@ class Cluster:
             if line:
                 raise ConfigError("--cluster", line)
 
+    def workers(self) -> dict[str, tuple[int, float]]:
+        """Each worker's threads and ``procs`` resource (0 when it declares none), now."""
+        ws = self.client.scheduler_info(n_workers=-1)["workers"]
+        return {a: (int(w.get("nthreads", 1)), float((w.get("resources") or {}).get(RESOURCE, 0)))
+                for a, w in ws.items()}
+
     def offers(self) -> dict[str, float]:
         """Each worker's ``procs`` resource (0 when it declares none)."""
-        ws = self.client.scheduler_info(n_workers=-1)["workers"]
-        return {a: float((w.get("resources") or {}).get(RESOURCE, 0)) for a, w in ws.items()}
+        return {a: offer for a, (_, offer) in self.workers().items()}
 
     @property
     def dashboard(self) -> str | None:
@@ -178,7 +183,8 @@ class Cluster:
         if fails != 0:
             line += (f"; note: the scheduler itself reruns a row up to {fails} times when its worker dies "
                      f"(allowed-failures), and picket retries on top (docs/cluster.md)")
-        return line + (f"; dashboard {self.dashboard}" if self.dashboard else "")
+        dash = self.dashboard
+        return line + (f"; dashboard {dash}" if dash else "")
 
     def map(self, fn: Callable[..., Any], args: list[Any]) -> list[Any]:
         """``[fn(a) for a in args]`` on the workers, in order (falsify: one generation)."""
@@ -260,11 +266,9 @@ class ClusterRows:
         ``procs`` carry fewer of the largest row. The driver keeps no more than this submitted,
         so a row is not queued behind another on a worker, and a worker's death ends only the
         row it was running."""
-        ws = self.cl.client.scheduler_info(n_workers=-1)["workers"].values()
         n = 0
-        for w in ws:
-            offer = float((w.get("resources") or {}).get(RESOURCE, 0))
-            n += min(int(w.get("nthreads", 1)), int(offer // self.want) if self.want > 0 and offer else 1 << 30)
+        for threads, offer in self.cl.workers().values():
+            n += min(threads, int(offer // self.want) if self.want > 0 and offer else 1 << 30)
         return max(1, n)
 
     def _submit(self, t: Task) -> Any:
@@ -309,13 +313,17 @@ class ClusterRows:
             if self.deaths[t.index] < DEATHS:
                 self.waiting.append(t)
                 return
-            yield Done(t, T.row_from_summary(t, self.spec.kind, None, "failed", KILLED_REASON), -1.0, "", 0.0, 0.0)
+            yield self._failed(t, KILLED_REASON)
             return
         except Exception as e:  # the row raised twice
-            yield Done(t, T.row_from_summary(t, self.spec.kind, None, "failed", _reason(e)), -1.0, "", 0.0, 0.0)
+            yield self._failed(t, _reason(e))
             return
         remote.unpack(res["tar"], self.sd / "runs" / t.run_id)
         yield Done(t, res["row"], res["wall"], res["worker"], res["started"], res["ended"])
+
+    def _failed(self, t: Task, reason: str) -> Done:
+        """A row that never finished on any worker: failed, with ``reason``, and no run timed."""
+        return Done(t, T.row_from_summary(t, self.spec.kind, None, "failed", reason), -1.0, "", 0.0, 0.0)
 
     def stop(self) -> None:
         """Ctrl-C: cancel what has not started, and stop this sweep's running rows on every worker."""

@@ -24,10 +24,10 @@ import signal
 import sys
 import threading
 import time
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from collections import Counter
 from typing import Any, Iterator, NamedTuple
 
 from launch_scripts.sweep import table as T
