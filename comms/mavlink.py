@@ -14,7 +14,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import hmac
-import math
 import importlib.util
 import os
 import sys
@@ -24,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Iterable
+
+from comms import codec
 
 _DIALECT_DIR = Path(__file__).with_name("dialect")
 _XML = _DIALECT_DIR / "picket.xml"
@@ -102,6 +103,9 @@ def _load() -> ModuleType:
 
 #: The generated dialect module (``MAVLink``, ``MAVLink_*_message`` classes, enums).
 mav: Any = _load()
+
+#: The compiled wire layout of every message of the dialect, by id (comms/codec.py).
+LAYOUTS: dict[int, codec.Layout] = codec.build(mav, sorted(_DIALECT_DIR.glob("*.xml")))
 
 #: Message ids of our own dialect, name -> id.
 MSG_IDS: dict[str, int] = {
@@ -220,11 +224,12 @@ class Encoder:
         sg, clock = self._m.signing, self._clock
         if clock is not None:
             sg.timestamp = max(sg.timestamp, clock.t)
-        frame = msg.pack(self._m)
+        m = self._m
+        frame = codec.pack(LAYOUTS[msg.id], msg, m.seq, m.srcSystem, m.srcComponent, sg)
         if clock is not None:
             clock.t = sg.timestamp
-        self._m.seq = (self._m.seq + 1) % 256
-        return bytes(frame)
+        m.seq = (m.seq + 1) % 256
+        return frame
 
     def batch(self, msgs: list[Any]) -> bytes:
         return b"".join(self.pack(m) for m in msgs)
@@ -269,16 +274,7 @@ class DecodeStats:
 
 def finite_fields(msg: Any) -> bool:
     """True when every float field of ``msg`` (scalars and arrays) is finite."""
-    for name, typ in zip(msg.fieldnames, msg.fieldtypes):
-        if typ not in ("float", "double"):
-            continue
-        v = getattr(msg, name)
-        if isinstance(v, (list, tuple)):
-            if not all(math.isfinite(x) for x in v):
-                return False
-        elif not math.isfinite(v):
-            return False
-    return True
+    return LAYOUTS[msg.id].finite(msg)
 
 
 class Decoder:
@@ -356,7 +352,13 @@ class Decoder:
         memo = self._memo
         if memo is None or type(payload) is not bytes:
             frames = self._split(payload)
-            return None if frames is None else [msg for msg in frames if self._value_ok(msg)]
+            if frames is None:
+                return None
+            out = [msg for msg in frames if LAYOUTS[msg.id].finite(msg)]
+            if len(out) == len(frames):  # the common case: one count, no call per frame
+                self.stats.frames_ok += len(out)
+                return out
+            return [msg for msg in frames if self._value_ok(msg)]
         checked = memo.get(payload)
         if checked is None:
             frames = self._split(payload)
@@ -375,8 +377,7 @@ class Decoder:
         n = len(payload)
         if n == 0:
             return None
-        m = self._m
-        sg = m.signing
+        sg, header = self._m.signing, mav.MAVLink_header
         saved = (dict(sg.stream_timestamps), sg.timestamp) if self.signed else None
         frames: list[Any] = []
         i = 0
@@ -387,8 +388,8 @@ class Decoder:
                 flen = 12 + payload[i + 1] + (13 if payload[i + 2] & 0x01 else 0)
                 if i + flen > n or payload[i + 2] & 0xFE or (self.signed and not payload[i + 2] & 0x01):
                     raise ValueError
-                msg = m.decode(bytearray(payload[i:i + flen]))
-                if msg.get_msgId() < 0 or msg.get_type() in ("UNKNOWN", "BAD_DATA"):
+                msg = codec.unpack(LAYOUTS, payload[i:i + flen], sg, header)
+                if msg is None:
                     raise ValueError
                 frames.append(msg)
                 i += flen

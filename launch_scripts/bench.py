@@ -1,7 +1,7 @@
 """The benchmark suite: every figure from one invocation on this machine.
 
     picket bench [--sizes 5,10,30,100] [--ticks 400] [--repeat 3] [--igd-seeds 100] [--no-igd]
-                 [--out DIR]
+                 [--no-rerun] [--json] [--out DIR]
 
 1. **Comms floor** — the Zenoh round trip between two processes through a loopback router and
    MAVLink encode/decode µs per frame (``launch_scripts/bench_comms.py``).
@@ -10,12 +10,15 @@
    a 16-m deep region, one intruder walking waypoints so the run never ends early) at fixed
    density for each N: ``picket run`` as real processes (world + N robots + 1 intruder),
    telemetry off, dt = 0.05 s, ``--ticks`` ticks. Per N: ticks/s of the lock-step loop (the
-   world's, start-up excluded), the real-time factor (ticks/s · dt), tick time / comms floor,
+   world's, start-up excluded), the real-time factor (ticks/s · dt), tick time / round trip,
    MAVLink frames and Zenoh batches sent and frames received per tick (every node's link
    counters), CPU ms per tick of each kind of process (getrusage of each process, the launcher's
    including the Zenoh router's threads), the peak RSS of each process (ru_maxrss) and of the
    whole run (the sum of VmRSS of every process, sampled every 0.2 s). The growth exponent of
-   frames per tick against N is the least-squares slope of log(frames/tick) on log N.
+   frames per tick against N is the least-squares slope of log(frames/tick) on log N. Each run is
+   followed by its **null-protocol floor** (launch_scripts/floor.py, comms/floor.py): the same
+   processes, router, session config and lease exchanging bare payloads with no MAVLink, law or
+   physics; ``tick / floor`` and ``CPU / floor`` are the median runs' ratios.
 3. **Rerun** — the N = 10 run again with telemetry on (every process logs to its part file,
    merged into one recording): the overhead on the tick rate, and the recording's bytes per
    robot-tick.
@@ -77,8 +80,11 @@ neighbour_deadline = 30.0
 lease = {lease}
 """
 
-TARGETS = {"ticks_per_s_at_10": 500.0, "rtf_at_30": 10.0, "tick_over_floor_at_5": 4.0,
+#: issue #22: ratios to the null-protocol floor measured in the same invocation, not absolutes
+TARGETS = {"tick_over_floor_at_10": 1.5, "tick_over_floor_at_30": 1.5, "rtf_at_100": 1.0,
            "rerun_overhead": 0.15, "igd_table_s": 300.0}
+#: targets met from above (the rest are bounds from below)
+AT_LEAST = ("rtf_at_100",)
 
 
 def scenario_text(n: int, ticks: int) -> str:
@@ -89,7 +95,7 @@ def scenario_text(n: int, ticks: int) -> str:
                            points=json.dumps(pts), startup=max(60.0, 3.0 * n),
                            # 100 processes starting on 2 cores starve some for over a second: with
                            # the default 1-s lease the world's token lapsed and the robots left
-                           lease=max(1.0, n / 25))
+                           lease=lease_of(n))
 
 
 class _RssSampler(threading.Thread):
@@ -198,6 +204,29 @@ def run_scale(n: int, ticks: int, telemetry: bool, workdir: Path) -> dict[str, A
     return out
 
 
+def lease_of(n: int) -> float:
+    """s, the bench scenario's ``runtime.lease`` for ``n`` robots (and so the floor's)."""
+    return max(1.0, n / 25)
+
+
+def run_floor(n: int, ticks: int, workdir: Path) -> dict[str, Any]:
+    """One null-protocol run (launch_scripts/floor.py) with the bench run's process count, router,
+    session config and lease; its figures."""
+    d = workdir / f"floor_n{n}"
+    argv = [sys.executable, "-m", "launch_scripts.floor", str(n), str(ticks), "--out", str(d),
+            "--lease", str(lease_of(n))]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=900)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, 9)
+            p.wait()
+    if p.returncode != 0:
+        raise RuntimeError(f"floor run N={n} failed (exit {p.returncode}): {(err or '').strip()[-400:]}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def growth_exponent(ns: list[int], ys: list[float]) -> float | None:
     """Least-squares slope of log y on log n (the exponent of y ∝ n^k)."""
     pts = [(math.log(n), math.log(y)) for n, y in zip(ns, ys) if y > 0]
@@ -238,7 +267,32 @@ def _median_run(label: str, repeat: int, run: Any, log: Any) -> tuple[dict[str, 
     for k in range(repeat):
         print(f"{label}, run {k + 1}/{repeat} …", file=log, flush=True)
         runs.append(run(k))
-    runs.sort(key=lambda x: x["ticks_per_s"])
+    return _median(runs)
+
+
+def _scale_pair(n: int, ticks: int, repeat: int, w: Path, log: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``repeat`` picket runs of N robots, each followed by a null-protocol floor run (so both
+    see the machine in the same state); each side's median run by tick rate, the picket one
+    carrying its floor and the ratios."""
+    pk, fl = [], []
+    for k in range(repeat):
+        print(f"lock-step, N = {n}, run {k + 1}/{repeat}, then its null-protocol floor …", file=log, flush=True)
+        pk.append(run_scale(n, ticks, False, w / f"rep{k}"))
+        fl.append(run_floor(n, ticks, w / f"rep{k}"))
+    (r, runs), (f, fruns) = _median(pk), _median(fl)
+    r["ticks_per_s_runs"] = [x["ticks_per_s"] for x in runs]
+    r["same_digest_all_runs"] = len({x["digest"] for x in runs}) == 1
+    r["runs"] = [{k: x[k] for k in ("ticks_per_s", "digest", "lost", "missing_commands")} for x in runs]
+    f["ticks_per_s_runs"] = [x["ticks_per_s"] for x in fruns]
+    r["floor"] = f
+    r["tick_over_floor"] = round(r["tick_ms"] / f["tick_ms"], 3)
+    r["cpu_over_floor"] = round(sum(r["cpu_ms_per_tick"].values()) / sum(f["cpu_ms_per_tick"].values()), 3)
+    return r, f
+
+
+def _median(runs: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The median run by tick rate, and every run by tick rate."""
+    runs = sorted(runs, key=lambda x: x["ticks_per_s"])
     return runs[len(runs) // 2], runs
 
 
@@ -254,18 +308,13 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
     }
     print("comms floor …", file=log, flush=True)
     res["comms"] = {**bench_comms._rtt(pings), **bench_comms._frame_costs(frames)}
-    floor_ms = res["comms"]["rtt_p50_us"] / 1e3
+    rtt_ms = res["comms"]["rtt_p50_us"] / 1e3
     with tempfile.TemporaryDirectory(prefix="picket-bench-") as td:
         w = Path(td)
         scale = []
         for n in sizes:
-            # the median run (by tick rate): every figure of this N from it
-            r, runs = _median_run(f"lock-step, N = {n}", repeat,
-                                  lambda k: run_scale(n, ticks, False, w / f"rep{k}"), log)
-            r["ticks_per_s_runs"] = [x["ticks_per_s"] for x in runs]
-            r["same_digest_all_runs"] = len({x["digest"] for x in runs}) == 1
-            r["runs"] = [{k: x[k] for k in ("ticks_per_s", "digest", "lost", "missing_commands")} for x in runs]
-            r["tick_over_floor"] = round(r["tick_ms"] / floor_ms, 2)
+            r, f = _scale_pair(n, ticks, repeat, w, log)
+            r["tick_over_rtt"] = round(r["tick_ms"] / rtt_ms, 2)
             scale.append(r)
         res["scale"] = scale
         ns = [r["n"] for r in scale]
@@ -300,15 +349,15 @@ def verdict(res: dict[str, Any]) -> dict[str, Any]:
     """Each target: the measured figure and met / missed (None when not measured in this run)."""
     by_n = {r["n"]: r for r in res.get("scale", [])}
     v: dict[str, Any] = {}
-    v["ticks_per_s_at_10"] = by_n[10]["ticks_per_s"] if 10 in by_n else None
-    v["rtf_at_30"] = by_n[30]["rtf"] if 30 in by_n else None
-    v["tick_over_floor_at_5"] = by_n[5]["tick_over_floor"] if 5 in by_n else None
+    v["tick_over_floor_at_10"] = by_n[10]["tick_over_floor"] if 10 in by_n else None
+    v["tick_over_floor_at_30"] = by_n[30]["tick_over_floor"] if 30 in by_n else None
+    v["rtf_at_100"] = by_n[100]["rtf"] if 100 in by_n else None
     v["rerun_overhead"] = res.get("rerun", {}).get("overhead")
     v["igd_table_s"] = res.get("igd_table", {}).get("wall_s")
     out = {}
     for k, x in v.items():
         t = TARGETS[k]
-        met = None if x is None else (x >= t if k in ("ticks_per_s_at_10", "rtf_at_30") else x <= t)
+        met = None if x is None else (x >= t if k in AT_LEAST else x <= t)
         out[k] = {"measured": x, "target": t, "met": met}
     return out
 
@@ -326,11 +375,12 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
     for r in res["scale"]:
         cp = r["cpu_ms_per_tick"]
         print(f"{r['n']:>4} {r['processes']:>5} {r['ticks_per_s']:>8.1f} {r['rtf']:>6.2f} {r['tick_ms']:>8.2f} "
-              f"{r['tick_over_floor']:>7.1f} {r['frames_sent_per_tick']:>11.1f} {r['frames_received_per_tick']:>9.1f} "
+              f"{r['tick_over_floor']:>7.2f} {r['frames_sent_per_tick']:>11.1f} {r['frames_received_per_tick']:>9.1f} "
               f"{r['batches_per_tick']:>9.1f} {sum(cp.values()):>11.2f} {r['cpu_ms_per_tick_per_robot']:>9.3f} "
               f"{cp.get('world', 0):>9.3f} {cp.get('launcher', 0):>12.3f} "
               f"{(r['peak_rss_kib']['robot_max'] or 0) / 1024:>7.1f}Mi {r['peak_rss_run_kib'] / 1024:>6.0f}Mi "
               f"{r['startup_s']:>7.1f}  {'/'.join(f'{x:.0f}' for x in r.get('ticks_per_s_runs', []))}", file=f)
+    print_floor(res, f)
     for r in res["scale"]:
         if not r.get("same_digest_all_runs", True):
             why = "; ".join(f"{x['ticks_per_s']:.0f} ticks/s: digest {(x['digest'] or '')[:8]}, lost {x['lost'] or 'none'}, "
@@ -357,6 +407,20 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
         print(f"  {k:22s} measured {d['measured']!s:>10}  target {d['target']:>6}  {m}", file=f)
 
 
+def print_floor(res: dict[str, Any], f: Any = sys.stdout) -> None:
+    """Per N: picket against its null-protocol floor (tick and CPU ms per tick by process kind)."""
+    kinds = ("robot", "world", "launcher", "intruder")
+    print("against the null-protocol floor (same processes, router, sessions and lease; median runs):", file=f)
+    print(f"{'N':>4} {'floor t/s':>9} {'picket t/s':>10} {'tick/floor':>10} {'CPU/floor':>9}  "
+          + "  ".join(f"{k + ' CPU ms/tick':>24}" for k in kinds) + "  floor ticks/s of each run", file=f)
+    for r in res["scale"]:
+        fl = r["floor"]
+        cells = "  ".join(f"{fl['cpu_ms_per_tick'].get(k, 0):>10.3f} → {r['cpu_ms_per_tick'].get(k, 0):>11.3f}"
+                          for k in kinds)
+        print(f"{r['n']:>4} {fl['ticks_per_s']:>9.1f} {r['ticks_per_s']:>10.1f} {r['tick_over_floor']:>10.2f} "
+              f"{r['cpu_over_floor']:>9.2f}  {cells}  {'/'.join(f'{x:.0f}' for x in fl['ticks_per_s_runs'])}", file=f)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="picket bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="5,10,30,100", help="robot counts N (comma list)")
@@ -370,6 +434,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pings", type=int, default=2000)
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--out", metavar="DIR", default=None, help=help_text(OUT_NAME))
+    ap.add_argument("--json", action="store_true", help="print the JSON on stdout instead of the table")
     a = ap.parse_args(argv)
     out = out_file(a.out, OUT_NAME)
     try:
@@ -381,7 +446,10 @@ def main(argv: list[str] | None = None) -> int:
         print("picket bench: error: --sizes must be >= 3 (k = 1 < N/2), --ticks and --repeat >= 1", file=sys.stderr)
         return 2
     res = bench(sizes, a.ticks, a.igd_seeds, a.jobs, a.pings, a.frames, not a.no_igd, not a.no_rerun, a.repeat)
-    print_table(res)
+    if a.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print_table(res)
     if out is not None:
         out.write_text(json.dumps(res, indent=1))
     return 0

@@ -1,5 +1,6 @@
 """End to end: real processes, real Zenoh sessions, MAVLink frames, one Rerun recording."""
 
+import io
 import json
 import os
 import signal
@@ -10,6 +11,7 @@ import pytest
 
 from comms import telemetry
 from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
+from launch_scripts import bench
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import kinds
@@ -262,9 +264,10 @@ def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
     recording, and nothing is left behind."""
     out = tmp_path / "bench.json"  # --out is the parent directory: picket bench writes DIR/bench.json
     r = cli.run("bench", "--sizes", "3,6", "--ticks", "40", "--repeat", "1", "--no-igd", "--pings", "50", "--frames", "300",
-                "--out", str(tmp_path), timeout=240)
+                "--out", str(tmp_path), "--json", timeout=300)
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
+    assert json.loads(r.stdout) == res  # --json: the same figures on stdout, for scripts
     c = res["comms"]
     assert c["pings"] == 50 and 0 < c["rtt_p50_us"] <= c["rtt_p99_us"] <= c["rtt_max_us"]
     assert c["frame_signed_bytes"] == c["frame_unsigned_bytes"] + 13  # the MAVLink 2 signature
@@ -274,14 +277,22 @@ def test_bench_measures_every_figure_in_one_run(cli, tmp_path):
         assert x["ticks"] == 40 and x["processes"] == n + 2 and x["ticks_per_s"] > 0
         assert set(x["cpu_ms_per_tick"]) == {"launcher", "world", "robot", "intruder"}
         assert x["peak_rss_kib"]["world"] > 10_000 and x["peak_rss_run_kib"] >= x["peak_rss_kib"]["world"]
-        assert x["tick_over_floor"] > 1  # a lock-step tick is more than one round trip
+        assert x["tick_over_rtt"] > 1  # a lock-step tick is more than one round trip
+        # the null-protocol floor of the same N, measured in this invocation: the same process
+        # count and kinds; picket's tick costs more CPU (MAVLink, laws, physics on the same exchange)
+        fl = x["floor"]
+        assert fl["n"] == n and fl["processes"] == n + 2 and fl["ticks"] == 40 and fl["ticks_per_s"] > 0
+        assert set(fl["cpu_ms_per_tick"]) == set(x["cpu_ms_per_tick"])
+        assert x["tick_over_floor"] == round(x["tick_ms"] / fl["tick_ms"], 3) and x["cpu_over_floor"] > 1
         # every run's record of what could make it differ from its repeats: nothing, here
         assert [(y["digest"], y["lost"], y["missing_commands"]) for y in x["runs"]] == [(x["digest"], [], {})]
     assert by_n[6]["frames_sent_per_tick"] > by_n[3]["frames_sent_per_tick"] > 0
     assert 0.5 < res["growth_exponent"]["frames_sent"] < 1.5
     rr = res["rerun"]
     assert rr["n"] == 3 and rr["same_digest"] and rr["recording_bytes"] > 0
-    assert set(res["verdict"]) == {"ticks_per_s_at_10", "rtf_at_30", "tick_over_floor_at_5", "rerun_overhead",
-                                   "igd_table_s"}
-    assert "growth exponents" in r.stdout and "targets:" in r.stdout
-    assert procs_mentioning("bench_comms --pong") == [] and procs_mentioning("picket-bench-") == []
+    assert set(res["verdict"]) == set(bench.TARGETS)
+    table = io.StringIO()
+    bench.print_table(res, table)
+    assert "growth exponents" in table.getvalue() and "null-protocol floor" in table.getvalue()
+    assert procs_mentioning("bench_comms --pong") == [] and procs_mentioning("picket-bench-") == [] \
+        and procs_mentioning("comms.floor") == []
