@@ -89,7 +89,14 @@ class Transport(Protocol):
 
 class ZenohTransport:
     """Zenoh pub/sub. Publishers are declared once per key (reliable, blocking congestion
-    control: the lock-step must not lose frames to congestion)."""
+    control: the lock-step must not lose frames to congestion), real-time priority, and not
+    ``express``: Zenoh may put several samples of one process in one link write (the world's N
+    observations of a tick). Measured against ``express=True`` on the null-protocol floor and on
+    picket at N = 10 (docs/performance.md): the world's CPU per tick about halves, the tick
+    rate is within the noise or better."""
+
+    #: Zenoh's express flag of every publisher (see the class docstring)
+    EXPRESS = False
 
     def __init__(self, session: Any):
         import zenoh
@@ -116,7 +123,7 @@ class ZenohTransport:
         pub = pubs.get(key)
         if pub is None:
             pub = pubs[key] = self.session.declare_publisher(
-                key, congestion_control=cc, priority=self._z.Priority.REAL_TIME, express=True)
+                key, congestion_control=cc, priority=self._z.Priority.REAL_TIME, express=self.EXPRESS)
         return pub
 
     def matched(self, key: str) -> bool:
