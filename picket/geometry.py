@@ -330,7 +330,28 @@ def along(cs: np.ndarray, s: np.ndarray, length: float, closed: bool) -> np.ndar
 
 def beta(cs: np.ndarray, s: np.ndarray, k: int, length: float, closed: bool = False) -> np.ndarray:
     """β(t, P) at points s (m,): distance along S from P to the k-th closest robot (Ch. 3: k=1;
-    Ch. 4, §4.2). ``cs`` (n,) robot coordinates. Shape (m,)."""
+    Ch. 4, §4.2). ``cs`` (n,) robot coordinates. Shape (m,).
+
+    On an open S the k closest robots of a point are among the k on either side of it in arc
+    length order, so each point looks at 2k robots: O(m (log n + k)) instead of the (m, n) table
+    of :func:`beta_dense`. The same differences are taken and float subtraction is monotone, so
+    the result is bit-equal to it (tests/test_geometry.py)."""
+    n = len(cs)
+    if closed or not 1 <= k <= n:
+        return beta_dense(cs, s, k, length, closed)
+    c = np.sort(np.asarray(cs, float))
+    s = np.asarray(s, float)
+    pad = np.full(k, np.inf)
+    cp = np.concatenate([-pad, c, pad])  # sentinels: never among the k closest while n >= k
+    win = np.searchsorted(c, s)[:, None] + np.arange(2 * k)[None, :]  # cp[idx .. idx+2k-1]
+    d = np.abs(s[:, None] - cp[win])
+    if k == 1:
+        return d.min(axis=1)
+    return np.partition(d, k - 1, axis=1)[:, k - 1]
+
+
+def beta_dense(cs: np.ndarray, s: np.ndarray, k: int, length: float, closed: bool = False) -> np.ndarray:
+    """:func:`beta` from the whole (m, n) table of distances along S (and on a closed S)."""
     d = along(cs, s, length, closed)
     if k == 1:
         return d.min(axis=1)

@@ -2,8 +2,9 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
-from picket.geometry import (Arc, Circle, ConvexPolygon, Disk, Polyline, alpha, beta, cell_diameter,
+from picket.geometry import (Arc, Circle, ConvexPolygon, Disk, Polyline, alpha, beta, beta_dense, cell_diameter,
                              cells_at, kth_margin, threat)
 
 
@@ -80,3 +81,16 @@ def test_cells_and_diameter():
     S = Polyline(((0.0, 0.0), (20.0, 0.0)))
     # straight S: D = (b − a)(1 − r)
     assert cell_diameter(S, (4.0, 8.0), 0.25, 0.01) == pytest.approx(3.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 12).flatmap(lambda n: st.tuples(
+    st.lists(st.floats(0.0, 40.0), min_size=n, max_size=n), st.integers(1, n))),
+    st.lists(st.floats(-1.0, 41.0), min_size=1, max_size=40), st.booleans())
+def test_beta_by_neighbours_is_bit_equal_to_the_table(ck, s, grid):
+    """β on an open S from the 2k robots around each point (O(m log n)) equals the whole (m, n)
+    table's, bit for bit, ties and coincident robots included."""
+    cs, k = ck
+    cs = np.round(np.asarray(cs), 0) if grid else np.asarray(cs)  # grid: many ties
+    pts = np.concatenate([np.asarray(s), cs, [0.0, 40.0]])
+    assert np.array_equal(beta(cs, pts, k, 40.0), beta_dense(cs, pts, k, 40.0))

@@ -62,6 +62,8 @@ class WorldNode(FaultApplier):
         self._u = np.zeros(self.n)
         self._compliant = np.zeros(self.n, bool)
         self._vi = np.zeros((self.m, 2))
+        self._answering_key: tuple[bytes, bytes] | None = None
+        self._answering: frozenset[str] = frozenset()
         self._got: set[str] = set()
         self.missing_commands: dict[str, int] = {}
         self.bad_commands = 0
@@ -131,10 +133,16 @@ class WorldNode(FaultApplier):
         return out
 
     def expected(self) -> set[str]:
+        """The nodes whose command of this tick has not come yet: the robots not failed and the
+        intruders still active. Asked after every arrival, so the set of who answers at all is
+        rebuilt only when ``failed`` or ``active`` changed (it was O(N²) a tick at N = 100)."""
         st = self.core.state
-        exp = {self.robots[i] for i in range(self.n) if not st.failed[i]}
-        exp |= {self.intruders[j] for j in range(self.m) if st.active[j]}
-        return exp - self._got
+        key = (st.failed.tobytes(), st.active.tobytes())
+        if key != self._answering_key:
+            self._answering_key = key
+            self._answering = frozenset([self.robots[i] for i in range(self.n) if not st.failed[i]]
+                                        + [self.intruders[j] for j in range(self.m) if st.active[j]])
+        return self._answering - self._got
 
     # ---- 2. commands
     def on_command(self, sender: str, msgs: list[Any]) -> bool:
@@ -245,7 +253,7 @@ class WorldNode(FaultApplier):
             "escapes": sum(1 for c in core.crossings if not c.intercepted),
             "intercepted": sum(1 for c in core.crossings if c.intercepted),
             "not_crossed": [j + 1 for j in range(self.m) if core.state.active[j]],
-            "condition_t0": core.condition_t0,
+            "condition_t0": core.conditions_t0(),
             "W": w_flags,
             "W_rose": any(f["rose"] for f in w_flags),
             **self.fault_summary(),

@@ -93,6 +93,7 @@ class WorldCore:
         self.ring = sc.ring() if sc.siege else None
         self.w = [WStat() for _ in range(self.m)]
         self.condition_t0: list[dict[str, Any]] | None = None
+        self._premise_at_t0: tuple[np.ndarray, np.ndarray] | None = None
         if self.t0_tick == 0:
             self._condition_at_t0()
 
@@ -132,17 +133,28 @@ class WorldCore:
             w, s = self.w_of(j)
             out.append({"intruder": j + 1, "tick": self.state.tick, "W_t0": w, "argsup_s": s,
                         "eps": self.eps, "holds": bool(w <= self.eps), "k": self.k,
-                        "equation": "3.7" if self.k == 1 else "4.9", **self._premise_c(j)})
+                        "equation": "3.7" if self.k == 1 else "4.9"})
+        if self.k == 1:  # premise (C) from the state at t0, evaluated when read (O(cell²) each)
+            self._premise_at_t0 = (self.state.c.copy(), self.state.xi.copy())
         self.condition_t0 = out
 
-    def _premise_c(self, j: int) -> dict[str, Any]:
+    def conditions_t0(self) -> list[dict[str, Any]] | None:
+        """The conditions at t0 (3.7)/(4.9)/(5.10), with the cell-guard premise (C) of every
+        intruder once it is asked for. (C) is O(cell length² / step²) per robot (4 s at N = 100),
+        so it is evaluated from the t0 snapshot here, after the lock-step, not inside a tick."""
+        if self._premise_at_t0 is not None and self.condition_t0 is not None:
+            cs, xi = self._premise_at_t0
+            for j, d in enumerate(self.condition_t0):
+                d.update(self._premise_c(cs, xi[j], j))
+            self._premise_at_t0 = None
+        return self.condition_t0
+
+    def _premise_c(self, cs: np.ndarray, x: np.ndarray, j: int) -> dict[str, Any]:
         """The cell-guard law's premise (C) at t0 for intruder j (k = 1; picket/geometry.py:
-        cell_condition): whether it holds and its worst left-hand side (m)."""
-        if self.k != 1:
-            return {}
+        cell_condition) with the robots at ``cs`` and the intruder at ``x``: whether it holds
+        and its worst left-hand side (m)."""
         r = self.sc.robots
-        cc = cell_condition(self.curve, self.state.c, self.state.xi[j], r.v_max / self.sc.intruders[j].v_max,
-                            self.eps, r.v_max, self.dt)
+        cc = cell_condition(self.curve, cs, x, r.v_max / self.sc.intruders[j].v_max, self.eps, r.v_max, self.dt)
         return {"C_holds": cc["holds"], "C_worst": cc["worst"]}
 
     def _siege_condition(self) -> list[dict[str, Any]]:
