@@ -106,7 +106,7 @@ class FaultTimeline:
                 tx_pos: tuple[float, float] | None = None) -> Verdict:
         """``tx_pos``: the sender's position (the link layer passes the one its batch carries);
         without it, the message's own x, y."""
-        if tick < 0:  # start-up handshake: never faulted
+        if tick < 0 or not self.specs:  # start-up handshake, or no fault at all: never faulted
             return DELIVER
         if tx_pos is None and hasattr(msg, "x") and hasattr(msg, "y"):
             tx_pos = (float(msg.x), float(msg.y))

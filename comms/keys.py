@@ -24,6 +24,7 @@ Node names are ``world``, ``r<i>`` (robots, 1-based) and ``x<j>`` (intruders, 1-
 
 from __future__ import annotations
 
+import functools
 import re
 
 from picket import nodes
@@ -77,9 +78,11 @@ def alive_all(run_id: str) -> str:
     return f"{root(run_id)}/alive/*"
 
 
+@functools.lru_cache(maxsize=4096)
 def owner(key: str) -> str | None:
     """The node allowed to publish on ``key`` (a concrete key of the scheme above), or None when
-    the key is not one of ours. Pure; e.g. ``owner("picket/run1/nbr/idx/3") == "r3"``."""
+    the key is not one of ours. Pure; e.g. ``owner("picket/run1/nbr/idx/3") == "r3"``. Cached:
+    asked for every batch received (bounded, so hostile keys cannot grow it)."""
     p = key.split("/")
     if len(p) < 3 or p[0] != "picket":
         return None

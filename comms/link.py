@@ -29,6 +29,7 @@ from __future__ import annotations
 import heapq
 import queue
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
 
@@ -337,8 +338,6 @@ class Link:
 
         Returns None on timeout. Malformed batches are counted and skipped (the wait goes on).
         """
-        import time
-
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             try:
@@ -367,7 +366,7 @@ class Link:
             return None
         sysid = msgs[0].get_srcSystem()
         sender = self.sysids.get(sysid)
-        if sender is None or any(m.get_srcSystem() != sysid for m in msgs):
+        if sender is None or (len(msgs) > 1 and any(m.get_srcSystem() != sysid for m in msgs)):
             self.unknown_sender += 1
             return None
         owner = keys.owner(key)
@@ -407,7 +406,8 @@ class Link:
         dropped = held = 0
         ordinals: dict[int, int] = {}
         # the sender's position, as its batch carries it (NEIGHBOUR_STATE), applies to every frame
-        tx = next(((float(m.x), float(m.y)) for m in msgs if m.get_type() == "NEIGHBOUR_STATE"), None)
+        tx = next(((float(m.x), float(m.y)) for m in msgs if m.get_type() == "NEIGHBOUR_STATE"), None) \
+            if faulty else None
         for m in msgs:
             mid = m.get_msgId()
             tick = int(getattr(m, "tick", tick0))  # heartbeats carry no tick
