@@ -51,6 +51,16 @@ def _state(s):
     return (s.timestamp, dict(s.stream_timestamps), s.sig_count, s.goodsig_count)
 
 
+def _finite_by_pymavlink_types(msg):
+    """Every field pymavlink types float or double is finite (scalars and arrays)."""
+    for name, typ in zip(msg.fieldnames, msg.fieldtypes):
+        if typ in ("float", "double"):
+            v = getattr(msg, name)
+            if not all(math.isfinite(x) for x in (v if isinstance(v, list) else [v])):
+                return False
+    return True
+
+
 def _same(a, b):
     """Equal, with NaN equal to NaN (bytes of floats compared through repr)."""
     if isinstance(a, float) and isinstance(b, float):
@@ -76,6 +86,7 @@ def _same_message(ours, ref):
 def test_pack_and_unpack_equal_pymavlink(m, seq, sysid, compid, signed):
     msgid, values = m
     msg = mav.mavlink_map[msgid](*values)
+    assert M.LAYOUTS[msgid].finite(msg) == _finite_by_pymavlink_types(msg)
     key = KEY if signed else None
     ref = mav.MAVLink(M._NullFile(), srcSystem=sysid, srcComponent=compid)
     ref.seq, ref.signing = seq, _signing(key)

@@ -1,5 +1,7 @@
 """IGD in the runtime: the world, the agents, the game modes under faults."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -379,6 +381,14 @@ def _check_report(sd, name):
         assert "## Comparisons" in rep and "(mcnemar)" in rep
         rob = list(csv.DictReader(open(sd / "robustness.csv")))
         assert len(rob) == 8 * 2 and all(0.0 <= float(x["value"]) <= 1.0 + 1e-9 for x in rob)
+        # the sweep (--jobs 2) computed the exact expectations two at a time in other processes:
+        # each equals the same computation made here, in this process (two of them, one perturbed)
+        from launch_scripts.sweep import analysis as A
+
+        data = A.SweepData.read(sd)
+        sets = next(iter(data.ex.robustness.values()))
+        for _pj, cfg, cache in [A._exact_cases(data, None)[0], A._exact_cases(data, sets)[-1]]:
+            assert json.loads(cache.read_text()) == json.loads(json.dumps(A._exact_one("igd", cfg, str(sd / "cfg"))))
 
 
 @pytest.mark.timeout(420)

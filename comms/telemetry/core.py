@@ -71,6 +71,31 @@ class Columns:
 LOW_SPACE = 2 * 1024 * 1024
 
 
+class _TimedStream:
+    """A recording stream whose time (``tick``, ``sim_time``) is set when something is logged at
+    it, not every tick: most ticks log only to buffered columns, which carry their own times, and
+    two ``set_time`` calls a tick per process were a measured part of Rerun's cost
+    (docs/performance.md). Everything else goes to the stream as it is."""
+
+    def __init__(self, rec: Any):
+        self._rec = rec
+        self._due: tuple[int, float] | None = None
+
+    def at(self, tick: int, sim_time: float) -> None:
+        self._due = (tick, sim_time)
+
+    def log(self, entity: str, *args: Any, static: bool = False, **kw: Any) -> None:
+        if not static and self._due is not None:
+            tick, t = self._due
+            self._rec.set_time("tick", sequence=tick)
+            self._rec.set_time("sim_time", duration=t)
+            self._due = None
+        self._rec.log(entity, *args, static=static, **kw)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._rec, name)
+
+
 class TelemetryCore:
     """A process's Rerun recording stream, or a no-op when disabled.
 
@@ -98,7 +123,7 @@ class TelemetryCore:
         import rerun as rr
 
         self.rr = rr
-        self.rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+        self.rec = _TimedStream(rr.RecordingStream(APP_ID, recording_id=run_id))
         sinks = []
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -120,8 +145,7 @@ class TelemetryCore:
                 return
             self.flush_columns()
         self.tick, self.dt = int(tick), float(dt)
-        self.rec.set_time("tick", sequence=int(tick))
-        self.rec.set_time("sim_time", duration=float(tick) * dt)
+        self.rec.at(int(tick), float(tick) * dt)
 
     def _disk_low(self) -> bool:
         """Whether the file sink's file system has less than LOW_SPACE bytes free."""

@@ -196,35 +196,76 @@ def seed_words(tags: list[str]) -> str:
 # --------------------------------------------------------------------------- exact forms
 
 
-def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
-    """Per point whose outcome is a function of one drawn variable alone (the kind's
-    ``exact_drive``, e.g. IGD's appearance time): the headline's exact expectation (the kind's
-    ``exact``), with ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
+def _exact_cases(data: SweepData, sets: dict[str, Any] | None) -> list[tuple[str, dict[str, Any], Path]]:
+    """(point, its scenario table with ``sets`` applied, its cache file) of every point whose
+    outcome is a function of the kind's ``exact_drive`` alone."""
     from launch_scripts.kinds import of as outcomes
+    from launch_scripts.sweep.experiment import _with_sets
 
     oc = outcomes(data.kind)
     if oc.exact is None:
-        return {}
-    from launch_scripts.sweep.experiment import _with_sets
-
+        return []
     drives = seed_drives(data)
-    out = {}
+    out = []
     for point in points(data.ex):
         pj = json.dumps(point, sort_keys=True)
         if set(drives.get(pj, [])) - {oc.exact_drive} or not drives.get(pj):
             continue
         cfg = _with_sets(data.cfg(point), sets or {})
-        cache = data.sd / "exact" / f"{cfg_key(cfg)}.json"
+        out.append((pj, cfg, data.sd / "exact" / f"{cfg_key(cfg)}.json"))
+    return out
+
+
+def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """Per point whose outcome is a function of one drawn variable alone (the kind's
+    ``exact_drive``, e.g. IGD's appearance time): the headline's exact expectation (the kind's
+    ``exact``), with ``sets`` applied to its scenario. Cached in ``exact/<cfg key>.json``."""
+    out = {}
+    for pj, cfg, cache in _exact_cases(data, sets):
         try:
             res = json.loads(cache.read_text())
         except (OSError, ValueError):
-            res = oc.exact(cfg, data.sd / "cfg")
-            cache.parent.mkdir(exist_ok=True)
-            from picket.runinfo import write_json_atomic
-
-            write_json_atomic(cache, res)
+            res = _exact_one(data.kind, cfg, str(data.sd / "cfg"))
+            _keep_exact(cache, res)
         out[pj] = res
     return out
+
+
+def _exact_one(kind: str, cfg: dict[str, Any], cfg_dir: str) -> dict[str, Any]:
+    from launch_scripts.kinds import of as outcomes
+
+    return outcomes(kind).exact(cfg, Path(cfg_dir))
+
+
+def _keep_exact(cache: Path, res: dict[str, Any]) -> None:
+    from picket.runinfo import write_json_atomic
+
+    cache.parent.mkdir(exist_ok=True)
+    write_json_atomic(cache, res)
+
+
+def precompute_exact(data: SweepData, jobs: int) -> int:
+    """Every exact expectation the report will read (each point, bare and under each
+    ``[robustness]`` perturbation) not cached yet, computed ``jobs`` at a time in forked
+    processes and cached; :func:`exact_points` then reads them. Each is a pure function of its
+    scenario table, so the values do not depend on the order or the processes (``forkserver``:
+    clean processes, whatever threads the driver holds). Returns how many were computed. With ``jobs`` < 2 nothing is done here (the report computes them in turn)."""
+    todo = {}
+    for sets in [None, *(data.ex.robustness or {}).values()]:
+        for _pj, cfg, cache in _exact_cases(data, sets):
+            if not cache.exists():
+                todo[cache] = cfg
+    if jobs < 2 or len(todo) < 2:
+        return 0
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    caches = list(todo)
+    with ProcessPoolExecutor(min(jobs, len(caches)), mp_context=multiprocessing.get_context("forkserver")) as ex:
+        for cache, res in zip(caches, ex.map(_exact_one, [data.kind] * len(caches), [todo[c] for c in caches],
+                                             [str(data.sd / "cfg")] * len(caches))):
+            _keep_exact(cache, res)
+    return len(caches)
 
 
 def robustness(data: SweepData) -> list[dict[str, Any]]:

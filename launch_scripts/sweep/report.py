@@ -54,9 +54,11 @@ def _stat(line: dict[str, Any], m: T.Metric) -> dict[str, Any]:
     return st
 
 
-def write_stats(sd: Path) -> list[dict[str, Any]]:
-    """stats.csv, compare.csv, dt_convergence.csv, robustness.csv and the figures."""
+def write_stats(sd: Path, jobs: int = 1) -> list[dict[str, Any]]:
+    """stats.csv, compare.csv, dt_convergence.csv, robustness.csv and the figures; the exact
+    expectations they need are computed ``jobs`` at a time first."""
     data = A.SweepData.read(sd)
+    A.precompute_exact(data, jobs)
     stats = A.point_stats(data)
     T.write_csv(sd / "stats.csv", stats, T.stats_columns(data.kind, list(data.ex.grid)))
     cmp = A.comparisons(data)

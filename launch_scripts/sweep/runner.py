@@ -292,5 +292,5 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     write_tables(sd, ld, tasks, rows, formats)
     from launch_scripts.sweep.report import write_stats
 
-    write_stats(sd)
+    write_stats(sd, jobs)
     return sd
