@@ -6,8 +6,9 @@
   (as the launcher does), a second process (this module with ``--pong``) connects as a client,
   and each ping — one signed NEIGHBOUR_STATE batch — is answered with the same bytes. Both ends
   publish from their main thread (never inside a Zenoh callback). p50 / p90 / p99 / max, µs.
-- MAVLink encode and decode (our dialect, pymavlink): µs per frame for a NEIGHBOUR_STATE,
-  unsigned and signed.
+- MAVLink encode and decode (our dialect, through ``Encoder``/``Decoder``): µs per frame for a
+  NEIGHBOUR_STATE, unsigned and signed; and one frame's pack and unpack, pymavlink's against the
+  compiled codec's (comms/codec.py), best of 5.
 
 Prints both; with ``--out DIR`` also writes them as JSON to ``DIR/bench_comms.json`` (``DIR``
 created if missing).
@@ -52,6 +53,41 @@ def _frame_costs(n: int) -> dict[str, float]:
         out[f"encode_{name}_us"] = 1e6 * (t1 - t0) / n
         out[f"decode_{name}_us"] = 1e6 * (t2 - t1) / n
         out[f"frame_{name}_bytes"] = len(frames[0])
+    return out
+
+
+def codec_against_pymavlink(n: int = 20000, repeat: int = 5) -> dict[str, float]:
+    """µs per NEIGHBOUR_STATE frame, best of ``repeat`` × ``n`` calls in this process: pymavlink's
+    ``MAVLink_message.pack`` / ``MAVLink.decode`` against the compiled codec's ``pack`` / ``unpack``
+    (comms/codec.py), unsigned and signed (the receiver's replay state cleared before each call)."""
+    import timeit
+
+    from comms import codec
+    from comms import mavlink as M
+    from comms.mavlink import mav
+
+    key = bytes(range(32))
+    msg = mav.MAVLink_neighbour_state_message(1, 1, 0, 1.5, 2.5, -3.5, 0.25, 0.5)
+    lay = M.LAYOUTS[msg.id]
+    out: dict[str, float] = {}
+    for name, k in (("unsigned", None), ("signed", key)):
+        ref = mav.MAVLink(M._NullFile(), srcSystem=2, srcComponent=1)
+        ref.signing = M.new_signing(key) if k else ref.signing
+        sg = M.new_signing(key) if k else mav.MAVLinkSigning()
+        frame = bytes(msg.pack(ref))
+        rx = mav.MAVLink(M._NullFile(), srcSystem=255, srcComponent=0)
+        rx.signing.secret_key = k
+        mine = mav.MAVLinkSigning()
+        mine.secret_key = k
+
+        def best(f: Any) -> float:
+            return round(min(timeit.repeat(f, number=n, repeat=repeat)) / n * 1e6, 3)
+        out[f"pymavlink_encode_{name}_us"] = best(lambda: msg.pack(ref))
+        out[f"codec_encode_{name}_us"] = best(lambda: codec.pack(lay, msg, 0, 2, 1, sg))
+        out[f"pymavlink_decode_{name}_us"] = best(lambda: (rx.signing.stream_timestamps.clear(),
+                                                           rx.decode(bytearray(frame))))
+        out[f"codec_decode_{name}_us"] = best(lambda: (mine.stream_timestamps.clear(),
+                                                       codec.unpack(M.LAYOUTS, frame, mine, mav.MAVLink_header)))
     return out
 
 
@@ -135,13 +171,16 @@ def main(argv: list[str] | None = None) -> int:
     if a.pong:
         return _pong(a.pong)
     out = out_file(a.out, OUT_NAME)
-    res = {"benchmark": "comms_floor", "cpus": os.cpu_count(), **_rtt(a.pings), **_frame_costs(a.frames)}
+    res = {"benchmark": "comms_floor", "cpus": os.cpu_count(), **_rtt(a.pings), **_frame_costs(a.frames),
+           **codec_against_pymavlink(a.frames)}
     print(f"Zenoh round trip, 2 processes via a loopback router, {res['payload_bytes']}-byte signed frame, "
           f"{res['pings']} pings: p50 {res['rtt_p50_us']:.0f} µs, p90 {res['rtt_p90_us']:.0f} µs, "
           f"p99 {res['rtt_p99_us']:.0f} µs, max {res['rtt_max_us']:.0f} µs")
     for k in ("unsigned", "signed"):
         print(f"MAVLink NEIGHBOUR_STATE {k} ({res[f'frame_{k}_bytes']} B): encode {res[f'encode_{k}_us']:.1f} µs, "
-              f"decode {res[f'decode_{k}_us']:.1f} µs")
+              f"decode {res[f'decode_{k}_us']:.1f} µs; one frame, pymavlink → codec: encode "
+              f"{res[f'pymavlink_encode_{k}_us']:.2f} → {res[f'codec_encode_{k}_us']:.2f} µs, decode "
+              f"{res[f'pymavlink_decode_{k}_us']:.2f} → {res[f'codec_decode_{k}_us']:.2f} µs")
     if out is not None:
         out.write_text(json.dumps(res, indent=1))
     return 0
