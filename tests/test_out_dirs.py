@@ -69,6 +69,9 @@ def test_soak_writes_dir_soak_json(tmp_path, monkeypatch):
 def test_bench_comms_writes_dir_bench_comms_json(tmp_path, monkeypatch):
     monkeypatch.setattr(bench_comms, "_rtt", _comms_result)
     monkeypatch.setattr(bench_comms, "_frame_costs", _frames_result)
+    monkeypatch.setattr(bench_comms, "codec_against_pymavlink", lambda n: {
+        f"{lib}_{op}_{k}_us": 1.0 for lib in ("pymavlink", "codec") for op in ("encode", "decode")
+        for k in ("unsigned", "signed")})
     assert bench_comms.main(["--pings", "3", "--out", str(tmp_path / "c")]) == 0
     assert json.loads((tmp_path / "c" / "bench_comms.json").read_text())["pings"] == 3
 
