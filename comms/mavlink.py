@@ -348,30 +348,25 @@ class Decoder:
         m.have_prefix_error = False
 
     def _fast(self, payload: bytes) -> list[Any] | None:
-        """:meth:`_split`, then the value check of every message (counted in ``stats``)."""
+        """:meth:`_split`, then the value check of every message (counted in ``stats``). With a
+        memo, a batch another decoder of this process has split already is taken from it."""
         memo = self._memo
-        if memo is None or type(payload) is not bytes:
-            frames = self._split(payload)
-            if frames is None:
-                return None
-            out = [msg for msg in frames if LAYOUTS[msg.id].finite(msg)]
-            if len(out) == len(frames):  # the common case: one count, no call per frame
-                self.stats.frames_ok += len(out)
-                return out
-            return [msg for msg in frames if self._value_ok(msg)]
-        checked = memo.get(payload)
+        shared = memo is not None and type(payload) is bytes
+        checked = memo.get(payload) if shared else None
         if checked is None:
             frames = self._split(payload)
             if frames is None:
                 return None
-            checked = memo[payload] = [(msg, finite_fields(msg)) for msg in frames]
-        return [msg for msg, finite in checked if self._count_value(finite)]
+            checked = [(msg, finite_fields(msg)) for msg in frames]
+            if shared:
+                memo[payload] = checked
+        return self._counted(checked)
 
     def _split(self, payload: bytes) -> list[Any] | None:
         """The common case, a batch of whole well-formed MAVLink 2 frames of known ids (and, on a
         signed decoder, valid signatures): split it at the frames' own length bytes and hand each
-        frame to pymavlink's ``decode`` (its CRC, signature and unpacking), skipping the
-        byte-at-a-time parser (~3x faster: docs/performance.md). Anything else — a short or
+        frame to the compiled codec (comms/codec.py: its CRC, signature and unpacking), skipping
+        the byte-at-a-time parser (docs/performance.md). Anything else — a short or
         garbled batch, an unknown id, a refused signature — returns None with the signing state as
         it was, and the batch goes through the robust parser, which counts it."""
         n = len(payload)
@@ -398,21 +393,22 @@ class Decoder:
                 sg.stream_timestamps.clear()
                 sg.stream_timestamps.update(saved[0])
                 sg.timestamp = saved[1]
-            self._sig_reasons.clear()
             return None
         return frames
 
     def _value_ok(self, msg: Any) -> bool:
         """Count a decoded message as good, or as a bad value (a NaN or infinite float field)."""
-        return self._count_value(finite_fields(msg))
+        return bool(self._counted([(msg, finite_fields(msg))]))
 
-    def _count_value(self, finite: bool) -> bool:
-        if not finite:
-            self.stats.bad_values += 1
-            self.stats.count("non_finite")
-            return False
-        self.stats.frames_ok += 1
-        return True
+    def _counted(self, checked: list[tuple[Any, bool]]) -> list[Any]:
+        """The finite messages of (message, finite) pairs; each pair counted in ``stats``."""
+        good = [msg for msg, finite in checked if finite]
+        st = self.stats
+        st.frames_ok += len(good)
+        for _ in range(len(checked) - len(good)):
+            st.bad_values += 1
+            st.count("non_finite")
+        return good
 
     def decode(self, payload: bytes, key: str | None = None) -> list[Any]:
         """Parse one batch that arrived on the Zenoh ``key``; return the good messages. Bad input
