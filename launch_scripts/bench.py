@@ -270,10 +270,10 @@ def _median_run(label: str, repeat: int, run: Any, log: Any) -> tuple[dict[str, 
     return _median(runs)
 
 
-def _scale_pair(n: int, ticks: int, repeat: int, w: Path, log: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+def _scale_pair(n: int, ticks: int, repeat: int, w: Path, log: Any) -> dict[str, Any]:
     """``repeat`` picket runs of N robots, each followed by a null-protocol floor run (so both
-    see the machine in the same state); each side's median run by tick rate, the picket one
-    carrying its floor and the ratios."""
+    see the machine in the same state): picket's median run by tick rate, carrying the floor's
+    median run (``floor``) and the ratios."""
     pk, fl = [], []
     for k in range(repeat):
         print(f"lock-step, N = {n}, run {k + 1}/{repeat}, then its null-protocol floor …", file=log, flush=True)
@@ -287,7 +287,7 @@ def _scale_pair(n: int, ticks: int, repeat: int, w: Path, log: Any) -> tuple[dic
     r["floor"] = f
     r["tick_over_floor"] = round(r["tick_ms"] / f["tick_ms"], 3)
     r["cpu_over_floor"] = round(sum(r["cpu_ms_per_tick"].values()) / sum(f["cpu_ms_per_tick"].values()), 3)
-    return r, f
+    return r
 
 
 def _median(runs: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -313,7 +313,7 @@ def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, f
         w = Path(td)
         scale = []
         for n in sizes:
-            r, f = _scale_pair(n, ticks, repeat, w, log)
+            r = _scale_pair(n, ticks, repeat, w, log)
             r["tick_over_rtt"] = round(r["tick_ms"] / rtt_ms, 2)
             scale.append(r)
         res["scale"] = scale

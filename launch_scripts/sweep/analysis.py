@@ -246,10 +246,11 @@ def _keep_exact(cache: Path, res: dict[str, Any]) -> None:
 
 def precompute_exact(data: SweepData, jobs: int) -> int:
     """Every exact expectation the report will read (each point, bare and under each
-    ``[robustness]`` perturbation) not cached yet, computed ``jobs`` at a time in forked
-    processes and cached; :func:`exact_points` then reads them. Each is a pure function of its
-    scenario table, so the values do not depend on the order or the processes (``forkserver``:
-    clean processes, whatever threads the driver holds). Returns how many were computed. With ``jobs`` < 2 nothing is done here (the report computes them in turn)."""
+    ``[robustness]`` perturbation) not cached yet, computed ``jobs`` at a time in ``forkserver``
+    processes (clean ones, whatever threads the driver holds) and cached; :func:`exact_points`
+    then reads them. Each is a pure function of its scenario table, so the values do not depend
+    on the order or the processes. Returns how many were computed; with ``jobs`` < 2 none (the
+    report computes them in turn)."""
     todo = {}
     for sets in [None, *(data.ex.robustness or {}).values()]:
         for _pj, cfg, cache in _exact_cases(data, sets):
