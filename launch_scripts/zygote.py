@@ -23,25 +23,29 @@ import signal
 import sys
 
 
-def _child(req: dict, zygote: int) -> int:
-    """In the forked child: a new session, stdio redirected, the engine's main; returns its code."""
+def _child(req: dict, zygote: int, ready: int) -> int:
+    """In the forked child: a new session and the Ctrl-C handler, then ``ready`` is written (the
+    zygote names the pid only after, so a SIGINT to the pid's group is never lost), stdio
+    redirected, and the engine's main; returns its code (130 for a SIGINT at any point)."""
     os.setsid()
-    from picket.proc import PARENT_ENV, die_with_parent_pid
-
-    die_with_parent_pid(zygote)
-    os.environ[PARENT_ENV] = str(zygote)  # for anything that watches its parent
-    fd = os.open(req["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-    null = os.open(os.devnull, os.O_RDWR)
-    os.dup2(null, 0)
-    os.dup2(null, 1)
-    os.dup2(fd, 2)
-    os.close(fd)
-    os.close(null)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    from launch_scripts import engine
-
     try:
+        os.write(ready, b"1")
+        os.close(ready)
+        from picket.proc import PARENT_ENV, die_with_parent_pid
+
+        die_with_parent_pid(zygote)
+        os.environ[PARENT_ENV] = str(zygote)  # for anything that watches its parent
+        fd = os.open(req["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        null = os.open(os.devnull, os.O_RDWR)
+        os.dup2(null, 0)
+        os.dup2(null, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        os.close(null)
+        from launch_scripts import engine
+
         return int(engine.main(list(req["argv"])))
     except KeyboardInterrupt:
         return 130
@@ -73,17 +77,22 @@ def serve() -> int:
         req = json.loads(line)
         sys.stderr.flush()
         out.flush()
+        r, w = os.pipe()
         pid = os.fork()
         if pid == 0:
             code = 1
             try:
-                code = _child(req, me)
+                os.close(r)
+                code = _child(req, me, w)
             finally:
                 try:
                     sys.stderr.flush()
                 except Exception:
                     pass
                 os._exit(code)
+        os.close(w)
+        os.read(r, 1)  # the child leads its session and handles SIGINT (b"" if it died first)
+        os.close(r)
         out.write(json.dumps({"pid": pid}) + "\n")
         out.flush()
         _, status = os.waitpid(pid, 0)
