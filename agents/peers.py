@@ -42,6 +42,16 @@ class PeerInbox:
     def _init_inbox(self) -> None:
         self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
         self._future: dict[int, list[tuple[int, Any]]] = {}
+        self._closed = -1  # a real radio: the last tick decided; later frames of it are lost
+
+    def close_tick(self) -> list[str]:
+        """On a real radio plane (docs/radio.md), once the robot has decided at its tick: the
+        live neighbours whose batch of the tick did not arrive in time, which are lost; a frame
+        of this tick or earlier that comes later is never used. So the run is a function of this
+        trace, and the trace replays it (``--replay-faults``)."""
+        got = self._arrivals.get(self.tick, set())
+        self._closed = self.tick
+        return [nodes.robot(j) for j in self.neighbours if j not in got and j not in self.dead]
 
     def _advance_inbox(self) -> None:
         """Call when a new tick begins: use the frames that were early for it, drop old arrivals."""
@@ -53,8 +63,8 @@ class PeerInbox:
     def on_peer(self, sender: str, tick: int, delivered: list[Any], arrived: bool = True) -> None:
         """A teammate's batch arrived (``delivered``: what the fault model let through)."""
         j = nodes.index_of(sender)
-        if not self._known_peer(j):
-            return
+        if not self._known_peer(j) or 0 <= tick <= self._closed:
+            return  # the batch of a tick already decided, on a real radio: lost (close_tick)
         for m in delivered:
             if not hasattr(m, "tick") or not self._accept(j, m):
                 continue  # start-up heartbeats; frames that are not the sender's own

@@ -23,6 +23,7 @@ from typing import Any
 from agents.dispatch import Stop, WorldLost, dispatch
 from comms import keys
 from comms.link import Link, ZenohTransport
+from comms.planes import Planes
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry
@@ -56,12 +57,14 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                                             info.grpc_url, info.telemetry and sc.telemetry.enabled)
     ep = ZenohEndpoints.from_dict(info.endpoints)
     session = open_session(ep, **info.credentials(run_dir, node_name))
-    transport = ZenohTransport(session)
+    transport, radio_session = _transport(session, info, run_dir, node_name, kind, sc)
     node: Any = None
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     link: Link | None = None
     status = "error"
-    stats = {"neighbour_timeouts": 0, "ticks": 0}
+    stats: dict[str, Any] = {"neighbour_timeouts": 0, "ticks": 0}
+    if radio_session is not None:
+        stats["radio_lost"] = []  # [sender, tick] of every batch lost on the radio (PeerInbox.close_tick)
     code = EXIT_ERROR
     try:
         node = make_node(kind, sc, info.run_id, idx, node_tel)
@@ -119,6 +122,19 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 os._exit(code)
             transport.close()
             session.close()
+            if radio_session is not None:
+                radio_session.close()
+
+
+def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> tuple[Any, Any]:
+    """The node's transport and its radio session: with a radio plane (``runtime.radio =
+    "separate"``), a robot's ``nbr`` keys go over a second session to the radio router
+    (comms/planes.py); otherwise everything over ``session``, and no radio session."""
+    control = ZenohTransport(session)
+    if info.radio is None or kind != "robot":
+        return control, None
+    radio = open_session(ZenohEndpoints.from_dict(info.radio), **info.credentials(run_dir, node_name))
+    return Planes(control, ZenohTransport(radio, best_effort=sc.runtime.radio_link == "udp")), radio
 
 
 def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, fields: dict[str, Any]) -> None:
@@ -190,6 +206,8 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
                     dispatch(node, link, a)
             for key, msgs in node.decide():
                 link.send(key, msgs)
+            if "radio_lost" in stats:  # a radio plane: what did not come in time is lost
+                stats["radio_lost"].extend([j, node.tick] for j in node.close_tick())
         stats["ticks"] += 1
         t_idle = time.monotonic() + idle  # wait for the next observation
         while True:

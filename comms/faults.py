@@ -60,11 +60,34 @@ class FaultTimeline:
     def __init__(self, seed: int, dt: float, specs: tuple[FaultSpec, ...] | list[FaultSpec] = ()):
         self.seed = int(seed)
         self.dt = float(dt)
-        self.specs: list[FaultSpec] = list(specs)
+        self.specs: list[FaultSpec] = []
         self._ge: dict[tuple[int, str, str], tuple[int, bool]] = {}  # (spec, s, r) -> (tick, bad)
+        #: the batches of a replayed radio trace (source "trace": thousands), looked up, not
+        #: scanned: (sender, receiver, tick of the batch); every other entry is in _rest, with
+        #: its index in specs
+        self._trace: set[tuple[str, str, int]] = set()
+        self._rest: list[tuple[int, FaultSpec]] = []
+        for spec in specs:
+            self.add(spec)
 
     def add(self, spec: FaultSpec) -> None:
+        if spec.source == "trace":
+            a, b = spec.links[0].split("->", 1)
+            for t in range(spec.start_tick(self.dt), int(spec.end_tick(self.dt))):
+                self._trace.add((a.strip(), b.strip(), t))
+        else:
+            self._rest.append((len(self.specs), spec))
         self.specs.append(spec)
+
+    def scanned(self) -> list[FaultSpec]:
+        """The entries but a replayed radio trace's (whose starts and ends the world does not
+        announce: they are already in the events of the run it came from)."""
+        return [spec for _, spec in self._rest]
+
+    def batch_lost(self, sender: str, receiver: str, tick: int) -> bool:
+        """Whether the whole batch ``sender`` sent at ``tick`` is lost to ``receiver`` (a replayed
+        radio trace: what a real radio lost is a batch, relayed frames of older ticks and all)."""
+        return (sender, receiver, tick) in self._trace
 
     # ---- the pure pieces
     def _ge_bad(self, idx: int, spec: FaultSpec, sender: str, receiver: str, tick: int) -> bool:
@@ -85,17 +108,17 @@ class FaultTimeline:
     def link_state(self, sender: str, receiver: str, tick: int, tx_pos: tuple[float, float] | None,
                    rx_pos: tuple[float, float] | None) -> str:
         """The cut that applies to the link as a whole at ``tick`` (range, jam, partition), or ""."""
-        for spec in self.specs:
+        for _, spec in self._rest:
             if not spec.active(tick, self.dt):
                 continue
             if spec.kind == "range" and _dist(tx_pos, rx_pos) > spec.radius:
                 return "range"
-        for spec in self.specs:
+        for _, spec in self._rest:
             if spec.kind == "jam" and spec.active(tick, self.dt):
                 c = spec.jam_center(tick, self.dt)
                 if _dist(tx_pos, c) <= spec.radius or _dist(rx_pos, c) <= spec.radius:
                     return "jam"
-        for spec in self.specs:
+        for _, spec in self._rest:
             if spec.kind == "partition" and spec.active(tick, self.dt) and \
                     spec.group_of(sender) != spec.group_of(receiver):
                 return "partition"
@@ -106,7 +129,7 @@ class FaultTimeline:
                 tx_pos: tuple[float, float] | None = None) -> Verdict:
         """``tx_pos``: the sender's position (the link layer passes the one its batch carries);
         without it, the message's own x, y."""
-        if tick < 0 or not self.specs:  # start-up handshake, or no fault at all: never faulted
+        if tick < 0 or not self._rest:  # start-up handshake, or no fault at all: never faulted
             return DELIVER
         if tx_pos is None and hasattr(msg, "x") and hasattr(msg, "y"):
             tx_pos = (float(msg.x), float(msg.y))
@@ -115,7 +138,7 @@ class FaultTimeline:
             return Verdict(False, 0, cut)
         mid = msg.get_msgId() if hasattr(msg, "get_msgId") else int(msg)
         delay = 0
-        for idx, spec in enumerate(self.specs):
+        for idx, spec in self._rest:
             if not spec.active(tick, self.dt) or not spec.on_link(sender, receiver):
                 continue
             # a draw that cannot change the verdict (p = 0 or 1, no jitter) is not made, so that

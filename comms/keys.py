@@ -78,6 +78,13 @@ def alive_all(run_id: str) -> str:
     return f"{root(run_id)}/alive/*"
 
 
+def on_radio(key: str) -> bool:
+    """Whether ``key`` (a key or key expression of the scheme) is robot-to-robot traffic, the
+    radio plane's with ``runtime.radio = "separate"`` (comms/planes.py): ``nbr/...``. Pure."""
+    p = key.split("/")
+    return len(p) > 2 and p[0] == "picket" and p[2] == "nbr"
+
+
 @functools.lru_cache(maxsize=4096)
 def owner(key: str) -> str | None:
     """The node allowed to publish on ``key`` (a concrete key of the scheme above), or None when

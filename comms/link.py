@@ -99,11 +99,15 @@ class ZenohTransport:
     #: Zenoh's express flag of every publisher (see the class docstring)
     EXPRESS = False
 
-    def __init__(self, session: Any):
+    def __init__(self, session: Any, best_effort: bool = False):
+        """``best_effort``: the radio plane over UDP (comms/planes.py): publishers best-effort,
+        dropping under congestion and ``express`` (one sample a datagram where Zenoh can), so a
+        lost packet is a lost frame of one sender, not a delay."""
         import zenoh
 
         self._z = zenoh
         self.session = session
+        self._best_effort = best_effort
         self._pubs: dict[str, Any] = {}
         self._drop_pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
@@ -123,8 +127,14 @@ class ZenohTransport:
         """The publisher of ``key`` in ``pubs``, declared on first use."""
         pub = pubs.get(key)
         if pub is None:
-            pub = pubs[key] = self.session.declare_publisher(
-                key, congestion_control=cc, priority=self._z.Priority.REAL_TIME, express=self.EXPRESS)
+            z = self._z
+            if self._best_effort:
+                pub = pubs[key] = self.session.declare_publisher(
+                    key, congestion_control=cc, priority=z.Priority.REAL_TIME,
+                    express=self.EXPRESS, reliability=z.Reliability.BEST_EFFORT)
+            else:
+                pub = pubs[key] = self.session.declare_publisher(
+                    key, congestion_control=cc, priority=z.Priority.REAL_TIME, express=self.EXPRESS)
         return pub
 
     def matched(self, key: str) -> bool:
@@ -269,6 +279,7 @@ class Link:
         self.sysid = sysid
         self.sysids = dict(sysids)
         self.fault_model: FaultModel = fault_model or NoFaults()
+        self._batch_lost = getattr(self.fault_model, "batch_lost", None)  # comms/faults.py: a radio trace
         self._signing_key = signing_key
         self._clock = M.SigningClock()
         self._encoders: dict[str, M.Encoder] = {}
@@ -408,6 +419,9 @@ class Link:
         # the sender's position, as its batch carries it (NEIGHBOUR_STATE), applies to every frame
         tx = next(((float(m.x), float(m.y)) for m in msgs if m.get_type() == "NEIGHBOUR_STATE"), None) \
             if faulty else None
+        if faulty and self._batch_lost is not None and self._batch_lost(sender, self.node, tick0):
+            c.dropped["trace"] = c.dropped.get("trace", 0) + len(msgs)  # a replayed radio loss
+            return Arrival(key, sender, tick0, [], len(msgs), 0)
         for m in msgs:
             mid = m.get_msgId()
             tick = int(getattr(m, "tick", tick0))  # heartbeats carry no tick

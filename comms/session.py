@@ -35,6 +35,9 @@ class ZenohEndpoints:
     tls_ca: str = ""
     tls_cert: str = ""
     tls_key: str = ""
+    #: keep-alive messages per lease (0: Zenoh's own, 4); the radio plane's lossy links send
+    #: many, so that only a long silence, not a few lost packets, ends a session
+    keep_alive: int = 0
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "ZenohEndpoints":
@@ -77,6 +80,8 @@ def make_config(ep: ZenohEndpoints) -> zenoh.Config:
     c.insert_json5("scouting/multicast/enabled", "false")
     c.insert_json5("scouting/gossip/enabled", "false")
     c.insert_json5("transport/link/tx/lease", str(int(ep.lease_ms)))
+    if ep.keep_alive:
+        c.insert_json5("transport/link/tx/keep_alive", str(int(ep.keep_alive)))
     # Keep retrying a connect endpoint that is not up yet (children start before the hub listens).
     c.insert_json5("connect/timeout_ms", str(int(ep.connect_timeout_ms)))
     c.insert_json5("connect/exit_on_failure", "false")

@@ -82,7 +82,8 @@ def cmd_run(a: argparse.Namespace) -> int:
                        viewer_url=a.viewer_url, replay_faults=a.replay_faults,
                        listen=tuple(a.listen or ()), place=place or None, serve=a.serve, quiet_after=True,
                        tls=(a.tls_cert or "", a.tls_key or "", a.tls_ca or "")
-                       if (a.tls_cert or a.tls_key or a.tls_ca) else None)
+                       if (a.tls_cert or a.tls_key or a.tls_ca) else None,
+                       radio_listen=tuple(a.radio_listen or ()))
     _save(out, a.save)
     s = out.summary
     brief = outcomes(s["kind"]).brief(s) if s.get("kind") else ""
@@ -210,6 +211,9 @@ def _add_run_commands(sub: Any) -> None:
     r.add_argument("--listen", action="append", metavar="tcp/IP:PORT",
                    help="the run's router listens here (a routable address) instead of a free "
                    "loopback port; every node connects to it (several hosts: docs/multihost.md)")
+    r.add_argument("--radio-listen", action="append", metavar="udp/IP:PORT",
+                   help='with runtime.radio = "separate": the radio router listens here (its protocol '
+                   "is runtime.radio_link's) instead of a free loopback port (docs/radio.md)")
     r.add_argument("--tls-cert", default=None, metavar="PEM", help="with --listen tls/IP:PORT: the router's "
                    "certificate (its SAN must name the address; docs/multihost.md)")
     r.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")

@@ -91,7 +91,9 @@ def validate_table(data: dict[str, Any]) -> ScenarioSpec:
 
 
 def replayed_faults(events: str | Path) -> tuple:
-    """The runtime fault injections recorded in an events.jsonl, as timeline entries."""
+    """The runtime fault injections recorded in an events.jsonl, as timeline entries, and the
+    batches lost on a real radio plane (``radio_lost``), each a drop (p = 1) of its one directed
+    link for its one tick."""
     from picket.config import load as _load
     from picket.faultspec import FaultSpec
 
@@ -104,6 +106,10 @@ def replayed_faults(events: str | Path) -> tuple:
         if ev.get("type") == "fault_injected":
             d = dict(ev["fault"])
             d["source"] = "replay"
+            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
+        elif ev.get("type") == "radio_lost":
+            d = {"kind": "drop", "p": 1.0, "links": [ev.get("link")], "start": ev.get("start"), "end": ev.get("end"),
+                 "source": "trace"}
             out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
     return tuple(out)
 
@@ -260,7 +266,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         connect: tuple[str, ...] = (), quiet: bool = False, timeout: float | None = None,
         viewer_url: str | None = None, replay_faults: str | Path | None = None,
         listen: tuple[str, ...] = (), place: dict[str, list[str]] | None = None,
-        serve: bool = False, quiet_after: bool = False, tls: tuple[str, str, str] | None = None) -> RunOutcome:
+        serve: bool = False, quiet_after: bool = False, tls: tuple[str, str, str] | None = None,
+        radio_listen: tuple[str, ...] = ()) -> RunOutcome:
     """Run a scenario as one process per node. ``validate_file`` must have passed.
 
     ``replay_faults``: an ``events.jsonl`` whose runtime injections (``fault_injected``) are added
@@ -273,6 +280,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     a restart or a kill fault of a placed node uses the same process (and so the same prefix).
     ``tls``: (certificate, private key, CA) PEM files of a router listening on ``tls/`` endpoints;
     the children trust that CA only (docs/multihost.md).
+    ``radio_listen``: the radio router's endpoints with ``runtime.radio = "separate"`` (docs/radio.md).
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then). ConfigError (nothing started) for bad ``place``/``listen``."""
     sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
@@ -291,7 +299,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     rsession, endpoints, widened = router.open_router(
         connect, listen, place, lease_ms, run_dir,
         (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
-    RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth).write(run_dir)
+    radio_session, radio = router.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir, run_key if auth else None, rsession)
+    RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth, radio).write(run_dir)
     # the world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key
     kills, ctl_sub = router.watch_kills(rsession, rid, run_key if signed else None)
 
@@ -322,6 +331,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     finally:
         signals.shutdown = True
         router.close(rsession, ctl_sub)
+        if radio_session is not None:
+            radio_session.close()
         runinfo.remove_key(run_dir)
     try:
         summary = summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,

@@ -84,6 +84,71 @@ def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[s
     raise RuntimeError("could not open the run's Zenoh router on loopback")
 
 
+#: the radio plane's sessions: lease = this × the run's lease, with RADIO_KEEP_ALIVE keep-alives
+#: a lease, so a session survives 39 lost packets in a row (at loss 0.5: once in 5·10^11)
+RADIO_LEASE_FACTOR = 10
+RADIO_KEEP_ALIVE = 40
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
+               auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any]]:
+    """The radio plane's router (``runtime.radio = "separate"``, comms/planes.py): on ``listen``
+    (``--radio-listen``, whose protocol must be ``link``'s), else on a free loopback port of
+    ``link`` ("tcp" or "udp"). Returns (session, the endpoints the robots connect to). ``auth``
+    as :func:`open_router`'s: the same users and access control as the control plane's."""
+    from comms.session import ZenohEndpoints, open_router, open_session
+
+    bad = [e for e in listen if not e.startswith(f"{link}/")]
+    if bad:
+        raise ConfigError("--radio-listen", f"{bad[0]} is not a {link}/ endpoint (runtime.radio_link = {link!r})")
+    lease = lease_ms * RADIO_LEASE_FACTOR
+    for _attempt in range(5):
+        here = listen or (f"{link}/127.0.0.1:{free_udp_port() if link == 'udp' else free_port()}",)
+        ep = ZenohEndpoints(listen=tuple(here), mode="router", lease_ms=lease, keep_alive=RADIO_KEEP_ALIVE)
+        try:
+            s = open_router(ep, *auth) if auth is not None else open_session(ep)
+        except Exception as e:
+            if listen:
+                import shutil
+
+                shutil.rmtree(run_dir, ignore_errors=True)
+                raise ConfigError("--radio-listen", f"cannot listen on {', '.join(listen)}: "
+                                  f"{str(e).split(' at /')[0]}") from None
+            continue
+        return s, {"connect": list(here), "listen": [], "mode": "client", "lease_ms": lease,
+                   "keep_alive": RADIO_KEEP_ALIVE}
+    raise RuntimeError("could not open the radio plane's Zenoh router on loopback")
+
+
+def open_radio_plane(sc: Any, rid: str, listen: tuple[str, ...], lease_ms: int, run_dir: Path, run_key: bytes | None,
+                control: Any) -> tuple[Any, dict[str, Any] | None]:
+    """The radio plane's router and its endpoints with ``runtime.radio = "separate"``, else
+    (None, None); its users are the robots, with the control plane's access control."""
+    if sc.runtime.radio != "separate":
+        if listen:
+            control.close()
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)
+            raise ConfigError("--radio-listen", 'needs runtime.radio = "separate"')
+        return None, None
+    from comms import access
+
+    robots = [nodes.robot(i) for i in range(1, sc.n_robots + 1)]
+    auth = (access.dictionary(run_key, robots), access.acl(rid, robots)) if run_key is not None else None
+    try:
+        return open_radio(listen, sc.runtime.radio_link, lease_ms, run_dir, auth)
+    except BaseException:
+        control.close()
+        raise
+
+
 def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
     """A queue of the node numbers the world asks the launcher to end (NODE_STATUS KILLED on the
     ctl key, from the world's system id only), and its subscriber."""

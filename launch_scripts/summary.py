@@ -43,9 +43,12 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
         status, code = "disk_full", EXIT_FAILED
         reason = (f"the disk is full: the run stopped at tick {world.get('ticks')}; {runinfo.EVENTS} and "
                   f"results are whole up to there (free space in {run_dir.parent})")
+    radio = radio_trace(run_dir, sc, agents)
     summary = {
         **build(sc, rid, sorted(draws), (status, code, reason), wall, world, links, decode,
-                {k: {kk: vv for kk, vv in (v or {}).items() if kk != "link"} for k, v in agents.items()}),
+                {k: {kk: vv for kk, vv in (v or {}).items() if kk not in ("link", "radio_lost")}
+                 for k, v in agents.items()}),
+        "radio": radio,
         "processes": [_process_row(ch, children[0], run_dir) for ch in children],
         "tick_rate_hz": (ticks / loop_s) if loop_s else None,
         "security": security,
@@ -63,6 +66,32 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
         summary["status"], summary["exit_code"] = "disk_full", EXIT_FAILED
         summary["reason"] = f"the disk is full: cannot write {run_dir / runinfo.SUMMARY} ({e.strerror})"
     return summary
+
+
+#: the event of a batch lost on a real radio plane (events.jsonl; ``--replay-faults`` replays it)
+RADIO_LOST = "radio_lost"
+
+
+def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any]:
+    """The radio plane of the run (``runtime.radio``). With a separate plane, every batch a robot
+    lost on it (results: ``radio_lost``) is appended to events.jsonl as a ``radio_lost`` event,
+    ``{"tick", "link": "sender->receiver", "start", "end"}`` (s: the one tick it covers), in
+    (tick, receiver, sender) order, and the section says that the run depends on timing."""
+    rt = sc.runtime
+    if rt.radio != "separate":
+        return {"plane": rt.radio}
+    lost = sorted((int(t), r, str(j)) for r, res in agents.items() for j, t in (res or {}).get("radio_lost") or [])
+    lines = "".join(json.dumps({"type": RADIO_LOST, "tick": t, "link": f"{j}->{r}", "start": t * sc.dt,
+                                "end": (t + 1) * sc.dt}, sort_keys=True) + "\n" for t, r, j in lost)
+    with open(run_dir / runinfo.EVENTS, "a") as f:
+        f.write(lines)
+    per: dict[str, int] = {}
+    for _, r, j in lost:
+        per[f"{j}->{r}"] = per.get(f"{j}->{r}", 0) + 1
+    return {"plane": "separate", "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
+            "deterministic": False,
+            "note": "real losses depend on timing: this run is replayed exactly by "
+                    "`picket run SCENARIO --replay-faults events.jsonl` on the shared plane"}
 
 
 def build(sc: Any, rid: str, draws: list[str], verdict: tuple[str, int, str], wall: float,

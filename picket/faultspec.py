@@ -37,9 +37,14 @@ class FaultSpec:
     velocity: tuple[float, float] = (0.0, 0.0)
     groups: tuple[tuple[str, ...], ...] = ()
     node: str = ""
-    source: Literal["scenario", "runtime", "replay"] = "scenario"
+    #: "trace": one batch lost on a real radio plane, replayed (a drop, p = 1, of one directed
+    #: link for one tick; it cuts the whole batch the sender sent at that tick: comms/faults.py)
+    source: Literal["scenario", "runtime", "replay", "trace"] = "scenario"
 
     def __post_init__(self) -> None:
+        if self.source == "trace" and not (self.kind == "drop" and self.p >= 1.0 and len(self.links) == 1
+                                           and "->" in self.links[0] and self.end is not None):
+            raise ConfigError("source", "a trace entry is a drop with p = 1 of one directed link, with an end")
         if self.start < 0:
             raise ConfigError("start", f"must be >= 0, not {self.start}")
         if self.end is not None and self.end <= self.start:

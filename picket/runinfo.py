@@ -41,17 +41,19 @@ class RunInfo:
     grpc_url: str | None = None
     signed: bool = True
     auth: bool = False  # the run's router authenticates its nodes (comms/access.py)
+    #: the radio plane's endpoints (``runtime.radio = "separate"``: comms/planes.py), else None
+    radio: dict[str, Any] | None = None
 
     @staticmethod
     def read(run_dir: Path) -> "RunInfo":
         d = json.loads((run_dir / RUNTIME).read_text())
         return RunInfo(d["run_id"], d["endpoints"], bool(d.get("telemetry", True)), d.get("grpc_url"),
-                       bool(d.get("signed", False)), bool(d.get("auth", False)))
+                       bool(d.get("signed", False)), bool(d.get("auth", False)), d.get("radio"))
 
     def write(self, run_dir: Path) -> None:
         write_json_atomic(run_dir / RUNTIME, {"run_id": self.run_id, "endpoints": self.endpoints,
                                               "telemetry": self.telemetry, "grpc_url": self.grpc_url,
-                                              "signed": self.signed, "auth": self.auth})
+                                              "signed": self.signed, "auth": self.auth, "radio": self.radio})
 
     def key(self, run_dir: Path) -> bytes | None:
         """The run's signing key (None for an unsigned run). Raises if a signed run has none."""

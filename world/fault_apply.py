@@ -131,7 +131,7 @@ class FaultApplier:
             self.emit({"type": "fault_injected", "tick": t, "fault": spec_to_dict(spec)})
             self._text(f"tick {t}: runtime fault {spec.kind} {spec_to_dict(spec)}", "WARN")
         self.pending = []
-        for spec in self.faults.specs:
+        for spec in self.faults.scanned():
             if spec.source == "runtime" or spec.kind == "kill":
                 continue
             if spec.start_tick(dt) == t:

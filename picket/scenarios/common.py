@@ -19,6 +19,11 @@ def positive(path: str, v: float, what: str = "must be > 0", finite: bool = Fals
         raise ConfigError(path, f"{what}, not {v!r}")
 
 
+#: ``runtime.radio`` and ``runtime.radio_link`` (RuntimeSpec)
+RADIO_PLANES = ("shared", "separate")
+RADIO_LINKS = ("tcp", "udp")
+
+
 @dataclass(frozen=True)
 class RuntimeSpec:
     """Deadlines (s) of the lock-step protocol."""
@@ -39,6 +44,13 @@ class RuntimeSpec:
     #: Zenoh session lease (s) of every process of the run: a node silent this long is gone (its
     #: liveliness token with it). Raise it when many processes share few cores (docs/performance.md).
     lease: float = 1.0
+    #: where the robots' keys to each other (``nbr/*``) travel (comms/planes.py): "shared", the
+    #: run's one router with everything else; "separate", a radio plane of their own (a second
+    #: Zenoh session per robot, on the radio router's endpoints: docs/radio.md)
+    radio: str = "shared"
+    #: the radio plane's Zenoh link with ``radio = "separate"``: "tcp" (reliable: a lost packet
+    #: is retransmitted, so late) or "udp" (best-effort publishers: a lost packet is a lost frame)
+    radio_link: str = "tcp"
 
     def __post_init__(self) -> None:
         positive("command_deadline", self.command_deadline)
@@ -51,6 +63,10 @@ class RuntimeSpec:
                               f"must be continue, fail or restart, not {self.on_robot_crash!r}")
         if not 0.1 <= self.lease <= 600:
             raise ConfigError("lease", f"must be in [0.1, 600] s, not {self.lease}")
+        if self.radio not in RADIO_PLANES:
+            raise ConfigError("radio", f"must be {' or '.join(RADIO_PLANES)}, not {self.radio!r}")
+        if self.radio_link not in RADIO_LINKS:
+            raise ConfigError("radio_link", f"must be {' or '.join(RADIO_LINKS)}, not {self.radio_link!r}")
         if self.max_restarts < 0:
             raise ConfigError("max_restarts", f"must be >= 0, not {self.max_restarts}")
 

@@ -1,0 +1,47 @@
+"""Two planes for one node (``runtime.radio = "separate"``): the robots' keys to each other on a
+radio plane of their own, everything else on the control plane.
+
+The control plane is the run's router: observations, commands, run control, faults, liveliness.
+The radio plane is a second Zenoh session per robot, to the radio router (launch_scripts/router.py:
+``open_radio``), on its own endpoints, so that its network can be impaired or cut without touching
+the physics (docs/radio.md). Which keys are radio keys is :func:`comms.keys.on_radio`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from comms import keys
+
+
+class Planes:
+    """A Transport (comms/link.py) that sends and subscribes each key on its plane: radio keys on
+    ``radio``, the rest on ``control``. Liveliness and the world's matching checks are control's."""
+
+    def __init__(self, control: Any, radio: Any):
+        self.control, self.radio = control, radio
+
+    def _plane(self, key: str) -> Any:
+        return self.radio if keys.on_radio(key) else self.control
+
+    def publish(self, key: str, payload: bytes) -> None:
+        self._plane(key).publish(key, payload)
+
+    def publish_droppable(self, key: str, payload: bytes) -> None:
+        self._plane(key).publish_droppable(key, payload)
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
+        return self._plane(keyexpr).subscribe(keyexpr, callback)
+
+    def matched(self, key: str) -> bool:
+        return bool(self._plane(key).matched(key))
+
+    def declare_alive(self, key: str) -> None:
+        self.control.declare_alive(key)
+
+    def watch_alive(self, keyexpr: str, callback: Callable[[str, bool], None]) -> None:
+        self.control.watch_alive(keyexpr, callback)
+
+    def close(self) -> None:
+        self.radio.close()
+        self.control.close()

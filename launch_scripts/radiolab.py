@@ -1,0 +1,220 @@
+"""The radio lab: one host, one network namespace per robot, a control plane and a radio plane on
+separate veths, and real impairment on the radio (docs/radio.md). Needs root and ``ip(8)``.
+
+Layout (``Lab(n)``; names are unique per lab)::
+
+    hub namespace H   br0 10.215.0.1/24 (control)   br1 10.216.0.1/24 (radio)
+                      the launcher, its two routers, the world and the intruders
+    robot i: ns Ri    eth0 10.215.0.(i+1) -- veth -- H:br0   (observations, commands, liveliness)
+                      rad0 10.216.0.(i+1) -- veth -- H:br1   (nbr/*: the robots' radio)
+
+Impairment is on the radio veths only, so the physics never loses a frame:
+
+- ``loss(p)``: nftables in each robot's namespace drops an incoming radio packet with probability
+  p (``numgen random mod 10000 < 10000 p``), over netlink with pyroute2 (no ``nft`` binary
+  here). Every packet from the radio router to robot i crosses exactly one such rule, so the
+  loss of each directed link j -> i is p per batch.
+- ``rate(bits_per_s)``: a token bucket (``tc qdisc ... tbf``) on the hub's end of each radio veth.
+- ``cut(robots)`` / ``mend(robots)``: the radio veths of those robots down / up; their control
+  veths stay up, so this is a partition of the radio, not the death of the robots.
+
+netem is probed (``has_netem``) and not needed: this kernel has no netem qdisc.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+IP = shutil.which("ip") or "/usr/sbin/ip"
+CONTROL_NET, RADIO_NET = "10.215.0", "10.216.0"
+CONTROL_PORT, RADIO_PORT = 7447, 7448
+#: loss resolution: numgen's modulus (p is applied in steps of 1 / LOSS_MOD)
+LOSS_MOD = 10000
+_LABS = itertools.count()
+
+
+def reason_unavailable() -> str | None:
+    """Why a lab cannot be built here (None: it can): root, ip(8), network namespaces, pyroute2."""
+    if os.geteuid() != 0:
+        return "needs root to build network namespaces"
+    if not Path(IP).exists():
+        return "no ip(8) on this machine"
+    try:
+        import pyroute2  # noqa: F401
+    except ImportError:
+        return "pyroute2 is not installed"
+    name = f"pkprobe{os.getpid()}"
+    r = subprocess.run([IP, "netns", "add", name], capture_output=True, text=True, timeout=10)
+    if r.returncode != 0:
+        return f"`ip netns add` does not work here: {r.stderr.strip()}"
+    subprocess.run([IP, "netns", "del", name], capture_output=True, timeout=10)
+    return None
+
+
+class Lab:
+    """The namespaces of one lab; ``up()`` builds them, ``down()`` removes all (idempotent)."""
+
+    def __init__(self, n_robots: int, tag: str = ""):
+        base = f"pkr{os.getpid() % 100000}{tag or next(_LABS)}"
+        self.n = int(n_robots)
+        self.hub = f"{base}h"
+        self.robots = {i: f"{base}r{i}" for i in range(1, self.n + 1)}
+
+    # ---- plumbing
+    def ip(self, ns: str, *args: str) -> str:
+        r = subprocess.run([IP, "-n", ns, *args], capture_output=True, text=True, timeout=10)
+        if r.returncode != 0:
+            raise RuntimeError(f"ip -n {ns} {' '.join(args)}: {r.stderr.strip()}")
+        return r.stdout
+
+    def _mac(self, ns: str, dev: str) -> str:
+        return json.loads(self.ip(ns, "-j", "link", "show", "dev", dev))[0]["address"]
+
+    def up(self) -> "Lab":
+        for ns in [self.hub, *self.robots.values()]:
+            subprocess.run([IP, "netns", "add", ns], check=True, capture_output=True, timeout=10)
+            self.ip(ns, "link", "set", "lo", "up")
+        planes = (("br0", CONTROL_NET, "c", "eth0", 1), ("br1", RADIO_NET, "q", "rad0", 2))
+        for br, net, _, _, k in planes:
+            # a fixed address: a bridge would otherwise take its ports' lowest as each is added,
+            # and a change of address flushes the neighbour entries on it, permanent ones too
+            self.ip(self.hub, "link", "add", br, "address", f"02:00:00:00:00:0{k}", "type", "bridge",
+                    "forward_delay", "0")
+            self.ip(self.hub, "addr", "add", f"{net}.1/24", "dev", br)
+            self.ip(self.hub, "link", "set", br, "up")
+        for i, ns in self.robots.items():
+            for br, net, pre, dev, _ in planes:
+                self.ip(self.hub, "link", "add", f"{pre}{i}", "type", "veth", "peer", "name", dev, "netns", ns)
+                self.ip(self.hub, "link", "set", f"{pre}{i}", "master", br)
+                self.ip(self.hub, "link", "set", f"{pre}{i}", "up")
+                self.ip(ns, "addr", "add", f"{net}.{i + 1}/24", "dev", dev)
+                self.ip(ns, "link", "set", dev, "up")
+        for i, ns in self.robots.items():
+            for br, net, _, dev, _ in planes:
+                # permanent neighbour entries: a cut flushes dynamic ones, and resolving again
+                # after a mend would stall every stream for retrans_time (1 s; docs/multihost.md)
+                self.ip(ns, "neigh", "replace", f"{net}.1", "lladdr", self._mac(self.hub, br), "dev", dev,
+                        "nud", "permanent")
+                self.ip(self.hub, "neigh", "replace", f"{net}.{i + 1}", "lladdr", self._mac(ns, dev), "dev", br,
+                        "nud", "permanent")
+        return self
+
+    def down(self) -> None:
+        for ns in [self.hub, *self.robots.values()]:
+            subprocess.run([IP, "netns", "del", ns], capture_output=True, timeout=10)
+
+    def exists(self) -> list[str]:
+        """The lab's namespaces that exist now."""
+        out = subprocess.run([IP, "netns", "list"], capture_output=True, text=True, timeout=10).stdout
+        have = {line.split()[0] for line in out.splitlines() if line.strip()}
+        return [ns for ns in [self.hub, *self.robots.values()] if ns in have]
+
+    def exec(self, ns: str) -> list[str]:
+        return [IP, "netns", "exec", ns]
+
+    def run_args(self, radio_link: str) -> list[str]:
+        """``picket run`` options of a run in the lab (the launcher itself in the hub): the control
+        router on br0, the radio router on br1, each robot in its namespace."""
+        args = ["--listen", f"tcp/{CONTROL_NET}.1:{CONTROL_PORT}",
+                "--radio-listen", f"{radio_link}/{RADIO_NET}.1:{RADIO_PORT}"]
+        for i, ns in self.robots.items():
+            args += ["--place", f"r{i}=ip netns exec {ns}"]
+        return args
+
+    # ---- impairment
+    def loss(self, p: float, robots: list[int] | None = None) -> None:
+        """Random loss p of every radio packet into these robots (default all), from now on."""
+        for i in robots or list(self.robots):
+            _in_ns(self.robots[i], "loss", "rad0", str(int(round(p * LOSS_MOD))))
+
+    def clear(self, robots: list[int] | None = None) -> None:
+        for i in robots or list(self.robots):
+            _in_ns(self.robots[i], "clear")
+
+    def rate(self, bits_per_s: int) -> None:
+        """A token bucket of ``bits_per_s`` on every radio link, hub -> robot."""
+        for i in self.robots:
+            self.ip(self.hub, "link", "show", f"q{i}")
+            subprocess.run([*self.exec(self.hub), "tc", "qdisc", "replace", "dev", f"q{i}", "root", "tbf", "rate",
+                            f"{int(bits_per_s)}bit", "burst", "4kb", "latency", "50ms"], check=True,
+                           capture_output=True, timeout=10)
+
+    def cut(self, robots: list[int]) -> None:
+        for i in robots:
+            self.ip(self.hub, "link", "set", f"q{i}", "down")
+
+    def mend(self, robots: list[int]) -> None:
+        for i in robots:
+            self.ip(self.hub, "link", "set", f"q{i}", "up")
+
+    def has_netem(self) -> bool:
+        r = subprocess.run([*self.exec(self.hub), "tc", "qdisc", "add", "dev", "q1", "root", "netem", "loss", "1%"],
+                           capture_output=True, timeout=10)
+        if r.returncode == 0:
+            subprocess.run([*self.exec(self.hub), "tc", "qdisc", "del", "dev", "q1", "root"], capture_output=True,
+                           timeout=10)
+        return r.returncode == 0
+
+
+def _in_ns(ns: str, *args: str) -> None:
+    """Run this module's netlink commands (``main``) inside namespace ``ns``."""
+    r = subprocess.run([IP, "netns", "exec", ns, sys.executable, "-m", "launch_scripts.radiolab", *args],
+                       capture_output=True, text=True, timeout=30)
+    if r.returncode != 0:
+        raise RuntimeError(f"radiolab {' '.join(args)} in {ns}: {r.stderr.strip()[-300:]}")
+
+
+TABLE, CHAIN = "picket_radio", "loss"
+
+
+def loss_rule(ifname: str, threshold: int) -> list:
+    """The nftables expressions of ``iifname IFNAME numgen random mod LOSS_MOD < THRESHOLD drop``
+    (with a counter), as pyroute2 encodes them: the number drawn is in host order, so it is
+    turned to network order before the comparison, which the kernel makes byte by byte."""
+    import struct
+    from collections import OrderedDict
+
+    from pyroute2.nftables.expressions import genex, verdict
+
+    def expr(name: str, attrs: list) -> list:
+        return [{"attrs": [("NFTA_EXPR_NAME", name), ("NFTA_EXPR_DATA", {"attrs": attrs})]}]
+
+    name = ifname.encode().ljust(16, b"\0")
+    return [
+        [genex("meta", OrderedDict(dreg=1, key=6))],  # NFT_META_IIFNAME -> reg 1
+        [genex("cmp", OrderedDict(sreg=1, op=0, data={"attrs": [("NFTA_DATA_VALUE", name)]}))],
+        expr("numgen", [("NFTA_NG_DREG", 1), ("NFTA_NG_MODULUS", LOSS_MOD), ("NFTA_NG_TYPE", 1),
+                        ("NFTA_NG_OFFSET", 0)]),  # NFT_NG_RANDOM
+        [genex("byteorder", OrderedDict(sreg=1, dreg=1, op=1, len=4, size=4))],  # hton
+        [genex("cmp", OrderedDict(sreg=1, op=2, data={"attrs": [("NFTA_DATA_VALUE", struct.pack(">I", threshold))]}))],
+        [genex("counter", OrderedDict(bytes=0, packets=0))],
+        verdict(code=0),  # NF_DROP
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Inside a namespace: ``loss IFNAME THRESHOLD`` (replacing any earlier rule) or ``clear``."""
+    from pyroute2.nftables.main import NFTables
+
+    a = list(sys.argv[1:] if argv is None else argv)
+    nft = NFTables(nfgen_family=2)  # ip
+    try:
+        if TABLE in [t.get("NFTA_TABLE_NAME") for t in nft.get_tables()]:
+            nft.table("del", name=TABLE)
+        if a[0] == "loss":
+            nft.table("add", name=TABLE)
+            nft.chain("add", table=TABLE, name=CHAIN, hook="input", type="filter", priority=0, policy=1)
+            nft.rule("add", table=TABLE, chain=CHAIN, expressions=loss_rule(a[1], int(a[2])))
+    finally:
+        nft.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
