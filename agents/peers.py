@@ -43,6 +43,7 @@ class PeerInbox:
         self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
         self._future: dict[int, list[tuple[int, Any]]] = {}
         self._closed = -1  # a real radio: the last tick decided; later frames of it are lost
+        self.radio_late: dict[str, int] = {}  # sender -> its batches that came after the decision
 
     def close_tick(self) -> list[str]:
         """On a real radio plane (docs/radio.md), once the robot has decided at its tick: the
@@ -63,8 +64,11 @@ class PeerInbox:
     def on_peer(self, sender: str, tick: int, delivered: list[Any], arrived: bool = True) -> None:
         """A teammate's batch arrived (``delivered``: what the fault model let through)."""
         j = nodes.index_of(sender)
-        if not self._known_peer(j) or 0 <= tick <= self._closed:
-            return  # the batch of a tick already decided, on a real radio: lost (close_tick)
+        if not self._known_peer(j):
+            return
+        if 0 <= tick <= self._closed:  # the batch of a tick already decided, on a real radio: lost
+            self.radio_late[sender] = self.radio_late.get(sender, 0) + 1  # (close_tick), and late
+            return
         for m in delivered:
             if not hasattr(m, "tick") or not self._accept(j, m):
                 continue  # start-up heartbeats; frames that are not the sender's own

@@ -68,6 +68,8 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
     code = EXIT_ERROR
     try:
         node = make_node(kind, sc, info.run_id, idx, node_tel)
+        if "radio_lost" in stats:
+            stats["radio_late"] = node.radio_late  # of the lost batches, those that came too late
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
@@ -207,7 +209,7 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
             for key, msgs in node.decide():
                 link.send(key, msgs)
             if "radio_lost" in stats:  # a radio plane: what did not come in time is lost
-                stats["radio_lost"].extend([j, node.tick] for j in node.close_tick())
+                _trace_radio(node, stats)
         stats["ticks"] += 1
         t_idle = time.monotonic() + idle  # wait for the next observation
         while True:
@@ -217,6 +219,15 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
                 return EXIT_WORLD_LOST
             if dispatch(node, link, a):
                 break
+
+
+def _trace_radio(node: Any, stats: dict[str, Any]) -> None:
+    """A robot on a radio plane has decided: its neighbours' batches of the tick that did not come
+    are lost (results: ``radio_lost``, [sender, tick]; the recording: ``radio/<node>/lost``)."""
+    lost = node.close_tick()
+    stats["radio_lost"].extend([j, node.tick] for j in lost)
+    if node.tel is not None:
+        node.tel.radio_trace(node.tick, [nodes.robot(j) for j in node.neighbours if j not in node.dead], lost)
 
 
 def _stop_queued(link: Link | None) -> bool:

@@ -284,6 +284,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then). ConfigError (nothing started) for bad ``place``/``listen``."""
     sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
+    router.check_radio(radio_listen, sc.runtime)
     place = place or {}
     rid = run_id or make_run_id(sc)
     run_dir = _make_run_dir(out, rid, sc)

@@ -33,6 +33,7 @@ from pathlib import Path
 
 IP = shutil.which("ip") or "/usr/sbin/ip"
 CONTROL_NET, RADIO_NET = "10.215.0", "10.216.0"
+RADIO_IF = "rad0"  # a robot's radio interface (its control one is eth0)
 CONTROL_PORT, RADIO_PORT = 7447, 7448
 #: loss resolution: numgen's modulus (p is applied in steps of 1 / LOSS_MOD)
 LOSS_MOD = 10000
@@ -45,9 +46,9 @@ def reason_unavailable() -> str | None:
         return "needs root to build network namespaces"
     if not Path(IP).exists():
         return "no ip(8) on this machine"
-    try:
-        import pyroute2  # noqa: F401
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("pyroute2") is None:
         return "pyroute2 is not installed"
     name = f"pkprobe{os.getpid()}"
     r = subprocess.run([IP, "netns", "add", name], capture_output=True, text=True, timeout=10)
@@ -129,13 +130,12 @@ class Lab:
 
     # ---- impairment
     def loss(self, p: float, robots: list[int] | None = None) -> None:
-        """Random loss p of every radio packet into these robots (default all), from now on."""
-        for i in robots or list(self.robots):
-            _in_ns(self.robots[i], "loss", "rad0", str(int(round(p * LOSS_MOD))))
+        """Random loss p of every radio packet into these robots (default all), from now on (one
+        helper process sets every namespace's rule: tens of ms for all)."""
+        _nft("loss", str(int(round(p * LOSS_MOD))), *[self.robots[i] for i in robots or list(self.robots)])
 
     def clear(self, robots: list[int] | None = None) -> None:
-        for i in robots or list(self.robots):
-            _in_ns(self.robots[i], "clear")
+        _nft("clear", "0", *[self.robots[i] for i in robots or list(self.robots)])
 
     def rate(self, bits_per_s: int) -> None:
         """A token bucket of ``bits_per_s`` on every radio link, hub -> robot."""
@@ -162,12 +162,12 @@ class Lab:
         return r.returncode == 0
 
 
-def _in_ns(ns: str, *args: str) -> None:
-    """Run this module's netlink commands (``main``) inside namespace ``ns``."""
-    r = subprocess.run([IP, "netns", "exec", ns, sys.executable, "-m", "launch_scripts.radiolab", *args],
-                       capture_output=True, text=True, timeout=30)
+def _nft(action: str, threshold: str, *namespaces: str) -> None:
+    """This module's ``main`` in a helper process: the loss rule (or none) in each namespace."""
+    r = subprocess.run([sys.executable, "-m", "launch_scripts.radiolab", action, threshold, *namespaces],
+                       capture_output=True, text=True, timeout=60)
     if r.returncode != 0:
-        raise RuntimeError(f"radiolab {' '.join(args)} in {ns}: {r.stderr.strip()[-300:]}")
+        raise RuntimeError(f"radiolab {action} {' '.join(namespaces)}: {r.stderr.strip()[-300:]}")
 
 
 TABLE, CHAIN = "picket_radio", "loss"
@@ -198,21 +198,31 @@ def loss_rule(ifname: str, threshold: int) -> list:
     ]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Inside a namespace: ``loss IFNAME THRESHOLD`` (replacing any earlier rule) or ``clear``."""
+def _set_rule(ns: str, threshold: int | None) -> None:
+    """In namespace ``ns`` (this process enters it): the radio's loss rule on ``RADIO_IF`` with
+    ``threshold`` (of LOSS_MOD), replacing any earlier one; None: no rule."""
+    from pyroute2.netns import setns
     from pyroute2.nftables.main import NFTables
 
-    a = list(sys.argv[1:] if argv is None else argv)
+    setns(ns)
     nft = NFTables(nfgen_family=2)  # ip
     try:
         if TABLE in [t.get("NFTA_TABLE_NAME") for t in nft.get_tables()]:
             nft.table("del", name=TABLE)
-        if a[0] == "loss":
+        if threshold is not None:
             nft.table("add", name=TABLE)
             nft.chain("add", table=TABLE, name=CHAIN, hook="input", type="filter", priority=0, policy=1)
-            nft.rule("add", table=TABLE, chain=CHAIN, expressions=loss_rule(a[1], int(a[2])))
+            nft.rule("add", table=TABLE, chain=CHAIN, expressions=loss_rule(RADIO_IF, threshold))
     finally:
         nft.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m launch_scripts.radiolab loss|clear THRESHOLD NS...`` (root): the loss rule
+    (``loss``: THRESHOLD of LOSS_MOD) or none (``clear``) in each namespace."""
+    a = list(sys.argv[1:] if argv is None else argv)
+    for ns in a[2:]:
+        _set_rule(ns, int(a[1]) if a[0] == "loss" else None)
     return 0
 
 

@@ -96,6 +96,16 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def check_radio(listen: tuple[str, ...], runtime: Any) -> None:
+    """``--radio-listen`` needs ``runtime.radio = "separate"`` and endpoints of the radio's link."""
+    if listen and runtime.radio != "separate":
+        raise ConfigError("--radio-listen", 'needs runtime.radio = "separate"')
+    bad = [e for e in listen if not e.startswith(f"{runtime.radio_link}/")]
+    if bad:
+        raise ConfigError("--radio-listen", f"{bad[0]} is not a {runtime.radio_link}/ endpoint "
+                          f"(runtime.radio_link = {runtime.radio_link!r})")
+
+
 def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
                auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any]]:
     """The radio plane's router (``runtime.radio = "separate"``, comms/planes.py): on ``listen``
@@ -104,9 +114,6 @@ def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
     as :func:`open_router`'s: the same users and access control as the control plane's."""
     from comms.session import ZenohEndpoints, open_router, open_session
 
-    bad = [e for e in listen if not e.startswith(f"{link}/")]
-    if bad:
-        raise ConfigError("--radio-listen", f"{bad[0]} is not a {link}/ endpoint (runtime.radio_link = {link!r})")
     lease = lease_ms * RADIO_LEASE_FACTOR
     for _attempt in range(5):
         here = listen or (f"{link}/127.0.0.1:{free_udp_port() if link == 'udp' else free_port()}",)
@@ -131,12 +138,6 @@ def open_radio_plane(sc: Any, rid: str, listen: tuple[str, ...], lease_ms: int, 
     """The radio plane's router and its endpoints with ``runtime.radio = "separate"``, else
     (None, None); its users are the robots, with the control plane's access control."""
     if sc.runtime.radio != "separate":
-        if listen:
-            control.close()
-            import shutil
-
-            shutil.rmtree(run_dir, ignore_errors=True)
-            raise ConfigError("--radio-listen", 'needs runtime.radio = "separate"')
         return None, None
     from comms import access
 

@@ -46,7 +46,7 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
     radio = radio_trace(run_dir, sc, agents)
     summary = {
         **build(sc, rid, sorted(draws), (status, code, reason), wall, world, links, decode,
-                {k: {kk: vv for kk, vv in (v or {}).items() if kk not in ("link", "radio_lost")}
+                {k: {kk: vv for kk, vv in (v or {}).items() if kk not in ("link", "radio_lost", "radio_late")}
                  for k, v in agents.items()}),
         "radio": radio,
         "processes": [_process_row(ch, children[0], run_dir) for ch in children],
@@ -88,7 +88,10 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
     per: dict[str, int] = {}
     for _, r, j in lost:
         per[f"{j}->{r}"] = per.get(f"{j}->{r}", 0) + 1
+    late = {f"{j}->{r}": int(n) for r, res in agents.items() for j, n in ((res or {}).get("radio_late") or {}).items()}
     return {"plane": "separate", "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
+            "late": sum(late.values()), "late_per_link": dict(sorted(late.items())),
+            "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items()) if "radio_lost" in (res or {})},
             "deterministic": False,
             "note": "real losses depend on timing: this run is replayed exactly by "
                     "`picket run SCENARIO --replay-faults events.jsonl` on the shared plane"}

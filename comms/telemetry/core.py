@@ -241,6 +241,16 @@ class TelemetryCore:
         for s in LINK_COLOURS:
             self._col(f"metrics/links/{s}", "scalars").add(self.tick, [counts.get(s, 0)])
 
+    def radio_trace(self, tick: int, neighbours: Sequence[str], lost: Sequence[str]) -> None:
+        """Per tick on a real radio plane (docs/radio.md), this robot's delivery trace:
+        ``radio/<node>/lost/<sender>`` is 1 when the sender's batch of the tick was lost (it did not
+        come before the robot decided), else 0; one buffered column per link."""
+        if self.rec is None:
+            return
+        gone = set(lost)
+        for j in neighbours:
+            self._col(f"radio/{self.node}/lost/{j}", "scalars").add(tick, [1.0 if j in gone else 0.0])
+
     # ---- intruders (every kind that has them)
     def intruder_static(self) -> None:
         """An intruder's styles, logged at start-up: the first conversion of a process imports
