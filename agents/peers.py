@@ -43,7 +43,7 @@ class PeerInbox:
         self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
         self._future: dict[int, list[tuple[int, Any]]] = {}
         self._closed = -1  # a real radio: the last tick decided; later frames of it are lost
-        self.radio_late: dict[str, int] = {}  # sender -> its batches that came after the decision
+        self.radio_late: list[list[Any]] = []  # [sender, tick] of batches that came after the decision
 
     def close_tick(self) -> list[str]:
         """On a real radio plane (docs/radio.md), once the robot has decided at its tick: the
@@ -67,7 +67,7 @@ class PeerInbox:
         if not self._known_peer(j):
             return
         if 0 <= tick <= self._closed:  # the batch of a tick already decided, on a real radio: lost
-            self.radio_late[sender] = self.radio_late.get(sender, 0) + 1  # (close_tick), and late
+            self.radio_late.append([sender, int(tick)])  # (close_tick), and late
             return
         for m in delivered:
             if not hasattr(m, "tick") or not self._accept(j, m):

@@ -88,7 +88,10 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
     per: dict[str, int] = {}
     for _, r, j in lost:
         per[f"{j}->{r}"] = per.get(f"{j}->{r}", 0) + 1
-    late = {f"{j}->{r}": int(n) for r, res in agents.items() for j, n in ((res or {}).get("radio_late") or {}).items()}
+    late: dict[str, int] = {}
+    for r, res in agents.items():
+        for j, _t in (res or {}).get("radio_late") or []:
+            late[f"{j}->{r}"] = late.get(f"{j}->{r}", 0) + 1
     return {"plane": "separate", "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
             "late": sum(late.values()), "late_per_link": dict(sorted(late.items())),
             "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items()) if "radio_lost" in (res or {})},
