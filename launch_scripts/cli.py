@@ -15,6 +15,7 @@
     picket bench-comms [--pings N] [--out DIR]                 the comms floor (benchmark)
     picket bench [--sizes 5,10,30,100] [--out DIR]             the benchmark suite (docs/performance.md)
     picket bench-sweep [EXPERIMENT] [--configs pool:2,local:2,local:1]   rows/min, local pool vs Dask
+    picket radio-study [--p 0.1,0.3,0.5] [--seeds 8] [--out DIR]   injected vs real radio loss (root)
     picket sweep EXPERIMENT.toml [--jobs N | --cluster ADDRESS] [--set K=V] [--record | --record-when EXPR]
     picket report SWEEP_DIR               the sweep's statistics, comparisons and report.md
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]   re-run a row, check its digest
@@ -277,6 +278,8 @@ def _add_other_commands(sub: Any) -> None:
                    "encode/decode; picket bench-comms --help")
     sub.add_parser("bench-sweep", help="benchmark: rows per minute of a sweep on the local pool and on Dask "
                    "clusters; picket bench-sweep --help")
+    sub.add_parser("radio-study", help="injected against real radio loss for IGD, in the radio lab (root); "
+                   "picket radio-study --help")
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "
                    "picket soak --help")
 
@@ -317,31 +320,20 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: the commands with a parser of their own: command -> its module under launch_scripts
+OWN_PARSER = {"soak": "soak", "bench": "bench", "falsify": "falsify", "bench-sweep": "bench_sweep",
+              "bench-comms": "bench_comms", "radio-study": "radio_study"}
+
+
 def main(argv: list[str] | None = None) -> int:
     from picket.proc import die_with_parent
 
     die_with_parent()  # when started by `picket sweep`
     args = sys.argv[1:] if argv is None else list(argv)
-    if args[:1] == ["soak"]:  # its own parser (argparse.REMAINDER does not pass options through)
-        from launch_scripts import soak
+    if args and args[0] in OWN_PARSER:  # (argparse.REMAINDER does not pass options through)
+        import importlib
 
-        return soak.main(args[1:])
-    if args[:1] == ["bench"]:
-        from launch_scripts import bench
-
-        return bench.main(args[1:])
-    if args[:1] == ["falsify"]:
-        from launch_scripts import falsify
-
-        return falsify.main(args[1:])
-    if args[:1] == ["bench-sweep"]:
-        from launch_scripts import bench_sweep
-
-        return bench_sweep.main(args[1:])
-    if args[:1] == ["bench-comms"]:
-        from launch_scripts import bench_comms
-
-        return bench_comms.main(args[1:])
+        return int(importlib.import_module(f"launch_scripts.{OWN_PARSER[args[0]]}").main(args[1:]))
     ap = parser()
     import argcomplete
 

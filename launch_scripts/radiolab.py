@@ -66,6 +66,7 @@ class Lab:
         self.n = int(n_robots)
         self.hub = f"{base}h"
         self.robots = {i: f"{base}r{i}" for i in range(1, self.n + 1)}
+        self._helper: subprocess.Popen | None = None  # sets the nftables rules (``serve``)
 
     # ---- plumbing
     def ip(self, ns: str, *args: str) -> str:
@@ -104,9 +105,14 @@ class Lab:
                         "nud", "permanent")
                 self.ip(self.hub, "neigh", "replace", f"{net}.{i + 1}", "lladdr", self._mac(ns, dev), "dev", br,
                         "nud", "permanent")
+        self.clear()  # starts the rule helper now, so that a later loss() takes effect within ms
         return self
 
     def down(self) -> None:
+        if self._helper is not None:
+            self._helper.kill()
+            self._helper.wait(10)
+            self._helper = None
         for ns in [self.hub, *self.robots.values()]:
             subprocess.run([IP, "netns", "del", ns], capture_output=True, timeout=10)
 
@@ -130,12 +136,24 @@ class Lab:
 
     # ---- impairment
     def loss(self, p: float, robots: list[int] | None = None) -> None:
-        """Random loss p of every radio packet into these robots (default all), from now on (one
-        helper process sets every namespace's rule: tens of ms for all)."""
-        _nft("loss", str(int(round(p * LOSS_MOD))), *[self.robots[i] for i in robots or list(self.robots)])
+        """Random loss p of every radio packet into these robots (default all), from now on: a
+        helper that has imported pyroute2 already sets every namespace's rule (ms for all)."""
+        self._nft("loss", int(round(p * LOSS_MOD)), robots)
 
     def clear(self, robots: list[int] | None = None) -> None:
-        _nft("clear", "0", *[self.robots[i] for i in robots or list(self.robots)])
+        self._nft("clear", 0, robots)
+
+    def _nft(self, action: str, threshold: int, robots: list[int] | None) -> None:
+        if self._helper is None or self._helper.poll() is not None:
+            self._helper = subprocess.Popen([sys.executable, "-m", "launch_scripts.radiolab", "serve"],
+                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        h = self._helper
+        assert h.stdin is not None and h.stdout is not None
+        h.stdin.write(" ".join([action, str(threshold), *[self.robots[i] for i in robots or list(self.robots)]]) + "\n")
+        h.stdin.flush()
+        reply = h.stdout.readline().strip()
+        if reply != "ok":
+            raise RuntimeError(f"radiolab {action}: {reply or 'the helper died'}")
 
     def rate(self, bits_per_s: int) -> None:
         """A token bucket of ``bits_per_s`` on every radio link, hub -> robot."""
@@ -160,14 +178,6 @@ class Lab:
             subprocess.run([*self.exec(self.hub), "tc", "qdisc", "del", "dev", "q1", "root"], capture_output=True,
                            timeout=10)
         return r.returncode == 0
-
-
-def _nft(action: str, threshold: str, *namespaces: str) -> None:
-    """This module's ``main`` in a helper process: the loss rule (or none) in each namespace."""
-    r = subprocess.run([sys.executable, "-m", "launch_scripts.radiolab", action, threshold, *namespaces],
-                       capture_output=True, text=True, timeout=60)
-    if r.returncode != 0:
-        raise RuntimeError(f"radiolab {action} {' '.join(namespaces)}: {r.stderr.strip()[-300:]}")
 
 
 TABLE, CHAIN = "picket_radio", "loss"
@@ -199,8 +209,9 @@ def loss_rule(ifname: str, threshold: int) -> list:
 
 
 def _set_rule(ns: str, threshold: int | None) -> None:
-    """In namespace ``ns`` (this process enters it): the radio's loss rule on ``RADIO_IF`` with
-    ``threshold`` (of LOSS_MOD), replacing any earlier one; None: no rule."""
+    """The radio's loss rule on ``RADIO_IF`` in namespace ``ns`` with ``threshold`` (of LOSS_MOD),
+    replacing any earlier one; None: no rule. This process enters ``ns`` (by name: from any
+    namespace) and opens its netlink socket there."""
     from pyroute2.netns import setns
     from pyroute2.nftables.main import NFTables
 
@@ -218,11 +229,21 @@ def _set_rule(ns: str, threshold: int | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m launch_scripts.radiolab loss|clear THRESHOLD NS...`` (root): the loss rule
-    (``loss``: THRESHOLD of LOSS_MOD) or none (``clear``) in each namespace."""
-    a = list(sys.argv[1:] if argv is None else argv)
-    for ns in a[2:]:
-        _set_rule(ns, int(a[1]) if a[0] == "loss" else None)
+    """``python -m launch_scripts.radiolab serve`` (root): one request a line on stdin, ``loss
+    THRESHOLD NS...`` (THRESHOLD of LOSS_MOD) or ``clear 0 NS...``, each answered ``ok`` (or the
+    error) on stdout once every namespace has its rule."""
+    import importlib
+
+    importlib.import_module("pyroute2.nftables.main")  # before the first request, not during it
+
+    for line in sys.stdin:
+        action, threshold, *namespaces = line.split()
+        try:
+            for ns in namespaces:
+                _set_rule(ns, int(threshold) if action == "loss" else None)
+            print("ok", flush=True)
+        except Exception as e:
+            print(f"{type(e).__name__}: {e}", flush=True)
     return 0
 
 

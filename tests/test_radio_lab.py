@@ -144,10 +144,13 @@ def test_a_separate_radio_in_the_lab_gives_the_shared_run(lab, tmp_path, referen
 def test_real_loss_is_binomial_per_link_and_its_trace_replays_exactly(lab, tmp_path):
     from scipy.stats import binom
 
+    from launch_scripts.radio_study import loss_start
+
     d, s = run(tmp_path, "lossy", RADIO, lab.exec(lab.hub), lab.run_args("udp"),
                lambda p, out: (wait_mark(p, out, MARK), lab.loss(P)))
     lost, late, ticks = trace(d)
-    start = MARK + 20  # the rules are set within ~0.4 s of the marker; 20 ticks of 0.1-s waits is more
+    start = loss_start(d)  # two ticks after the first lost batch: the rules are set ms after the marker
+    assert MARK < start <= MARK + 12
     links = [(j, r) for r in lost for j in lost if j != r]
     assert len(links) == 30
     level = 1 - 0.001 / len(links)  # Bonferroni: a 0.1 % chance that any link of a correct lab fails
