@@ -158,7 +158,6 @@ class Lab:
     def rate(self, bits_per_s: int) -> None:
         """A token bucket of ``bits_per_s`` on every radio link, hub -> robot."""
         for i in self.robots:
-            self.ip(self.hub, "link", "show", f"q{i}")
             subprocess.run([*self.exec(self.hub), "tc", "qdisc", "replace", "dev", f"q{i}", "root", "tbf", "rate",
                             f"{int(bits_per_s)}bit", "burst", "4kb", "latency", "50ms"], check=True,
                            capture_output=True, timeout=10)

@@ -165,3 +165,17 @@ def test_a_separate_radio_over_tcp_and_udp_gives_the_shared_planes_run(cli, tmp_
 
     ents = read_entities(d / "recording.rrd")
     assert "/radio/r1/lost/r2" in ents and "/radio/r6/lost/r5" in ents
+
+
+def test_burst_lengths_and_the_fitted_gilbert_model_of_a_trace(tmp_path):
+    from launch_scripts.radio_study import bursts, gilbert_fit, loss_start
+
+    assert bursts([0, 1, 1, 0, 1]) == [2, 1] and bursts([1, 1, 1]) == [3] and bursts([0, 0]) == []
+    # pairs 01 10 01 11 10 00: from good 3 (one stays), from bad 3 (two leave)
+    assert gilbert_fit([0, 1, 0, 1, 1, 0, 0]) == (2 / 3, 2 / 3)
+    g, b = gilbert_fit([0, 0, 0])
+    assert g == 0.0 and b != b  # never bad: P(bad -> good) is not defined
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "r1.json").write_text(json.dumps({"radio_lost": [["r2", 31], ["r3", 29]], "ticks": 50}))
+    (tmp_path / "results" / "r2.json").write_text(json.dumps({"radio_lost": [], "ticks": 50}))
+    assert loss_start(tmp_path) == 31

@@ -214,3 +214,22 @@ def test_a_radio_cut_is_the_injected_partition_of_the_same_groups(lab_ok, tmp_pa
                                          f'start = {(a + 1) * 0.05}\nend = {b * 0.05}\n')
     _, ps = run(tmp_path, "partition", part, extra=["--replay-faults", str(edge)])
     assert ps["trajectory_digest"] == s["trajectory_digest"]
+
+
+def test_a_rate_limit_on_the_radio_loses_batches_the_trace_replays(lab_ok, tmp_path):
+    """``tc tbf`` at 16 kbit/s on every radio link (hub -> robot) from the marker on: more than the
+    k = 2 robots' exchange, so the bucket drops packets — real losses of the radio only."""
+    from launch_scripts.radiolab import Lab
+
+    lab = Lab(5)
+    try:
+        lab.up()
+        d, s = run(tmp_path, "rate", KSC.replace("{radio}", 'radio = "separate"\nradio_link = "udp"'),
+                   lab.exec(lab.hub), lab.run_args("udp"), lambda p, out: (wait_mark(p, out, MARK), lab.rate(16_000)))
+    finally:
+        lab.down()
+    lost, late, _ = trace(d)
+    assert sum(len(v - late[r]) for r, v in lost.items()) > 0 and not s["lost"] and s["ticks"] == 160
+    assert all(t >= MARK for v in lost.values() for _, t in v)
+    _, rs = run(tmp_path, "replay", KSC.replace("{radio}", ""), extra=["--replay-faults", str(d / "events.jsonl")])
+    assert rs["trajectory_digest"] == s["trajectory_digest"]
