@@ -57,19 +57,17 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                                             info.grpc_url, info.telemetry and sc.telemetry.enabled)
     ep = ZenohEndpoints.from_dict(info.endpoints)
     session = open_session(ep, **info.credentials(run_dir, node_name))
-    transport, radio_session = _transport(session, info, run_dir, node_name, kind, sc)
+    transport = _transport(session, info, run_dir, node_name, kind, sc)
     node: Any = None
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     link: Link | None = None
     status = "error"
     stats: dict[str, Any] = {"neighbour_timeouts": 0, "ticks": 0}
-    if radio_session is not None:
+    if isinstance(transport, Planes):
         stats["radio_lost"] = []  # [sender, tick] of every batch lost on the radio (PeerInbox.close_tick)
     code = EXIT_ERROR
     try:
         node = make_node(kind, sc, info.run_id, idx, node_tel)
-        if "radio_lost" in stats:
-            stats["radio_late"] = node.radio_late  # of the lost batches, those that came too late
         from comms.faults import FaultTimeline
 
         fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
@@ -124,19 +122,17 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
                 os._exit(code)
             transport.close()
             session.close()
-            if radio_session is not None:
-                radio_session.close()
 
 
-def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> tuple[Any, Any]:
-    """The node's transport and its radio session: with a radio plane (``runtime.radio =
-    "separate"``), a robot's ``nbr`` keys go over a second session to the radio router
-    (comms/planes.py); otherwise everything over ``session``, and no radio session."""
+def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> Any:
+    """The node's transport: with a radio plane (``runtime.radio = "separate"``), a robot's ``nbr``
+    keys go over a second session to the radio router (comms/planes.py, which closes it);
+    otherwise everything over ``session``."""
     control = ZenohTransport(session)
     if info.radio is None or kind != "robot":
-        return control, None
+        return control
     radio = open_session(ZenohEndpoints.from_dict(info.radio), **info.credentials(run_dir, node_name))
-    return Planes(control, ZenohTransport(radio, best_effort=sc.runtime.radio_link == "udp")), radio
+    return Planes(control, ZenohTransport(radio, best_effort=sc.runtime.radio_link == "udp"), radio)
 
 
 def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, fields: dict[str, Any]) -> None:
@@ -226,6 +222,7 @@ def _trace_radio(node: Any, stats: dict[str, Any]) -> None:
     are lost (results: ``radio_lost``, [sender, tick]; the recording: ``radio/<node>/lost``)."""
     lost = node.close_tick()
     stats["radio_lost"].extend([j, node.tick] for j in lost)
+    stats["radio_late"] = node.radio_late  # of the lost batches, those that came too late
     if node.tel is not None:
         node.tel.radio_trace(node.tick, [nodes.robot(j) for j in node.neighbours if j not in node.dead], lost)
 

@@ -18,8 +18,9 @@ class Planes:
     """A Transport (comms/link.py) that sends and subscribes each key on its plane: radio keys on
     ``radio``, the rest on ``control``. Liveliness and the world's matching checks are control's."""
 
-    def __init__(self, control: Any, radio: Any):
-        self.control, self.radio = control, radio
+    def __init__(self, control: Any, radio: Any, radio_session: Any = None):
+        """``radio_session``: the radio plane's Zenoh session, closed with the planes."""
+        self.control, self.radio, self._session = control, radio, radio_session
 
     def _plane(self, key: str) -> Any:
         return self.radio if keys.on_radio(key) else self.control
@@ -43,5 +44,8 @@ class Planes:
         self.control.watch_alive(keyexpr, callback)
 
     def close(self) -> None:
+        """Both transports, then the radio session (the control session is its opener's)."""
         self.radio.close()
         self.control.close()
+        if self._session is not None:
+            self._session.close()

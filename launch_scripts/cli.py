@@ -56,7 +56,7 @@ def _err(msg: str) -> int:
 
 
 def cmd_run(a: argparse.Namespace) -> int:
-    from launch_scripts import launcher
+    from launch_scripts import fault_cli, launcher
     from launch_scripts.kinds import of as outcomes
 
     path = _scenario_path(a.scenario)
@@ -69,7 +69,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     place = launcher.parse_place(a.place or [])
     if a.replay_faults:
         try:
-            launcher.replayed_faults(a.replay_faults)
+            fault_cli.replayed_faults(a.replay_faults)
         except ConfigError as e:
             return _err(str(e))
     if a.connect_deprecated:

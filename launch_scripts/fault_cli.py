@@ -6,13 +6,39 @@ so an injection made while the run is still starting is applied at tick 0, never
 from __future__ import annotations
 
 import argparse
+import json
 import secrets
 import sys
 import time
+from pathlib import Path
 from typing import Any, get_args
 
-from picket.config import ConfigError
+from picket.config import ConfigError, read_text
 from picket.faultspec import FaultKind, FaultSpec
+
+def replayed_faults(events: str | Path) -> tuple:
+    """The runtime fault injections recorded in an events.jsonl, as timeline entries, and the
+    batches lost on a real radio plane (``radio_lost``), each a drop (p = 1) of its one directed
+    link for its one tick."""
+    from picket.config import load as _load
+    from picket.faultspec import FaultSpec
+
+    out = []
+    for n, line in enumerate(read_text(events, "--replay-faults").splitlines(), 1):
+        try:
+            ev = json.loads(line)
+        except ValueError:
+            raise ConfigError("--replay-faults", f"line {n} is not JSON") from None
+        if ev.get("type") == "fault_injected":
+            d = dict(ev["fault"])
+            d["source"] = "replay"
+            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
+        elif ev.get("type") == "radio_lost":
+            d = {"kind": "drop", "p": 1.0, "links": [ev.get("link")], "start": ev.get("start"), "end": ev.get("end"),
+                 "source": "trace"}
+            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
+    return tuple(out)
+
 
 #: s between resends of an unanswered request
 RESEND = 0.5

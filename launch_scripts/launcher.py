@@ -27,13 +27,13 @@ from typing import Any
 
 from comms import access, keys
 from comms.session import reaches_router
-from launch_scripts import router
+from launch_scripts import fault_cli, router
 from launch_scripts.outdir import writable_dir
 from launch_scripts.progress import RunProgress
 from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
 from launch_scripts.viewer import Live
 from picket import kinds, nodes, runinfo
-from picket.config import ConfigError, read_text
+from picket.config import ConfigError
 from picket.contracts import ScenarioSpec
 from picket.proc import PARENT_ENV, usage
 from picket.runinfo import RunInfo
@@ -88,30 +88,6 @@ def validate_table(data: dict[str, Any]) -> ScenarioSpec:
         return validate_file(tmp)
     finally:
         os.unlink(tmp)
-
-
-def replayed_faults(events: str | Path) -> tuple:
-    """The runtime fault injections recorded in an events.jsonl, as timeline entries, and the
-    batches lost on a real radio plane (``radio_lost``), each a drop (p = 1) of its one directed
-    link for its one tick."""
-    from picket.config import load as _load
-    from picket.faultspec import FaultSpec
-
-    out = []
-    for n, line in enumerate(read_text(events, "--replay-faults").splitlines(), 1):
-        try:
-            ev = json.loads(line)
-        except ValueError:
-            raise ConfigError("--replay-faults", f"line {n} is not JSON") from None
-        if ev.get("type") == "fault_injected":
-            d = dict(ev["fault"])
-            d["source"] = "replay"
-            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
-        elif ev.get("type") == "radio_lost":
-            d = {"kind": "drop", "p": 1.0, "links": [ev.get("link")], "start": ev.get("start"), "end": ev.get("end"),
-                 "source": "trace"}
-            out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
-    return tuple(out)
 
 
 def parse_place(items: "list[str] | tuple[str, ...]") -> dict[str, list[str]]:
@@ -331,9 +307,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
         _stop_all(children, spawn.pgid, graceful=0.0)
     finally:
         signals.shutdown = True
-        router.close(rsession, ctl_sub)
-        if radio_session is not None:
-            radio_session.close()
+        router.close(rsession, ctl_sub, radio_session)
         runinfo.remove_key(run_dir)
     try:
         summary = summarise(run_dir, sc, rid, children, status, code, reason, time.monotonic() - t0,
@@ -361,7 +335,7 @@ def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ..
     check_place(place, sc0)
     router.check_tls(listen, tls)
     if replay_faults is not None:
-        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed_faults(replay_faults))
+        sc0 = dataclasses.replace(sc0, faults=sc0.faults + fault_cli.replayed_faults(replay_faults))
     rng.reset_drawn()
     sc = resolve(sc0, seed, Path(scenario_path).parent)
     return sc, rng.drawn()  # what the seed drew for the starts (the nodes report theirs)

@@ -158,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     if why:
         print(f"picket: radio-study: {why}", file=sys.stderr)
         return 2
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that the lab is taken down
     ps = [float(x) for x in a.p.split(",")]
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)

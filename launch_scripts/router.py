@@ -174,11 +174,13 @@ def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]
     return kills, subscribe(router, keys.ctl(rid), _on_ctl)
 
 
-def close(session: Any, ctl_sub: Any) -> None:
-    """The kill watch undeclared (whatever state it is in) and the session closed."""
+def close(session: Any, ctl_sub: Any, radio: Any = None) -> None:
+    """The kill watch undeclared (whatever state it is in), the session and the radio router's
+    (if any) closed."""
     try:
         ctl_sub.undeclare()
     except Exception:
         pass
-    if session is not None:
-        session.close()
+    for s in (session, radio):
+        if s is not None:
+            s.close()

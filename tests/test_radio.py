@@ -93,7 +93,7 @@ def test_a_trace_entry_cuts_the_whole_batch_of_its_tick_and_nothing_else():
 
 
 def test_replay_reads_radio_losses_as_trace_entries(tmp_path):
-    from launch_scripts.launcher import replayed_faults
+    from launch_scripts.fault_cli import replayed_faults
 
     ev = tmp_path / "events.jsonl"
     ev.write_text(json.dumps({"type": "run_start", "tick": 0}) + "\n"
