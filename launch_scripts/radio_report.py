@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from launch_scripts.radio_study import MARK, MODES, bursts, gilbert_fit
+from launch_scripts.radio_study import MARK, MODES
 from picket import stats
 
 METRICS = [*(f"{m}_share" for m in MODES), "epochs_per_period", "wall_s"]
@@ -23,9 +23,9 @@ def _links(traces: dict[str, list[int]], p: float) -> dict[str, Any]:
     k, n = sum(sum(s) for s in seqs), sum(len(s) for s in seqs)
     per = [sum(s) / len(s) for s in seqs if s]
     m, hw = stats.mean_ci(per)
-    bl = [b for s in seqs for b in bursts(s)]
+    bl = [b for s in seqs for b in stats.bursts(s)]
     joined = [x for s in seqs for x in s + [0]]  # a delivered tick between links: no burst spans two
-    pgb, pbg = gilbert_fit(joined)
+    pgb, pbg = stats.gilbert_fit(joined)
     return {"k": k, "n": n, "rate": k / n if n else math.nan, "rate_ci": _ci(*stats.clopper_pearson(k, n)),
             "links": len(per), "per_link_mean": m, "per_link_ci": _ci(m - hw, m + hw),
             "per_link_min": min(per, default=math.nan), "per_link_max": max(per, default=math.nan),

@@ -25,7 +25,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 MARK = 20  # loss from tick MARK (the marker fault's) on; link statistics from loss_start
@@ -44,31 +44,6 @@ def scenario(p: float, real: bool, duration: float, deadline: float) -> str:
     if not real and p > 0:
         text += f'\n[[faults]]\nkind = "drop"\np = {p}\nstart = {MARK * 0.05}\n'
     return text
-
-
-# ---- pure statistics of a delivery trace (1 = lost)
-def bursts(seq: Sequence[int]) -> list[int]:
-    """Lengths of the runs of consecutive losses, in order. ``bursts([0,1,1,0,1]) == [2, 1]``."""
-    out, n = [], 0
-    for x in seq:
-        if x:
-            n += 1
-        elif n:
-            out.append(n)
-            n = 0
-    return out + ([n] if n else [])
-
-
-def gilbert_fit(seq: Sequence[int]) -> tuple[float, float]:
-    """The Gilbert model (loss 0 in the good state, 1 in the bad: comms/faults.py ``burst`` with
-    loss_good = 0, loss_bad = 1) fitted to a trace by its transition counts: (P(good -> bad),
-    P(bad -> good)) = (#01 / #0·, #10 / #1·) over consecutive pairs; nan where a state never
-    occurs. Independent loss p gives about (p, 1 - p)."""
-    c = {(a, b): 0 for a in (0, 1) for b in (0, 1)}
-    for a, b in zip(seq, seq[1:]):
-        c[(int(a), int(b))] += 1
-    g, b_ = c[(0, 0)] + c[(0, 1)], c[(1, 0)] + c[(1, 1)]
-    return (c[(0, 1)] / g if g else float("nan"), c[(1, 0)] / b_ if b_ else float("nan"))
 
 
 def loss_start(run_dir: Path) -> int:
@@ -111,11 +86,12 @@ def outcome(run_dir: Path) -> dict[str, Any]:
             "radio_lost": radio.get("lost"), "radio_late": radio.get("late")}
 
 
-def _run(text: str, seed: int, out: Path, prefix: list[str], extra: list[str]) -> Path:
+def _run(text: str, seed: int, out: Path) -> Path:
+    """An injected run: the shared plane, on loopback."""
     sc = out.with_suffix(".toml")
     sc.write_text(text)
-    r = subprocess.run([*prefix, sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--seed", str(seed),
-                        "--out", str(out), "--no-telemetry", "--run-id", "run", *extra], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--seed", str(seed),
+                        "--out", str(out), "--no-telemetry", "--run-id", "run"], cwd=ROOT,
                        capture_output=True, text=True, timeout=3600)
     if r.returncode != 0:
         raise RuntimeError(f"{out.name}: {r.stderr.strip()[-400:]}")
@@ -143,16 +119,74 @@ def _real(lab: Any, text: str, p: float, seed: int, out: Path, link: str = "udp"
     return out / "run"
 
 
+def _done(d: Path) -> bool:
+    """Whether ``d`` holds a finished run (a study run again reuses it: an interrupted study resumes)."""
+    try:
+        return json.loads((d / "summary.json").read_text()).get("status") == "finished"
+    except (OSError, ValueError):
+        return False
+
+
+class _Runs:
+    """The study's runs under ``work``, each made once: a finished one is reused; the lab is built
+    when the first real run is needed and taken down by ``close``."""
+
+    def __init__(self, work: Path, duration: float, deadline: float):
+        self.work, self.duration, self.deadline = work, duration, deadline
+        self.lab: Any = None
+
+    def get(self, tag: str, p: float, seed: int, real: bool, link: str = "udp") -> Path:
+        d = self.work / tag / "run"
+        if _done(d):
+            return d
+        if d.parent.exists():
+            import shutil
+
+            shutil.rmtree(d.parent)
+        text = scenario(p, real, self.duration, self.deadline)
+        if not real:
+            return _run(text, seed, self.work / tag)
+        if self.lab is None:
+            from launch_scripts.radiolab import Lab
+
+            self.lab = Lab(6).up()
+        return _real(self.lab, text, p, seed, self.work / tag, link)
+
+    def close(self) -> None:
+        if self.lab is not None:
+            self.lab.down()
+
+
+def study(ps: list[float], seeds: int, runs: _Runs) -> tuple[list[dict], dict, dict]:
+    """Every (p, seed, arm) row, each real run's link traces, and the transport comparison."""
+    rows, traces, transport = [], {}, {}
+    for p in ps:
+        for seed in range(1, seeds + 1):
+            for real in (False, True):
+                tag = f"p{p}_s{seed}_{'real' if real else 'injected'}"
+                d = runs.get(tag, p, seed, real)
+                rows.append({"p": p, "seed": seed, "arm": "real" if real else "injected", **outcome(d)})
+                if real:
+                    traces[(p, seed)] = link_traces(d, loss_start(d))
+                print(f"picket: radio-study: {tag}: {rows[-1]}", file=sys.stderr)
+    mid = ps[len(ps) // 2]
+    for link in ("tcp", "udp"):  # the transport's difference, one run each at the middle p
+        d = runs.get(f"transport_{link}", mid, 1, True, link)
+        transport[link] = {"p": mid, **outcome(d), "loss": _pooled(link_traces(d, loss_start(d)))}
+    return rows, traces, transport
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="picket radio-study", description=__doc__.split("\n\n")[0])
     ap.add_argument("--p", default="0.1,0.3,0.5", help="loss probabilities")
     ap.add_argument("--seeds", type=int, default=8, help="seeds 1..N per p (the seed varies the intruder's appearance)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated s per run")
     ap.add_argument("--deadline", type=float, default=0.05, help="runtime.neighbour_deadline, s")
-    ap.add_argument("--work", default="/tmp/picket-radio-study", help="where the runs go")
+    ap.add_argument("--work", default="/tmp/picket-radio-study",
+                    help="where the runs go; the finished ones there are reused (a study resumes)")
     ap.add_argument("--out", default=None, metavar="DIR", help="writes DIR/radio.md and DIR/radio.json")
     a = ap.parse_args(argv)
-    from launch_scripts.radiolab import Lab, reason_unavailable
+    from launch_scripts.radiolab import reason_unavailable
 
     why = reason_unavailable()
     if why:
@@ -161,31 +195,15 @@ def main(argv: list[str] | None = None) -> int:
     import signal
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that the lab is taken down
-    ps = [float(x) for x in a.p.split(",")]
-    work = Path(a.work)
-    work.mkdir(parents=True, exist_ok=True)
-    lab = Lab(6).up()
-    rows, traces, tcp = [], {}, {}
+    runs = _Runs(Path(a.work), a.duration, a.deadline)
+    runs.work.mkdir(parents=True, exist_ok=True)
     try:
-        for p in ps:
-            for seed in range(1, a.seeds + 1):
-                for real in (False, True):
-                    tag = f"p{p}_s{seed}_{'real' if real else 'injected'}"
-                    text = scenario(p, real, a.duration, a.deadline)
-                    d = _real(lab, text, p, seed, work / tag) if real else _run(text, seed, work / tag, [], [])
-                    rows.append({"p": p, "seed": seed, "arm": "real" if real else "injected", **outcome(d)})
-                    if real:
-                        traces[(p, seed)] = link_traces(d, loss_start(d))
-                    print(f"picket: radio-study: {tag}: {rows[-1]}", file=sys.stderr)
-        mid = ps[len(ps) // 2]
-        for link in ("tcp", "udp"):  # the transport's difference, one run each at the middle p
-            d = _real(lab, scenario(mid, True, a.duration, a.deadline), mid, 1, work / f"transport_{link}", link)
-            tcp[link] = {"p": mid, **outcome(d), "loss": _pooled(link_traces(d, loss_start(d)))}
+        rows, traces, transport = study([float(x) for x in a.p.split(",")], a.seeds, runs)
     finally:
-        lab.down()
+        runs.close()
     from launch_scripts import radio_report
 
-    data = radio_report.summarise(rows, traces, tcp, vars(a))
+    data = radio_report.summarise(rows, traces, transport, vars(a))
     text = radio_report.markdown(data)
     if a.out:
         out = Path(a.out)

@@ -40,22 +40,27 @@ LOSS_MOD = 10000
 _LABS = itertools.count()
 
 
-def reason_unavailable() -> str | None:
-    """Why a lab cannot be built here (None: it can): root, ip(8), network namespaces, pyroute2."""
+def netns_reason() -> str | None:
+    """Why network namespaces cannot be made here (None: they can): root, ip(8), ``ip netns add``."""
     if os.geteuid() != 0:
         return "needs root to build network namespaces"
     if not Path(IP).exists():
         return "no ip(8) on this machine"
-    import importlib.util
-
-    if importlib.util.find_spec("pyroute2") is None:
-        return "pyroute2 is not installed"
     name = f"pkprobe{os.getpid()}"
     r = subprocess.run([IP, "netns", "add", name], capture_output=True, text=True, timeout=10)
     if r.returncode != 0:
         return f"`ip netns add` does not work here: {r.stderr.strip()}"
     subprocess.run([IP, "netns", "del", name], capture_output=True, timeout=10)
     return None
+
+
+def reason_unavailable() -> str | None:
+    """Why a lab cannot be built here (None: it can): network namespaces, and pyroute2."""
+    import importlib.util
+
+    if importlib.util.find_spec("pyroute2") is None:
+        return "pyroute2 is not installed"
+    return netns_reason()
 
 
 class Lab:

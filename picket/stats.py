@@ -156,3 +156,28 @@ def mean_diff(a: Sequence[float], b: Sequence[float], paired: bool) -> Diff:
     ci = res.confidence_interval(CONF)
     est = sum(a) / len(a) - sum(b) / len(b)
     return Diff(est, float(ci.low), float(ci.high), float(res.pvalue), False, (len(a), len(b)), "welch t")
+
+
+# ---- a loss trace (a 0/1 sequence, 1 = lost), e.g. a radio link's (docs/radio.md)
+def bursts(seq: Sequence[int]) -> list[int]:
+    """Lengths of the runs of consecutive losses, in order. ``bursts([0,1,1,0,1]) == [2, 1]``."""
+    out, n = [], 0
+    for x in seq:
+        if x:
+            n += 1
+        elif n:
+            out.append(n)
+            n = 0
+    return out + ([n] if n else [])
+
+
+def gilbert_fit(seq: Sequence[int]) -> tuple[float, float]:
+    """The Gilbert model (loss 0 in the good state, 1 in the bad: comms/faults.py ``burst`` with
+    loss_good = 0, loss_bad = 1) fitted to a trace by its transition counts: (P(good -> bad),
+    P(bad -> good)) = (#01 / #0·, #10 / #1·) over consecutive pairs; nan where a state never
+    occurs. Independent loss p gives about (p, 1 - p)."""
+    c = {(a, b): 0 for a in (0, 1) for b in (0, 1)}
+    for a, b in zip(seq, seq[1:]):
+        c[(int(a), int(b))] += 1
+    g, b_ = c[(0, 0)] + c[(0, 1)], c[(1, 0)] + c[(1, 1)]
+    return (c[(0, 1)] / g if g else float("nan"), c[(1, 0)] / b_ if b_ else float("nan"))

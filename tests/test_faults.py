@@ -12,6 +12,7 @@ import pytest
 from comms.faults import FaultSpec, FaultTimeline, event_from_spec, spec_from_event
 from comms.mavlink import mav
 from conftest import SCENARIOS, load_summary, only_run_dir, start_run, wait_gone, run_scenario
+from picket import stats
 from launch_scripts.engine import run_inprocess
 from launch_scripts.launcher import validate_file
 from picket import nodes
@@ -47,14 +48,9 @@ def test_gilbert_elliott_rate_and_bursts():
     a = losses(tl, 40_000)
     pi_bad = p_gb / (p_gb + p_bg)  # stationary share of the bad state: 1/6
     assert abs(sum(a) / len(a) - pi_bad) < 0.02
-    runs, cur = [], 0
-    for x in a:
-        if x:
-            cur += 1
-        elif cur:
-            runs.append(cur)
-            cur = 0
-    assert abs(np.mean(runs) - 1 / p_bg) < 0.4  # mean burst 4 ticks: losses come in bursts
+    assert abs(np.mean(stats.bursts(a)) - 1 / p_bg) < 0.4  # mean burst 4 ticks: losses come in bursts
+    g, b = stats.gilbert_fit(a)  # the estimator of docs/results/radio.md finds the chain it was drawn from
+    assert abs(g - p_gb) < 0.006 and abs(b - p_bg) < 0.025
     # pure: asking about tick 20k again, out of order, gives the same answer
     assert tl.verdict("r1", "r2", state(20_000), 0, 20_000).deliver == (not a[20_000])
 

@@ -85,19 +85,6 @@ end = 5.05
 """
 
 
-def _netns_reason() -> str | None:
-    if os.geteuid() != 0:
-        return "needs root to build network namespaces"
-    if IP is None:
-        return "no ip(8) on this machine"
-    name = f"pkprobe{os.getpid()}"
-    r = subprocess.run([IP, "netns", "add", name], capture_output=True, text=True, timeout=10)
-    if r.returncode != 0:
-        return f"`ip netns add` does not work here: {r.stderr.strip()}"
-    subprocess.run([IP, "netns", "del", name], capture_output=True, timeout=10)
-    return None
-
-
 class Net:
     """Namespaces W (bridge br0, 10.213.0.1), A (10.213.0.2), B (10.213.0.3); veth wa: W–A, wb: W–B."""
 
@@ -168,7 +155,9 @@ _NETS = itertools.count()
 
 @pytest.fixture(scope="module")
 def netns_ok():
-    reason = _netns_reason()
+    from launch_scripts.radiolab import netns_reason
+
+    reason = netns_reason()
     if reason:
         pytest.skip(reason)
 

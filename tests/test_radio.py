@@ -168,7 +168,8 @@ def test_a_separate_radio_over_tcp_and_udp_gives_the_shared_planes_run(cli, tmp_
 
 
 def test_burst_lengths_and_the_fitted_gilbert_model_of_a_trace(tmp_path):
-    from launch_scripts.radio_study import bursts, gilbert_fit, loss_start
+    from launch_scripts.radio_study import loss_start
+    from picket.stats import bursts, gilbert_fit
 
     assert bursts([0, 1, 1, 0, 1]) == [2, 1] and bursts([1, 1, 1]) == [3] and bursts([0, 0]) == []
     # pairs 01 10 01 11 10 00: from good 3 (one stays), from bad 3 (two leave)
