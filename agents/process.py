@@ -23,7 +23,7 @@ from typing import Any
 from agents.dispatch import Stop, WorldLost, dispatch
 from comms import keys
 from comms.link import Link, ZenohTransport
-from comms.planes import Planes
+from comms.planes import Planes, radio_endpoints
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
 from comms.telemetry import Telemetry
@@ -125,13 +125,15 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
 
 
 def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> Any:
-    """The node's transport: with a radio plane (``runtime.radio = "separate"``), a robot's ``nbr``
-    keys go over a second session to the radio router (comms/planes.py, which closes it);
+    """The node's transport: with a radio plane (``runtime.radio``: "separate", "mesh"), a robot's
+    ``nbr`` keys go over a second session, to the radio router or its peers (comms/planes.py,
+    which closes it);
     otherwise everything over ``session``."""
     control = ZenohTransport(session)
     if info.radio is None or kind != "robot":
         return control
-    radio = open_session(ZenohEndpoints.from_dict(info.radio), **info.credentials(run_dir, node_name))
+    mesh = "peers" in info.radio  # peers do not authenticate each other (launch_scripts/radio_plane.py)
+    radio = open_session(radio_endpoints(info.radio, node_name), **({} if mesh else info.credentials(run_dir, node_name)))
     return Planes(control, ZenohTransport(radio, best_effort=sc.runtime.radio_link == "udp"), radio)
 
 

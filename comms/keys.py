@@ -80,7 +80,7 @@ def alive_all(run_id: str) -> str:
 
 def on_radio(key: str) -> bool:
     """Whether ``key`` (a key or key expression of the scheme) is robot-to-robot traffic, the
-    radio plane's with ``runtime.radio = "separate"`` (comms/planes.py): ``nbr/...``. Pure."""
+    radio plane's with ``runtime.radio`` "separate" or "mesh" (comms/planes.py): ``nbr/...``. Pure."""
     p = key.split("/")
     return len(p) > 2 and p[0] == "picket" and p[2] == "nbr"
 

@@ -1,9 +1,9 @@
-"""Two planes for one node (``runtime.radio = "separate"``): the robots' keys to each other on a
-radio plane of their own, everything else on the control plane.
+"""Two planes for one node (``runtime.radio = "separate"`` or ``"mesh"``): the robots' keys to
+each other on a radio plane of their own, everything else on the control plane.
 
 The control plane is the run's router: observations, commands, run control, faults, liveliness.
-The radio plane is a second Zenoh session per robot, to the radio router (launch_scripts/router.py:
-``open_radio``), on its own endpoints, so that its network can be impaired or cut without touching
+The radio plane is a second Zenoh session per robot, to the radio router or to every other robot
+(a mesh: launch_scripts/radio_plane.py), on its own endpoints, so that its network can be impaired or cut without touching
 the physics (docs/radio.md). Which keys are radio keys is :func:`comms.keys.on_radio`.
 """
 
@@ -12,6 +12,18 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from comms import keys
+from comms.session import ZenohEndpoints
+
+
+def radio_endpoints(radio: dict[str, Any], node: str) -> Any:
+    """The ZenohEndpoints of ``node``'s radio session from ``runtime.json`` → ``radio``: a mesh
+    peer listens on its own endpoint and connects to every robot before it (one link a pair)."""
+    if "peers" not in radio:
+        return ZenohEndpoints.from_dict(radio)
+    names = list(radio["peers"])
+    before = names[:names.index(node)]
+    return ZenohEndpoints(listen=(radio["peers"][node],), connect=tuple(radio["peers"][n] for n in before),
+                          mode="peer", lease_ms=int(radio["lease_ms"]), keep_alive=int(radio["keep_alive"]))
 
 
 class Planes:

@@ -213,8 +213,9 @@ def _add_run_commands(sub: Any) -> None:
                    help="the run's router listens here (a routable address) instead of a free "
                    "loopback port; every node connects to it (several hosts: docs/multihost.md)")
     r.add_argument("--radio-listen", action="append", metavar="udp/IP:PORT",
-                   help='with runtime.radio = "separate": the radio router listens here (its protocol '
-                   "is runtime.radio_link's) instead of a free loopback port (docs/radio.md)")
+                   help='with runtime.radio = "separate": the radio router listens here; with "mesh": '
+                   "rI=udp/IP:PORT, robot rI does (each robot once); the protocol is runtime.radio_link's; "
+                   "default: free loopback ports (docs/radio.md)")
     r.add_argument("--tls-cert", default=None, metavar="PEM", help="with --listen tls/IP:PORT: the router's "
                    "certificate (its SAN must name the address; docs/multihost.md)")
     r.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")

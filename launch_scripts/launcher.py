@@ -27,7 +27,7 @@ from typing import Any
 
 from comms import access, keys
 from comms.session import reaches_router
-from launch_scripts import fault_cli, router
+from launch_scripts import fault_cli, radio_plane, router
 from launch_scripts.outdir import writable_dir
 from launch_scripts.progress import RunProgress
 from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
@@ -260,7 +260,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then). ConfigError (nothing started) for bad ``place``/``listen``."""
     sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
-    router.check_radio(radio_listen, sc.runtime)
+    radio_plane.check_radio(radio_listen, sc.runtime, sc.n_robots)
     place = place or {}
     rid = run_id or make_run_id(sc)
     run_dir = _make_run_dir(out, rid, sc)
@@ -276,7 +276,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     rsession, endpoints, widened = router.open_router(
         connect, listen, place, lease_ms, run_dir,
         (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
-    radio_session, radio = router.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir, run_key if auth else None, rsession)
+    radio_session, radio = radio_plane.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir, run_key if auth else None, rsession)
     RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth, radio).write(run_dir)
     # the world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key
     kills, ctl_sub = router.watch_kills(rsession, rid, run_key if signed else None)

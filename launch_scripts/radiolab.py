@@ -1,22 +1,26 @@
 """The radio lab: one host, one network namespace per robot, a control plane and a radio plane on
 separate veths, and real impairment on the radio (docs/radio.md). Needs root and ``ip(8)``.
 
-Layout (``Lab(n)``; names are unique per lab)::
+Layout (``Lab(n, groups=...)``; names are unique per lab)::
 
-    hub namespace H   br0 10.215.0.1/24 (control)   br1 10.216.0.1/24 (radio)
-                      the launcher, its two routers, the world and the intruders
+    hub namespace H   br0 10.215.0.1/24 (control)   br1 10.216.0.1/24, br2, ... (radio, a bridge a group)
+                      the launcher, its routers, the world and the intruders
     robot i: ns Ri    eth0 10.215.0.(i+1) -- veth -- H:br0   (observations, commands, liveliness)
-                      rad0 10.216.0.(i+1) -- veth -- H:br1   (nbr/*: the robots' radio)
+                      rad0 10.216.0.(i+1) -- veth -- H:br<its group>   (nbr/*: the robots' radio)
+                      the group bridges chained by trunk veths: one layer-2 radio network
 
-Impairment is on the radio veths only, so the physics never loses a frame:
+Impairment is on the radio only, so the physics never loses a frame:
 
 - ``loss(p)``: nftables in each robot's namespace drops an incoming radio packet with probability
   p (``numgen random mod 10000 < 10000 p``), over netlink with pyroute2 (no ``nft`` binary
-  here). Every packet from the radio router to robot i crosses exactly one such rule, so the
-  loss of each directed link j -> i is p per batch.
+  here). Through the radio router (``runtime.radio = "separate"``) every packet to robot i
+  crosses exactly one such rule, as it does from a mesh peer, so each directed link j -> i loses
+  p of its batches.
 - ``rate(bits_per_s)``: a token bucket (``tc qdisc ... tbf``) on the hub's end of each radio veth.
 - ``cut(robots)`` / ``mend(robots)``: the radio veths of those robots down / up; their control
-  veths stay up, so this is a partition of the radio, not the death of the robots.
+  veths stay up, so this is a cut of the radio, not the death of the robots.
+- ``cut_groups()`` / ``mend_groups()``: the trunks between the group bridges down / up. With a
+  mesh radio (``runtime.radio = "mesh"``) that is exactly the partition of the groups.
 
 netem is probed (``has_netem``) and not needed: this kernel has no netem qdisc.
 """
@@ -66,11 +70,16 @@ def reason_unavailable() -> str | None:
 class Lab:
     """The namespaces of one lab; ``up()`` builds them, ``down()`` removes all (idempotent)."""
 
-    def __init__(self, n_robots: int, tag: str = ""):
+    def __init__(self, n_robots: int, tag: str = "", groups: list[list[int]] | None = None):
+        """``groups``: robots whose radio veths share a bridge; the group bridges are chained by
+        trunk veths (``cut_groups``: a partition of exactly these groups). Default: one group."""
         base = f"pkr{os.getpid() % 100000}{tag or next(_LABS)}"
         self.n = int(n_robots)
         self.hub = f"{base}h"
         self.robots = {i: f"{base}r{i}" for i in range(1, self.n + 1)}
+        self.groups = groups or [list(self.robots)]
+        if sorted(i for g in self.groups for i in g) != list(self.robots):
+            raise ValueError(f"groups must hold each of robots 1..{self.n} once, not {self.groups}")
         self._helper: subprocess.Popen | None = None  # sets the nftables rules (``serve``)
 
     # ---- plumbing
@@ -87,31 +96,52 @@ class Lab:
         for ns in [self.hub, *self.robots.values()]:
             subprocess.run([IP, "netns", "add", ns], check=True, capture_output=True, timeout=10)
             self.ip(ns, "link", "set", "lo", "up")
-        planes = (("br0", CONTROL_NET, "c", "eth0", 1), ("br1", RADIO_NET, "q", "rad0", 2))
-        for br, net, _, _, k in planes:
-            # a fixed address: a bridge would otherwise take its ports' lowest as each is added,
-            # and a change of address flushes the neighbour entries on it, permanent ones too
-            self.ip(self.hub, "link", "add", br, "address", f"02:00:00:00:00:0{k}", "type", "bridge",
-                    "forward_delay", "0")
-            self.ip(self.hub, "addr", "add", f"{net}.1/24", "dev", br)
-            self.ip(self.hub, "link", "set", br, "up")
+        self._bridges()
+        group_of = {i: g for g, members in enumerate(self.groups, 1) for i in members}
         for i, ns in self.robots.items():
-            for br, net, pre, dev, _ in planes:
+            for br, net, pre, dev in (("br0", CONTROL_NET, "c", "eth0"), (f"br{group_of[i]}", RADIO_NET, "q", RADIO_IF)):
                 self.ip(self.hub, "link", "add", f"{pre}{i}", "type", "veth", "peer", "name", dev, "netns", ns)
                 self.ip(self.hub, "link", "set", f"{pre}{i}", "master", br)
                 self.ip(self.hub, "link", "set", f"{pre}{i}", "up")
                 self.ip(ns, "addr", "add", f"{net}.{i + 1}/24", "dev", dev)
                 self.ip(ns, "link", "set", dev, "up")
+        self._neighbours()
+        self.clear()  # starts the rule helper now, so that a later loss() takes effect within ms
+        return self
+
+    def _bridges(self) -> None:
+        """br0 (control) and one radio bridge per group (br1, br2, ...), the radio ones chained by
+        trunk veths (t<g>a on br<g-1>, t<g>b on br<g>); the hub's radio address is on br1. Fixed
+        addresses: a bridge would otherwise take its ports' lowest as each is added, and a change
+        of address flushes the neighbour entries on it, permanent ones too."""
+        nets = [("br0", CONTROL_NET)] + [(f"br{g}", RADIO_NET if g == 1 else "") for g in range(1, len(self.groups) + 1)]
+        for k, (br, net) in enumerate(nets):
+            self.ip(self.hub, "link", "add", br, "address", f"02:00:00:00:00:{k + 1:02x}", "type", "bridge",
+                    "forward_delay", "0")
+            if net:
+                self.ip(self.hub, "addr", "add", f"{net}.1/24", "dev", br)
+            self.ip(self.hub, "link", "set", br, "up")
+        for g in range(2, len(self.groups) + 1):
+            self.ip(self.hub, "link", "add", f"t{g}a", "type", "veth", "peer", "name", f"t{g}b")
+            for end, br in ((f"t{g}a", f"br{g - 1}"), (f"t{g}b", f"br{g}")):
+                self.ip(self.hub, "link", "set", end, "master", br)
+                self.ip(self.hub, "link", "set", end, "up")
+
+    def _neighbours(self) -> None:
+        """Permanent neighbour entries: robot <-> hub on both planes, robot <-> robot on the radio
+        (a mesh). A cut flushes dynamic ones, and resolving again after a mend would stall every
+        stream for retrans_time (1 s; docs/multihost.md)."""
+        macs = {i: self._mac(ns, RADIO_IF) for i, ns in self.robots.items()}
         for i, ns in self.robots.items():
-            for br, net, _, dev, _ in planes:
-                # permanent neighbour entries: a cut flushes dynamic ones, and resolving again
-                # after a mend would stall every stream for retrans_time (1 s; docs/multihost.md)
+            for br, net, dev in (("br0", CONTROL_NET, "eth0"), ("br1", RADIO_NET, RADIO_IF)):
                 self.ip(ns, "neigh", "replace", f"{net}.1", "lladdr", self._mac(self.hub, br), "dev", dev,
                         "nud", "permanent")
                 self.ip(self.hub, "neigh", "replace", f"{net}.{i + 1}", "lladdr", self._mac(ns, dev), "dev", br,
                         "nud", "permanent")
-        self.clear()  # starts the rule helper now, so that a later loss() takes effect within ms
-        return self
+            for j, mac in macs.items():
+                if j != i:
+                    self.ip(ns, "neigh", "replace", f"{RADIO_NET}.{j + 1}", "lladdr", mac, "dev", RADIO_IF,
+                            "nud", "permanent")
 
     def down(self) -> None:
         if self._helper is not None:
@@ -130,11 +160,16 @@ class Lab:
     def exec(self, ns: str) -> list[str]:
         return [IP, "netns", "exec", ns]
 
-    def run_args(self, radio_link: str) -> list[str]:
+    def run_args(self, radio_link: str, mesh: bool = False) -> list[str]:
         """``picket run`` options of a run in the lab (the launcher itself in the hub): the control
-        router on br0, the radio router on br1, each robot in its namespace."""
-        args = ["--listen", f"tcp/{CONTROL_NET}.1:{CONTROL_PORT}",
-                "--radio-listen", f"{radio_link}/{RADIO_NET}.1:{RADIO_PORT}"]
+        router on br0, the radio router on br1 (``mesh``: each robot's radio endpoint instead),
+        each robot in its namespace."""
+        args = ["--listen", f"tcp/{CONTROL_NET}.1:{CONTROL_PORT}"]
+        if mesh:
+            for i in self.robots:
+                args += ["--radio-listen", f"r{i}={radio_link}/{RADIO_NET}.{i + 1}:{RADIO_PORT}"]
+        else:
+            args += ["--radio-listen", f"{radio_link}/{RADIO_NET}.1:{RADIO_PORT}"]
         for i, ns in self.robots.items():
             args += ["--place", f"r{i}=ip netns exec {ns}"]
         return args
@@ -174,6 +209,15 @@ class Lab:
     def mend(self, robots: list[int]) -> None:
         for i in robots:
             self.ip(self.hub, "link", "set", f"q{i}", "up")
+
+    def cut_groups(self) -> None:
+        """The trunks between the group bridges down: the radio partitioned into ``groups``."""
+        for g in range(2, len(self.groups) + 1):
+            self.ip(self.hub, "link", "set", f"t{g}a", "down")
+
+    def mend_groups(self) -> None:
+        for g in range(2, len(self.groups) + 1):
+            self.ip(self.hub, "link", "set", f"t{g}a", "up")
 
     def has_netem(self) -> bool:
         r = subprocess.run([*self.exec(self.hub), "tc", "qdisc", "add", "dev", "q1", "root", "netem", "loss", "1%"],

@@ -73,12 +73,12 @@ RADIO_LOST = "radio_lost"
 
 
 def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any]:
-    """The radio plane of the run (``runtime.radio``). With a separate plane, every batch a robot
+    """The radio plane of the run (``runtime.radio``). With a radio plane, every batch a robot
     lost on it (results: ``radio_lost``) is appended to events.jsonl as a ``radio_lost`` event,
     ``{"tick", "link": "sender->receiver", "start", "end"}`` (s: the one tick it covers), in
     (tick, receiver, sender) order, and the section says that the run depends on timing."""
     rt = sc.runtime
-    if rt.radio != "separate":
+    if rt.radio == "shared":
         return {"plane": rt.radio}
     lost = sorted((int(t), r, str(j)) for r, res in agents.items() for j, t in (res or {}).get("radio_lost") or [])
     lines = "".join(json.dumps({"type": RADIO_LOST, "tick": t, "link": f"{j}->{r}", "start": t * sc.dt,
@@ -92,7 +92,7 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
     for r, res in agents.items():
         for j, _t in (res or {}).get("radio_late") or []:
             late[f"{j}->{r}"] = late.get(f"{j}->{r}", 0) + 1
-    return {"plane": "separate", "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
+    return {"plane": rt.radio, "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
             "late": sum(late.values()), "late_per_link": dict(sorted(late.items())),
             "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items()) if "radio_lost" in (res or {})},
             "deterministic": False,

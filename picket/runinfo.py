@@ -41,7 +41,7 @@ class RunInfo:
     grpc_url: str | None = None
     signed: bool = True
     auth: bool = False  # the run's router authenticates its nodes (comms/access.py)
-    #: the radio plane's endpoints (``runtime.radio = "separate"``: comms/planes.py), else None
+    #: the radio plane's endpoints (``runtime.radio`` "separate" or "mesh": comms/planes.py), else None
     radio: dict[str, Any] | None = None
 
     @staticmethod

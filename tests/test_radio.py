@@ -75,6 +75,19 @@ def test_radio_keys_and_the_planes_route_each_key_to_its_plane():
                        ("matched", "picket/r/obs/r1"), ("close", "")]
 
 
+def test_a_mesh_peer_listens_on_its_own_endpoint_and_connects_to_the_robots_before_it():
+    from comms.planes import radio_endpoints
+
+    radio = {"mode": "peer", "peers": {"r1": "udp/10.0.0.2:7448", "r2": "udp/10.0.0.3:7448", "r3": "udp/10.0.0.4:7448"},
+             "lease_ms": 10000, "keep_alive": 40}
+    e3, e1 = radio_endpoints(radio, "r3"), radio_endpoints(radio, "r1")
+    assert (e3.mode, e3.listen, e3.connect) == ("peer", ("udp/10.0.0.4:7448",), ("udp/10.0.0.2:7448", "udp/10.0.0.3:7448"))
+    assert (e1.listen, e1.connect, e1.lease_ms, e1.keep_alive) == (("udp/10.0.0.2:7448",), (), 10000, 40)
+    star = radio_endpoints({"connect": ["udp/10.0.0.1:7448"], "listen": [], "mode": "client", "lease_ms": 10000,
+                            "keep_alive": 40}, "r2")
+    assert (star.mode, star.connect, star.listen) == ("client", ("udp/10.0.0.1:7448",), ())
+
+
 def test_a_trace_entry_cuts_the_whole_batch_of_its_tick_and_nothing_else():
     dt = 0.05
     tr = FaultSpec(kind="drop", p=1.0, links=("r2->r1",), start=7 * dt, end=8 * dt, source="trace")
@@ -121,9 +134,11 @@ def test_the_loss_rule_compares_the_drawn_number_in_network_order():
 
 
 @pytest.mark.parametrize("runtime, args, msg", [
-    ({"radio": '"wifi"'}, [], "radio: must be shared or separate, not 'wifi'"),
+    ({"radio": '"wifi"'}, [], "radio: must be shared, separate or mesh, not 'wifi'"),
     ({"radio": '"separate"', "radio_link": '"quic"'}, [], "radio_link: must be tcp or udp, not 'quic'"),
-    ({}, ["--radio-listen", "udp/127.0.0.1:7448"], '--radio-listen: needs runtime.radio = "separate"'),
+    ({}, ["--radio-listen", "udp/127.0.0.1:7448"], '--radio-listen: needs runtime.radio = "separate" or "mesh"'),
+    ({"radio": '"mesh"', "radio_link": '"udp"'}, ["--radio-listen", "r1=udp/127.0.0.1:7448"],
+     "--radio-listen: a mesh wants one rI=udp/IP:PORT for each robot r1..r6"),
     ({"radio": '"separate"'}, ["--radio-listen", "udp/127.0.0.1:7448"], "--radio-listen: udp/127.0.0.1:7448 is not a tcp/"),
 ])
 def test_a_bad_radio_is_one_line_and_exit_2(tmp_path, runtime, args, msg):
@@ -148,17 +163,19 @@ def _run(cli, tmp_path, name: str, text: str, *extra: str) -> tuple:
 def test_a_separate_radio_over_tcp_and_udp_gives_the_shared_planes_run(cli, tmp_path):
     _, ref, ref_ev = _run(cli, tmp_path, "shared", IGD, "--no-telemetry")
     assert ref["radio"] == {"plane": "shared"} and ref["ticks"] > 100
-    for link in ("tcp", "udp"):
-        d, s, ev = _run(cli, tmp_path, link, with_runtime(IGD, radio='"separate"', radio_link=f'"{link}"'),
-                        *(["--no-telemetry"] if link == "tcp" else []))
+    for plane, link in (("separate", "tcp"), ("mesh", "udp"), ("separate", "udp")):
+        d, s, ev = _run(cli, tmp_path, f"{plane}_{link}", with_runtime(IGD, radio=f'"{plane}"', radio_link=f'"{link}"'),
+                        *(["--no-telemetry"] if link == "tcp" or plane == "mesh" else []))
         assert s["status"] == "finished" and s["trajectory_digest"] == ref["trajectory_digest"]
         assert ev == ref_ev  # no loss on loopback: nothing traced, the same events
         radio = s["radio"]
         assert (radio["plane"], radio["link"], radio["lost"], radio["late"], radio["deterministic"]) == \
-            ("separate", link, 0, 0, False)
+            (plane, link, 0, 0, False)
         assert set(radio["ticks_traced"]) == {f"r{i}" for i in range(1, 7)}
-        rt = json.loads((d / "runtime.json").read_text())
-        assert rt["radio"]["connect"][0].startswith(f"{link}/127.0.0.1:") and rt["radio"]["keep_alive"] == 40
+        rt = json.loads((d / "runtime.json").read_text())["radio"]
+        eps = rt["connect"] if plane == "separate" else list(rt["peers"].values())
+        assert all(e.startswith(f"{link}/127.0.0.1:") for e in eps) and rt["keep_alive"] == 40
+        assert len(set(eps)) == (1 if plane == "separate" else 6)
         # the robots' neighbour frames went over the radio: counted by the receivers as before
         assert s["links"]["r2->r1"]["sent"] == ref["links"]["r2->r1"]["sent"] > 0
     from comms.telemetry import read_entities

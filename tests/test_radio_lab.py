@@ -173,40 +173,47 @@ KSC = (ROOT / "scenarios" / "k2_straight.toml").read_text().replace('name = "k2_
     .replace("duration = 20.0", "duration = 8.0") + SCENARIO[SCENARIO.index("[runtime]"):]
 
 
-def test_a_radio_cut_is_the_injected_partition_of_the_same_groups(lab_ok, tmp_path):
+@pytest.mark.parametrize("plane", ["mesh", "separate"])
+def test_a_radio_cut_is_the_injected_partition_of_the_same_groups(lab_ok, tmp_path, plane):
     """k = 2 intercepting (5 robots, index neighbours), whose frames all carry their own tick (IGD
-    relays frames of older ticks, which an injected fault judges at their own tick)."""
+    relays frames of older ticks, which an injected fault judges at their own tick).
+
+    mesh: the robots peer to peer, the radio bridge of {r1, r2} and that of {r3, r4, r5} joined by a
+    trunk veth; cutting the trunk is the partition [[r1, r2], [r3, r4, r5]]. separate: every robot
+    reaches the others through the radio router, so cutting r1's and r2's radio veths leaves each
+    alone: the partition [[r1], [r2], [r3, r4, r5]]."""
     from launch_scripts.radiolab import Lab
 
-    cut = ["r1", "r2"]
-    lab = Lab(5)
+    mesh = plane == "mesh"
+    lab = Lab(5, groups=[[1, 2], [3, 4, 5]] if mesh else None)
+    groups = [["r1", "r2"], ["r3", "r4", "r5"]] if mesh else [["r1"], ["r2"], ["r3", "r4", "r5"]]
 
     def during(p, out):
         wait_mark(p, out, MARK)
-        lab.cut([1, 2])
+        lab.cut_groups() if mesh else lab.cut([1, 2])
         wait_mark(p, out, MEND)
-        lab.mend([1, 2])
+        lab.mend_groups() if mesh else lab.mend([1, 2])
 
     try:
         lab.up()
-        d, s = run(tmp_path, "cut", KSC.replace("{radio}", 'radio = "separate"\nradio_link = "udp"'),
-                   lab.exec(lab.hub), lab.run_args("udp"), during)
+        d, s = run(tmp_path, "cut", KSC.replace("{radio}", f'radio = "{plane}"\nradio_link = "udp"'),
+                   lab.exec(lab.hub), lab.run_args("udp", mesh), during)
     finally:
         lab.down()
     assert lab.exists() == []
-    assert not s["lost"] and not s["killed"] and s["ticks"] == 160  # the world reached r1, r2 all along
+    assert not s["lost"] and not s["killed"] and s["ticks"] == 160  # the world reached every robot all along
     lost, late, _ = trace(d)
     pairs = {(j, r, t) for r, ls in lost.items() for j, t in ls - late[r]}
-    assert pairs and all(j in cut or r in cut for j, r, _ in pairs)  # only the cut robots' links
+    side = {n: k for k, g in enumerate(groups) for n in g}
+    neighbours = {(f"r{i}", f"r{j}") for i in range(1, 6) for j in range(1, 6) if 0 < abs(i - j) <= 2}
+    every = {(j, r) for j, r in neighbours if side[j] != side[r]}
+    assert pairs and all((j, r) in every for j, r, _ in pairs)  # only links across the groups
     ticks = sorted({t for _, _, t in pairs})
     a, b = ticks[0], ticks[-1]
     assert MARK <= a < b <= MEND + 20
-    neighbours = {(f"r{i}", f"r{j}") for i in range(1, 6) for j in range(1, 6) if 0 < abs(i - j) <= 2}
-    every = {(j, r) for j, r in neighbours if j in cut or r in cut}
     assert all({(j, r) for j, r, tt in pairs if tt == t} == every for t in range(a + 1, b))
     # the injected partition of the same groups over the whole ticks, and the cut's partial first
     # and last ticks as a replayed trace: the same run
-    groups = [["r1"], ["r2"], ["r3", "r4", "r5"]]
     edge = tmp_path / "edge.jsonl"
     edge.write_text("".join(json.dumps({"type": "radio_lost", "tick": t, "link": f"{j}->{r}", "start": t * 0.05,
                                         "end": (t + 1) * 0.05}) + "\n" for j, r, t in sorted(pairs) if t in (a, b)))

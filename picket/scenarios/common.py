@@ -20,7 +20,7 @@ def positive(path: str, v: float, what: str = "must be > 0", finite: bool = Fals
 
 
 #: ``runtime.radio`` and ``runtime.radio_link`` (RuntimeSpec)
-RADIO_PLANES = ("shared", "separate")
+RADIO_PLANES = ("shared", "separate", "mesh")
 RADIO_LINKS = ("tcp", "udp")
 
 
@@ -45,8 +45,8 @@ class RuntimeSpec:
     #: liveliness token with it). Raise it when many processes share few cores (docs/performance.md).
     lease: float = 1.0
     #: where the robots' keys to each other (``nbr/*``) travel (comms/planes.py): "shared", the
-    #: run's one router with everything else; "separate", a radio plane of their own (a second
-    #: Zenoh session per robot, on the radio router's endpoints: docs/radio.md)
+    #: run's one router with everything else; a radio plane of their own, a second Zenoh session
+    #: per robot (docs/radio.md): "separate", through a radio router; "mesh", peer to peer
     radio: str = "shared"
     #: the radio plane's Zenoh link with ``radio = "separate"``: "tcp" (reliable: a lost packet
     #: is retransmitted, so late) or "udp" (best-effort publishers: a lost packet is a lost frame)
@@ -64,7 +64,7 @@ class RuntimeSpec:
         if not 0.1 <= self.lease <= 600:
             raise ConfigError("lease", f"must be in [0.1, 600] s, not {self.lease}")
         if self.radio not in RADIO_PLANES:
-            raise ConfigError("radio", f"must be {' or '.join(RADIO_PLANES)}, not {self.radio!r}")
+            raise ConfigError("radio", f"must be {', '.join(RADIO_PLANES[:-1])} or {RADIO_PLANES[-1]}, not {self.radio!r}")
         if self.radio_link not in RADIO_LINKS:
             raise ConfigError("radio_link", f"must be {' or '.join(RADIO_LINKS)}, not {self.radio_link!r}")
         if self.max_restarts < 0:
