@@ -191,8 +191,11 @@ def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_ke
 def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats: dict[str, Any]) -> int:
     """Tick after tick: a robot waits for its neighbours (up to ``neighbour_deadline``), decides
     and sends; every node then waits for the world's next observation. Ends by Stop / WorldLost
-    (raised from dispatch), or EXIT_WORLD_LOST when nothing comes from the world for long."""
-    idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0
+    (raised from dispatch), or EXIT_WORLD_LOST when nothing comes to a robot from the world for
+    long. An intruder has no such limit: the world stops observing one that has left (escaped,
+    caught), and it then waits for the STOP or for the world's token to go, however long the run
+    goes on (it used to give up after the limit, and fail a slow run: docs/radio.md)."""
+    idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0 if kind == "robot" else None
     while True:
         if kind == "robot":
             wait_until = time.monotonic() + sc.runtime.neighbour_deadline
@@ -209,10 +212,10 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
             if "radio_lost" in stats:  # a radio plane: what did not come in time is lost
                 _trace_radio(node, stats)
         stats["ticks"] += 1
-        t_idle = time.monotonic() + idle  # wait for the next observation
+        t_idle = None if idle is None else time.monotonic() + idle  # wait for the next observation
         while True:
-            a = link.recv(max(0.0, t_idle - time.monotonic()))
-            if a is None:
+            a = link.recv(None if t_idle is None else max(0.0, t_idle - time.monotonic()))
+            if a is None:  # only with a limit: without, recv waits for the next batch
                 print(f"{node_name}: nothing from the world for {idle:.0f} s, stopping", file=sys.stderr)
                 return EXIT_WORLD_LOST
             if dispatch(node, link, a):

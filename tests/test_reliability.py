@@ -331,3 +331,22 @@ def test_a_robot_back_and_gone_again_within_a_tick_stays_lost():
     w.observations()
     assert "r2" in w.lost and "r2" not in w.expected() and bool(w.core.state.failed[1])
     assert [e["type"] for e in events if e["type"].startswith("node_")] == ["node_lost"]
+
+
+def test_an_intruder_that_has_left_waits_for_the_end_of_a_slow_run(cli, tmp_path):
+    """The world stops observing an intruder once it has crossed. With the whole mission run at
+    real time (as on a lossy radio, docs/radio.md), that is ~14 s before the end, past the 12-s
+    limit a robot gives a silent world (4 × 0.5-s deadlines + 10): the intruder must wait for the
+    STOP, and the run finish (it used to exit 4 and fail the run)."""
+    text = (ROOT / "scenarios" / "eps_straight.toml").read_text().replace("duration = 20.0", "duration = 16.0") + \
+        "\n[runtime]\nstop_when_done = false\nreal_time = 1.0\ncommand_deadline = 0.5\nneighbour_deadline = 0.5\n"
+    sc = tmp_path / "slow.toml"
+    sc.write_text(text)
+    r = cli.run("run", str(sc), "--out", str(tmp_path / "out"), "--no-telemetry", timeout=120)
+    assert r.returncode == 0, r.stderr
+    run_dir = next((tmp_path / "out").iterdir())
+    s = load_summary(run_dir)
+    procs = {q["node"]: q for q in s["processes"]}
+    assert s["status"] == "finished" and s["ticks"] == 320 and procs["x1"]["exit_code"] == 0
+    x1 = json.loads((run_dir / "results" / "x1.json").read_text())
+    assert x1["status"] == "stopped" and x1["ticks"] < 100  # it had left long before the end
