@@ -45,14 +45,15 @@ class PeerInbox:
         self._closed = -1  # a real radio: the last tick decided; later frames of it are lost
         self.radio_late: list[list[Any]] = []  # [sender, tick] of batches that came after the decision
 
-    def close_tick(self) -> list[str]:
-        """On a real radio plane (docs/radio.md), once the robot has decided at its tick: the
-        live neighbours whose batch of the tick did not arrive in time, which are lost; a frame
-        of this tick or earlier that comes later is never used. So the run is a function of this
-        trace, and the trace replays it (``--replay-faults``)."""
+    def close_tick(self) -> tuple[list[str], list[str]]:
+        """On a real radio plane (docs/radio.md), once the robot has decided at its tick: (the
+        live neighbours, those of them whose batch of the tick did not arrive in time, which are
+        lost); a frame of this tick or earlier that comes later is never used. So the run is a
+        function of this trace, and the trace replays it (``--replay-faults``)."""
         got = self._arrivals.get(self.tick, set())
         self._closed = self.tick
-        return [nodes.robot(j) for j in self.neighbours if j not in got and j not in self.dead]
+        live = [j for j in self.neighbours if j not in self.dead]
+        return [nodes.robot(j) for j in live], [nodes.robot(j) for j in live if j not in got]
 
     def _advance_inbox(self) -> None:
         """Call when a new tick begins: use the frames that were early for it, drop old arrivals."""

@@ -127,8 +127,7 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
 def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> Any:
     """The node's transport: with a radio plane (``runtime.radio``: "separate", "mesh"), a robot's
     ``nbr`` keys go over a second session, to the radio router or its peers (comms/planes.py,
-    which closes it);
-    otherwise everything over ``session``."""
+    which closes it); otherwise everything over ``session``."""
     control = ZenohTransport(session)
     if info.radio is None or kind != "robot":
         return control
@@ -225,11 +224,11 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
 def _trace_radio(node: Any, stats: dict[str, Any]) -> None:
     """A robot on a radio plane has decided: its neighbours' batches of the tick that did not come
     are lost (results: ``radio_lost``, [sender, tick]; the recording: ``radio/<node>/lost``)."""
-    lost = node.close_tick()
+    live, lost = node.close_tick()
     stats["radio_lost"].extend([j, node.tick] for j in lost)
     stats["radio_late"] = node.radio_late  # of the lost batches, those that came too late
     if node.tel is not None:
-        node.tel.radio_trace(node.tick, [nodes.robot(j) for j in node.neighbours if j not in node.dead], lost)
+        node.tel.radio_trace(node.tick, live, lost)
 
 
 def _stop_queued(link: Link | None) -> bool:

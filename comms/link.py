@@ -100,9 +100,9 @@ class ZenohTransport:
     EXPRESS = False
 
     def __init__(self, session: Any, best_effort: bool = False):
-        """``best_effort``: the radio plane over UDP (comms/planes.py): publishers best-effort,
-        dropping under congestion and ``express`` (one sample a datagram where Zenoh can), so a
-        lost packet is a lost frame of one sender, not a delay."""
+        """``best_effort``: the radio plane over UDP (comms/planes.py): publishers best-effort, so
+        a lost packet is a lost batch, not a delay. Still not ``express``: on loopback, express
+        best-effort frames were lost inside Zenoh (docs/radio.md)."""
         import zenoh
 
         self._z = zenoh
@@ -128,13 +128,9 @@ class ZenohTransport:
         pub = pubs.get(key)
         if pub is None:
             z = self._z
-            if self._best_effort:
-                pub = pubs[key] = self.session.declare_publisher(
-                    key, congestion_control=cc, priority=z.Priority.REAL_TIME,
-                    express=self.EXPRESS, reliability=z.Reliability.BEST_EFFORT)
-            else:
-                pub = pubs[key] = self.session.declare_publisher(
-                    key, congestion_control=cc, priority=z.Priority.REAL_TIME, express=self.EXPRESS)
+            best = {"reliability": z.Reliability.BEST_EFFORT} if self._best_effort else {}
+            pub = pubs[key] = self.session.declare_publisher(
+                key, congestion_control=cc, priority=z.Priority.REAL_TIME, express=self.EXPRESS, **best)
         return pub
 
     def matched(self, key: str) -> bool:

@@ -40,6 +40,11 @@ def _free(link: str) -> str:
     return f"{link}/127.0.0.1:{free_udp_port() if link == 'udp' else free_port()}"
 
 
+def _named(listen: tuple[str, ...]) -> dict[str, str]:
+    """A mesh's ``--radio-listen rI=ENDPOINT`` values as robot -> endpoint."""
+    return dict(e.partition("=")[::2] for e in listen)
+
+
 def check_radio(listen: tuple[str, ...], runtime: Any, n_robots: int) -> None:
     """``--radio-listen`` needs a radio plane and endpoints of its link; with a mesh, one
     ``rI=ENDPOINT`` for each robot."""
@@ -47,7 +52,7 @@ def check_radio(listen: tuple[str, ...], runtime: Any, n_robots: int) -> None:
         raise ConfigError("--radio-listen", 'needs runtime.radio = "separate" or "mesh"')
     link = runtime.radio_link
     if runtime.radio == "mesh" and listen:
-        named = dict(e.partition("=")[::2] for e in listen)
+        named = _named(listen)
         want = {nodes.robot(i) for i in range(1, n_robots + 1)}
         if set(named) != want or len(named) != len(listen):
             raise ConfigError("--radio-listen", f"a mesh wants one rI={link}/IP:PORT for each robot r1..r{n_robots}")
@@ -84,7 +89,7 @@ def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
 
 def mesh(listen: tuple[str, ...], link: str, n_robots: int, lease_ms: int) -> dict[str, Any]:
     """A mesh's ``runtime.json`` entry: each robot's own endpoint (``peers``)."""
-    named = dict(e.partition("=")[::2] for e in listen)
+    named = _named(listen)
     peers = {nodes.robot(i): named.get(nodes.robot(i)) or _free(link) for i in range(1, n_robots + 1)}
     return {"mode": "peer", "peers": peers, "lease_ms": lease_ms * RADIO_LEASE_FACTOR, "keep_alive": RADIO_KEEP_ALIVE}
 

@@ -32,14 +32,14 @@ MARK = 20  # loss from tick MARK (the marker fault's) on; link statistics from l
 MODES = ("coop", "noncoop", "absent")
 
 
-def scenario(p: float, real: bool, duration: float, deadline: float) -> str:
+def scenario(p: float, real: bool, duration: float, deadline: float, link: str = "udp") -> str:
     """The study's scenario text: igd_k1 for ``duration`` s, the whole mission, a marker at MARK,
-    and (injected) the drop fault of p from the marker on."""
+    and (injected) the drop fault of p from the marker on, or (real) the radio plane on ``link``."""
     text = (ROOT / "scenarios" / "igd_k1.toml").read_text().replace('name = "igd_k1"', 'name = "radio_study"') \
         .replace("duration = 120.0", f"duration = {duration}")
     text += f"\n[runtime]\nstop_when_done = false\nneighbour_deadline = {deadline}\n"
     if real:
-        text += 'radio = "separate"\nradio_link = "udp"\n'
+        text += f'radio = "separate"\nradio_link = "{link}"\n'
     text += f'\n[[faults]]\nkind = "drop"\np = 0.0\nstart = {MARK * 0.05}\nend = {MARK * 0.05 + 0.05}\n'
     if not real and p > 0:
         text += f'\n[[faults]]\nkind = "drop"\np = {p}\nstart = {MARK * 0.05}\n'
@@ -101,7 +101,7 @@ def _run(text: str, seed: int, out: Path) -> Path:
 def _real(lab: Any, text: str, p: float, seed: int, out: Path, link: str = "udp") -> Path:
     """A real-radio run in the lab: the loss rules are set when the marker tick's event appears."""
     sc = out.with_suffix(".toml")
-    sc.write_text(text.replace('radio_link = "udp"', f'radio_link = "{link}"'))
+    sc.write_text(text)
     argv = [*lab.exec(lab.hub), sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--seed", str(seed),
             "--out", str(out), "--no-telemetry", "--run-id", "run", *lab.run_args(link)]
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -143,7 +143,7 @@ class _Runs:
             import shutil
 
             shutil.rmtree(d.parent)
-        text = scenario(p, real, self.duration, self.deadline)
+        text = scenario(p, real, self.duration, self.deadline, link)
         if not real:
             return _run(text, seed, self.work / tag)
         if self.lab is None:

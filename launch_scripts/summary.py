@@ -5,6 +5,7 @@ launcher at the end of a run and by ``picket repair`` for a run whose launcher d
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -85,13 +86,8 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
                                 "end": (t + 1) * sc.dt}, sort_keys=True) + "\n" for t, r, j in lost)
     with open(run_dir / runinfo.EVENTS, "a") as f:
         f.write(lines)
-    per: dict[str, int] = {}
-    for _, r, j in lost:
-        per[f"{j}->{r}"] = per.get(f"{j}->{r}", 0) + 1
-    late: dict[str, int] = {}
-    for r, res in agents.items():
-        for j, _t in (res or {}).get("radio_late") or []:
-            late[f"{j}->{r}"] = late.get(f"{j}->{r}", 0) + 1
+    per = Counter(f"{j}->{r}" for _, r, j in lost)
+    late = Counter(f"{j}->{r}" for r, res in agents.items() for j, _t in (res or {}).get("radio_late") or [])
     return {"plane": rt.radio, "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
             "late": sum(late.values()), "late_per_link": dict(sorted(late.items())),
             "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items()) if "radio_lost" in (res or {})},
