@@ -91,6 +91,10 @@ def cmd_run(a: argparse.Namespace) -> int:
     print(f"picket: {s.get('status')}: {s.get('ticks')} ticks, {brief}; outputs in {out.run_dir}", file=sys.stderr)
     if out.code != 0:
         print(f"picket: {out.reason}", file=sys.stderr)
+    replay = (s.get("radio") or {}).get("replay")
+    if replay and not replay["exact"]:  # summary.py: _replay
+        print(f"picket: warning: the replay is not exact: robots waited out their neighbour deadline "
+              f"{replay['neighbour_timeouts']} times (summary.json: radio.replay)", file=sys.stderr)
     if out.live.web_url and out.live.proc is not None:
         _serve_until_interrupted(out.live)
     return out.code

@@ -6,6 +6,7 @@ so an injection made while the run is still starting is applied at tick 0, never
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import secrets
 import sys
@@ -38,6 +39,18 @@ def replayed_faults(events: str | Path) -> tuple:
                  "source": "trace"}
             out.append(_load(FaultSpec, d, f"--replay-faults line {n}"))
     return tuple(out)
+
+
+def waiting_for_every_batch(sc: Any) -> Any:
+    """``sc`` for the replay of a radio trace: its robots wait for every batch the trace does not
+    drop (``runtime.neighbour_deadline`` raised to ``command_deadline``, 5 s by default). The trace
+    already holds every batch that came too late on the real radio; in the replay a batch that
+    waits out a short deadline (a process descheduled for 0.1 s on a busy machine) would be a loss
+    the trace does not have, and the replay would no longer be exact (docs/radio.md)."""
+    rt = sc.runtime
+    if rt.neighbour_deadline >= rt.command_deadline:
+        return sc
+    return dataclasses.replace(sc, runtime=dataclasses.replace(rt, neighbour_deadline=rt.command_deadline))
 
 
 #: s between resends of an unanswered request

@@ -335,7 +335,10 @@ def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ..
     check_place(place, sc0)
     router.check_tls(listen, tls)
     if replay_faults is not None:
-        sc0 = dataclasses.replace(sc0, faults=sc0.faults + fault_cli.replayed_faults(replay_faults))
+        replayed = fault_cli.replayed_faults(replay_faults)
+        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed)
+        if any(f.source == "trace" for f in replayed):
+            sc0 = fault_cli.waiting_for_every_batch(sc0)
     rng.reset_drawn()
     sc = resolve(sc0, seed, Path(scenario_path).parent)
     return sc, rng.drawn()  # what the seed drew for the starts (the nodes report theirs)

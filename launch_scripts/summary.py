@@ -80,7 +80,7 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
     (tick, receiver, sender) order, and the section says that the run depends on timing."""
     rt = sc.runtime
     if rt.radio == "shared":
-        return {"plane": rt.radio}
+        return {"plane": rt.radio, **_replay(sc, agents)}
     lost = sorted((int(t), r, str(j)) for r, res in agents.items() for j, t in (res or {}).get("radio_lost") or [])
     lines = "".join(json.dumps({"type": RADIO_LOST, "tick": t, "link": f"{j}->{r}", "start": t * sc.dt,
                                 "end": (t + 1) * sc.dt}, sort_keys=True) + "\n" for t, r, j in lost)
@@ -94,6 +94,18 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
             "deterministic": False,
             "note": "real losses depend on timing: this run is replayed exactly by "
                     "`picket run SCENARIO --replay-faults events.jsonl` on the shared plane"}
+
+
+def _replay(sc: Any, agents: dict[str, Any]) -> dict[str, Any]:
+    """A replayed radio trace (``--replay-faults``): how many batches it drops, and whether the
+    replay is exact: no robot waited out its neighbour deadline (a batch that did was used late,
+    which the real run did not do)."""
+    n = sum(1 for f in sc.faults if f.source == "trace")
+    if not n:
+        return {}
+    waits = sum(int((res or {}).get("neighbour_timeouts") or 0) for res in agents.values())
+    return {"replay": {"trace_batches": n, "neighbour_deadline": sc.runtime.neighbour_deadline,
+                       "neighbour_timeouts": waits, "exact": waits == 0}}
 
 
 def build(sc: Any, rid: str, draws: list[str], verdict: tuple[str, int, str], wall: float,

@@ -93,6 +93,19 @@ def load_summary(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
 
 
+def replayed_in_process(scenario: Path, events: Path) -> str:
+    """The trajectory digest of ``scenario`` with the faults of ``events`` replayed, in one
+    process (launch_scripts/engine.py: the reference the processes are tested against)."""
+    import dataclasses
+
+    from launch_scripts import engine, fault_cli
+    from picket.scenarios.load import read, resolve
+
+    sc = read(scenario)
+    sc = dataclasses.replace(sc, faults=sc.faults + fault_cli.replayed_faults(events))
+    return engine.run_inprocess(resolve(sc, None, scenario.parent))["digest"]
+
+
 def run_scenario(cli: "Cli", tmp_path: Path, path: Path, timeout: float = 120.0) -> tuple[Path, dict]:
     """``picket run`` a scenario file as real processes (it must succeed): its run dir and summary."""
     out = tmp_path / "runs"

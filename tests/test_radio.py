@@ -14,7 +14,7 @@ import pytest
 from comms import keys
 from comms.faults import FaultTimeline
 from comms.planes import Planes
-from conftest import ROOT, load_summary, only_run_dir
+from conftest import ROOT, load_summary, only_run_dir, replayed_in_process
 from picket.config import ConfigError
 from picket.faultspec import FaultSpec
 
@@ -119,6 +119,30 @@ def test_replay_reads_radio_losses_as_trace_entries(tmp_path):
         replayed_faults(ev)
 
 
+def test_a_trace_replay_waits_for_every_batch_and_its_summary_says_whether_it_did():
+    import dataclasses
+    import tomllib
+
+    from launch_scripts.fault_cli import waiting_for_every_batch
+    from launch_scripts.summary import _replay
+    from picket.scenarios.load import parse
+
+    def loads(text):
+        return parse(tomllib.loads(text))
+
+    sc = loads(with_runtime(IGD, neighbour_deadline="0.1", command_deadline="3.0"))
+    assert waiting_for_every_batch(sc).runtime.neighbour_deadline == 3.0
+    assert waiting_for_every_batch(sc).runtime.command_deadline == 3.0
+    slow = loads(with_runtime(IGD, neighbour_deadline="4.0", command_deadline="3.0"))
+    assert waiting_for_every_batch(slow) == slow  # never shortened
+    trace = FaultSpec(kind="drop", p=1.0, links=("r2->r1",), start=0.35, end=0.4, source="trace")
+    assert _replay(sc, {"r1": {"neighbour_timeouts": 0}}) == {}  # no trace: not a replay
+    sc = dataclasses.replace(sc, faults=(trace, trace))
+    assert _replay(sc, {"r1": {"neighbour_timeouts": 0}, "r2": None}) == {"replay": {
+        "trace_batches": 2, "neighbour_deadline": 0.1, "neighbour_timeouts": 0, "exact": True}}
+    assert _replay(sc, {"r1": {"neighbour_timeouts": 2}, "r2": {"neighbour_timeouts": 1}})["replay"]["exact"] is False
+
+
 def test_the_loss_rule_compares_the_drawn_number_in_network_order():
     from launch_scripts.radiolab import LOSS_MOD, loss_rule
 
@@ -197,3 +221,42 @@ def test_burst_lengths_and_the_fitted_gilbert_model_of_a_trace(tmp_path):
     (tmp_path / "results" / "r1.json").write_text(json.dumps({"radio_lost": [["r2", 31], ["r3", 29]], "ticks": 50}))
     (tmp_path / "results" / "r2.json").write_text(json.dumps({"radio_lost": [], "ticks": 50}))
     assert loss_start(tmp_path) == 31
+
+
+def test_a_replayed_trace_waits_for_every_batch_it_keeps_however_slow(cli, tmp_path):
+    """A replay must use every batch the trace does not drop: with the scenario's short neighbour
+    deadline (0.1 s), a router descheduled for 0.3 s made robots decide without a batch the real
+    run had used, and use it a tick late. The replay raises the deadline to command_deadline, so
+    five 0.3-s stops of the launcher (and its router) cost no batch, and the replay is the
+    in-process engine's run of the same trace."""
+    import hashlib
+    import os
+    import signal
+    import time
+
+    mark = 20
+    sc = tmp_path / "replay.toml"
+    sc.write_text(with_runtime(IGD.replace("duration = 15.0", "duration = 8.0"), neighbour_deadline="0.1")
+                  + f'[[faults]]\nkind = "drop"\np = 0.0\nstart = {mark * 0.05}\nend = {mark * 0.05 + 0.05}\n')
+    ev = tmp_path / "trace.jsonl"
+    lost = [(t, j, r) for t in range(mark + 2, 160) for r in range(1, 7) for j in range(1, 7)
+            if j != r and hashlib.sha256(f"{t} {j} {r}".encode()).digest()[0] < 77]  # 30 %
+    ev.write_text("".join(json.dumps({"type": "radio_lost", "tick": t, "link": f"r{j}->r{r}", "start": t * 0.05,
+                                      "end": (t + 1) * 0.05}) + "\n" for t, j, r in lost))
+    p = cli.start("run", str(sc), "--out", str(tmp_path / "runs"), "--no-telemetry", "--replay-faults", str(ev))
+    deadline = time.monotonic() + 60
+    while not any('"fault_start"' in ln and f'"tick": {mark}' in ln
+                  for f in (tmp_path / "runs").glob("*/events.jsonl") for ln in f.read_text().splitlines()):
+        assert p.poll() is None and time.monotonic() < deadline, "the replay did not reach the marker tick"
+        time.sleep(0.01)
+    for _ in range(5):  # the stimulus: the router stops answering for 0.3 s, five times
+        os.kill(p.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(p.pid, signal.SIGCONT)
+        time.sleep(0.1)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    s = load_summary(only_run_dir(tmp_path / "runs"))
+    assert s["radio"]["replay"] == {"trace_batches": len(lost), "neighbour_deadline": 5.0, "neighbour_timeouts": 0,
+                                    "exact": True}
+    assert s["trajectory_digest"] == replayed_in_process(sc, ev)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, kill_all, load_summary, only_run_dir
+from conftest import ROOT, kill_all, load_summary, only_run_dir, replayed_in_process
 
 MARK, MEND = 20, 60  # ticks of the two marker faults
 P = 0.3
@@ -149,8 +149,8 @@ def test_real_loss_is_binomial_per_link_and_its_trace_replays_exactly(lab, tmp_p
     d, s = run(tmp_path, "lossy", RADIO, lab.exec(lab.hub), lab.run_args("udp"),
                lambda p, out: (wait_mark(p, out, MARK), lab.loss(P)))
     lost, late, ticks = trace(d)
-    start = loss_start(d)  # two ticks after the first lost batch: the rules are set ms after the marker
-    assert MARK < start <= MARK + 12
+    start = loss_start(d)  # two ticks after the first lost batch: the rules are set after the marker,
+    assert MARK < start <= MARK + 100  # ms later unloaded, 31 ticks later once with the 2 cores busy
     links = [(j, r) for r in lost for j in lost if j != r]
     assert len(links) == 30
     level = 1 - 0.001 / len(links)  # Bonferroni: a 0.1 % chance that any link of a correct lab fails
@@ -163,9 +163,13 @@ def test_real_loss_is_binomial_per_link_and_its_trace_replays_exactly(lab, tmp_p
         assert lo <= k <= hi, f"{j}->{r}: {k} of {n} lost, outside [{lo}, {hi}] for p = {P}"
     assert not s["lost"] and s["radio"]["lost"] > 0.2 * 30 * (400 - start)  # the control plane lost nothing
     assert s["radio"]["deterministic"] is False
-    # the trace replays on the shared plane, on loopback: the same trajectory
+    # the trace replays on the shared plane, on loopback, and in the in-process engine: the same
+    # trajectory; the replay waited out no deadline (every batch the trace keeps was used)
     _, rs = run(tmp_path, "replay", SHARED, extra=["--replay-faults", str(d / "events.jsonl")])
-    assert rs["trajectory_digest"] == s["trajectory_digest"]
+    assert rs["radio"]["replay"]["exact"] and rs["radio"]["replay"]["neighbour_deadline"] == 5.0
+    digests = {"real": s["trajectory_digest"], "replayed": rs["trajectory_digest"],
+               "in-process": replayed_in_process(tmp_path / "replay.toml", d / "events.jsonl")}
+    assert len(set(digests.values())) == 1, digests
     assert rs["links"]["r2->r1"]["dropped"].get("trace", 0) > 0
 
 
