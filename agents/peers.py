@@ -2,6 +2,13 @@
 
 A frame of a tick the robot has not reached yet is kept until it has; the arrival of a teammate's
 batch of the current tick (whatever the fault model let through) is what the robot waits for.
+
+Invariant: a robot's state at its decision is a function of the *set* of batches it has, not of
+the order they came in. Batches are held as they come and used (``_take``) in sender order when
+the robot settles, just before it decides (:meth:`PeerInbox.settle`). Processes receive in
+arrival order, which is timing; the in-process engine (launch_scripts/engine.py) in sender order.
+A rule with ties, such as "the newest record of a teammate's cell wins", then gives the same
+answer in both.
 """
 
 from __future__ import annotations
@@ -24,6 +31,9 @@ class NoPeers:
     def on_delayed(self, sender: str, m: Any) -> None:
         return None
 
+    def settle(self) -> None:
+        return None
+
 
 class PeerInbox:
     """Mix-in. The node provides ``run_id``, ``name``, ``i`` (its robot index), ``tick``,
@@ -42,6 +52,7 @@ class PeerInbox:
     def _init_inbox(self) -> None:
         self._arrivals: dict[int, set[int]] = {}  # tick -> neighbours whose batch of that tick arrived
         self._future: dict[int, list[tuple[int, Any]]] = {}
+        self._held: list[tuple[int, Any]] = []  # (sender, frame) received, not yet used (settle)
         self._closed = -1  # a real radio: the last tick decided; later frames of it are lost
         self.radio_late: list[list[Any]] = []  # [sender, tick] of batches that came after the decision
 
@@ -55,10 +66,18 @@ class PeerInbox:
         live = [j for j in self.neighbours if j not in self.dead]
         return [nodes.robot(j) for j in live], [nodes.robot(j) for j in live if j not in got]
 
-    def _advance_inbox(self) -> None:
-        """Call when a new tick begins: use the frames that were early for it, drop old arrivals."""
-        for j, m in self._future.pop(self.tick, []):
+    def settle(self) -> None:
+        """Use the frames received so far, in sender order (each sender's in the order it sent
+        them). The shells call it once the robot has waited for its neighbours, before decide."""
+        held, self._held = self._held, []
+        for j, m in sorted(held, key=lambda x: x[0]):  # stable: a sender's frames keep their order
             self._take(j, m)
+
+    def _advance_inbox(self) -> None:
+        """Call when a new tick begins: use what came after the last decision (late, on the shared
+        plane) and the frames that were early for it, drop old arrivals."""
+        self._held.extend(self._future.pop(self.tick, []))
+        self.settle()
         self._future = {t: v for t, v in self._future.items() if t > self.tick}
         self._arrivals = {t: v for t, v in self._arrivals.items() if t >= self.tick}
 
@@ -76,7 +95,7 @@ class PeerInbox:
             if m.tick > self.tick:
                 self._future.setdefault(int(m.tick), []).append((j, m))
             else:
-                self._take(j, m)
+                self._held.append((j, m))
         if arrived and tick >= self.tick:
             self._arrivals.setdefault(int(tick), set()).add(j)
 
@@ -84,7 +103,7 @@ class PeerInbox:
         """A frame released by a latency fault (an old value)."""
         j = nodes.index_of(sender)
         if self._known_peer(j) and hasattr(m, "tick") and self._accept(j, m):
-            self._take(j, m)
+            self._held.append((j, m))
 
     def waiting_for(self) -> set[str]:
         got = self._arrivals.get(self.tick, set())

@@ -206,6 +206,7 @@ def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats:
                 a = link.recv(left)
                 if a is not None:
                     dispatch(node, link, a)
+            node.settle()  # the frames it has, in sender order (agents/peers.py)
             for key, msgs in node.decide():
                 link.send(key, msgs)
             if "radio_lost" in stats:  # a radio plane: what did not come in time is lost

@@ -82,6 +82,7 @@ class _Bus:
                 for arr in self.drain(lk):
                     dispatch(node, lk, arr)
                 assert not node.waiting_for(), "in-process delivery is synchronous"
+                node.settle()
                 for key, msgs in node.decide():
                     lk.send(key, msgs)
         for arr in self.drain(self.wlink):
