@@ -93,6 +93,13 @@ def load_summary(run_dir: Path) -> dict:
     return json.loads((run_dir / "summary.json").read_text())
 
 
+def write_trace(path: Path, lost, dt: float = 0.05) -> None:
+    """An events.jsonl of ``radio_lost`` events (summary.py's format) for (tick, sender, receiver)
+    robot indices ``lost``."""
+    path.write_text("".join(json.dumps({"type": "radio_lost", "tick": t, "link": f"r{j}->r{r}", "start": t * dt,
+                                        "end": (t + 1) * dt}) + "\n" for t, j, r in lost))
+
+
 def replayed_in_process(scenario: Path, events: Path) -> str:
     """The trajectory digest of ``scenario`` with the faults of ``events`` replayed, in one
     process (launch_scripts/engine.py: the reference the processes are tested against)."""

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import queue
 import re
 from pathlib import Path
 
 import pytest
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, write_trace
 
 DROP = '\n[[faults]]\nkind = "drop"\np = 0.3\nstart = 1.0\nend = 1000.0\n'
 
@@ -86,10 +85,8 @@ def test_igd_with_a_radio_trace_whose_records_tie(tmp_path: Path):
     from launch_scripts.fault_cli import replayed_faults
 
     ev = tmp_path / "trace.jsonl"
-    ev.write_text("".join(json.dumps({"type": "radio_lost", "tick": t, "link": f"r{j}->r{r}", "start": t * 0.05,
-                                      "end": (t + 1) * 0.05}) + "\n"
-                          for t in range(22, 400) for r in range(1, 7) for j in range(1, 7)
-                          if j != r and hashlib.sha256(f"e {t} {j} {r}".encode()).digest()[0] < 76))
+    write_trace(ev, [(t, j, r) for t in range(22, 400) for r in range(1, 7) for j in range(1, 7)
+                     if j != r and hashlib.sha256(f"e {t} {j} {r}".encode()).digest()[0] < 76])
     lab = '\n[runtime]\nstop_when_done = false\nneighbour_deadline = 0.1\n[[faults]]\nkind = "drop"\np = 0.0\nstart = 1.0\nend = 1.05\n' \
           '[[faults]]\nkind = "drop"\np = 0.0\nstart = 3.0\nend = 3.05\n'
     sc = _scenario("igd_k1", 20.0, lab, replayed_faults(ev))

@@ -14,7 +14,7 @@ import pytest
 from comms import keys
 from comms.faults import FaultTimeline
 from comms.planes import Planes
-from conftest import ROOT, load_summary, only_run_dir, replayed_in_process
+from conftest import ROOT, load_summary, only_run_dir, replayed_in_process, write_trace
 from picket.config import ConfigError
 from picket.faultspec import FaultSpec
 
@@ -241,8 +241,7 @@ def test_a_replayed_trace_waits_for_every_batch_it_keeps_however_slow(cli, tmp_p
     ev = tmp_path / "trace.jsonl"
     lost = [(t, j, r) for t in range(mark + 2, 160) for r in range(1, 7) for j in range(1, 7)
             if j != r and hashlib.sha256(f"{t} {j} {r}".encode()).digest()[0] < 77]  # 30 %
-    ev.write_text("".join(json.dumps({"type": "radio_lost", "tick": t, "link": f"r{j}->r{r}", "start": t * 0.05,
-                                      "end": (t + 1) * 0.05}) + "\n" for t, j, r in lost))
+    write_trace(ev, lost)
     p = cli.start("run", str(sc), "--out", str(tmp_path / "runs"), "--no-telemetry", "--replay-faults", str(ev))
     deadline = time.monotonic() + 60
     while not any('"fault_start"' in ln and f'"tick": {mark}' in ln
