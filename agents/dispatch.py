@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from comms.faults import spec_from_event
 from comms.link import Arrival, Link
 from picket import nodes
 
@@ -42,8 +43,6 @@ def dispatch(node: Any, link: Link, arr: Arrival) -> bool:
         add = getattr(link.fault_model, "add", None)
         for m in arr.delivered:  # runtime fault injections, effective from this tick
             if m.get_type() == "FAULT_EVENT" and add is not None:
-                from comms.faults import spec_from_event
-
                 add(spec_from_event(m, int(m.tick), node.sc.dt, link.sysids))
         for k, msgs in node.on_obs(arr.delivered):
             link.send(k, msgs)

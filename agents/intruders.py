@@ -11,15 +11,19 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from picket import rng
+from picket.contracts import Policy
 from picket.geometry import Curve, threat
 from picket.registry import Registry
+from picket.siege import Mode, Ring, ring_threat
 
 
 @dataclass(frozen=True)
@@ -37,9 +41,9 @@ class IntruderContext:
     params: dict[str, Any] = field(default_factory=dict)
     #: the siege ring of Ch. 5–6 (picket.siege.Ring), None on an open S; with the team's split m1
     #: (robots 1..m1 on S1), its η mode (one of picket.siege.ETA_MODES) and D_R of (6.7), m
-    ring: Any = None
+    ring: Ring | None = None
     m1: int = 0
-    eta: str = "thesis"
+    eta: Mode = "thesis"
     d_r: float = 0.0
 
 
@@ -53,7 +57,7 @@ class ThreatPoint:
     w: float
 
 
-def threat_point(ctx: "IntruderContext", obs: "IntruderObs", step: float = 0.02) -> ThreatPoint:
+def threat_point(ctx: IntruderContext, obs: IntruderObs, step: float = 0.02) -> ThreatPoint:
     """The arg-sup point P* of (3.7) (k = 1) or (4.9) (k >= 2) — on the siege ring, of (5.10):
     sup over P ∈ S of β(t, P) − α(x_I, P)·V_R/V_I, from the robots and the intruder as they are now.
     The optimal dash of Thm 3.1's proof runs at it once, at t0; the prober every tick. ``step``: the
@@ -62,7 +66,7 @@ def threat_point(ctx: "IntruderContext", obs: "IntruderObs", step: float = 0.02)
     return ThreatPoint(float(s), ctx.curve.point(s), float(w))
 
 
-def siege_threat_point(ctx: "IntruderContext", obs: "IntruderObs", others: np.ndarray | None = None,
+def siege_threat_point(ctx: IntruderContext, obs: IntruderObs, others: np.ndarray | None = None,
                        step: float = 0.02) -> ThreatPoint:
     """On the siege ring: the arg-sup of (5.10)/(6.14) with the team's η over every intruder's
     position (``others`` (m−1, 2) m, the other intruders, if the plug-in knows them), each half
@@ -70,8 +74,6 @@ def siege_threat_point(ctx: "IntruderContext", obs: "IntruderObs", others: np.nd
     ValueError on an open S."""
     if ctx.ring is None:
         raise ValueError("siege_threat_point needs the siege ring (curve.kind = \"circle\")")
-    from picket.siege import ring_threat
-
     x = np.asarray(obs.position, float).reshape(1, 2)
     if others is not None and len(others):
         x = np.concatenate([x, np.asarray(others, float).reshape(-1, 2)])
@@ -275,8 +277,6 @@ class PolicyGuard:
         except Exception:  # a broken plug-in must not stall the lock-step: it stands still
             self.errors += 1
             if self.errors == 1:
-                import traceback
-
                 traceback.print_exc()
             return 0.0, 0.0
         sp = math.hypot(vx, vy)
@@ -290,7 +290,7 @@ class PolicyGuard:
         return {"policy_errors": self.errors, "policy_calls": self.ticks, "velocity_saturated": self.saturated}
 
 
-def make_policy(name: str, ctx: IntruderContext, plugin_path: str = "", plugin_class: str = "") -> Any:
+def make_policy(name: str, ctx: IntruderContext, plugin_path: str = "", plugin_class: str = "") -> Policy:
     if name == "plugin":
         return load_plugin(plugin_path, plugin_class)(ctx)
     return POLICIES.get(name)(ctx)

@@ -6,14 +6,14 @@ batch of the current tick (whatever the fault model let through) is what the rob
 Invariant: a robot's state at its decision is a function of the *set* of batches it has, not of
 the order they came in. Batches are held as they come and used (``_take``) in sender order when
 the robot settles, just before it decides (:meth:`PeerInbox.settle`). Processes receive in
-arrival order, which is timing; the in-process engine (launch_scripts/engine.py) in sender order.
+arrival order, which is timing; the in-process engine (launch_scripts/run/engine.py) in sender order.
 A rule with ties, such as "the newest record of a teammate's cell wins", then gives the same
 answer in both.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from comms import keys
 from picket import nodes
@@ -39,6 +39,18 @@ class PeerInbox:
     """Mix-in. The node provides ``run_id``, ``name``, ``i`` (its robot index), ``tick``,
     ``neighbours``, ``dead``, ``_known_peer(j)``, ``_accept(j, m)`` (is this frame j's own?) and
     ``_take(j, m)`` (use it)."""
+
+    run_id: str
+    name: str
+    i: int
+    tick: int
+    neighbours: list[int]
+    dead: set[int]
+
+    if TYPE_CHECKING:  # the node's own
+        def _known_peer(self, j: int) -> bool: ...
+        def _accept(self, j: int, m: Any) -> bool: ...
+        def _take(self, j: int, m: Any) -> None: ...
 
     def subscriptions(self) -> list[tuple[str, bool]]:
         """(key expression, faulty): its observation, the run's control key, and each neighbour's

@@ -21,13 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from agents.dispatch import Stop, WorldLost, dispatch
-from comms import keys
+from comms import access, keys
+from comms.faults import FaultTimeline
 from comms.link import Link, ZenohTransport
-from comms.planes import Planes, radio_endpoints
 from comms.mavlink import mav
+from comms.planes import Planes, radio_endpoints
 from comms.session import ZenohEndpoints, open_session
-from comms.telemetry import Telemetry
-from picket import nodes, rng, runinfo
+from picket import kinds, nodes, rng, runinfo
+from picket.contracts import AgentNode, TelemetryStream
 from picket.proc import install_exit_handlers, usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenarios.load import loads
@@ -44,21 +45,21 @@ def heartbeat(ready: bool) -> Any:
         mav.MAV_STATE_STANDBY if ready else mav.MAV_STATE_BOOT, 3)
 
 
-def run(kind: str, run_dir: Path, node_name: str) -> int:
+def run(role: str, run_dir: Path, node_name: str) -> int:
+    """Run node ``node_name``, a ``role`` ("robot" or "intruder") of the run in ``run_dir``, until
+    the world stops it; the process's exit code."""
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, node_name), RESULT_RESERVE, required=False)
-    from picket import kinds
-
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     idx = nodes.index_of(node_name)
-    tel = kinds.node_class(sc, "telemetry")(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
-                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
+    tel = kinds.telemetry_class(kinds.of(sc))(info.run_id, node_name, run_dir / runinfo.PARTS / f"{node_name}.rrd",
+                                              info.grpc_url, info.telemetry and sc.telemetry.enabled)
     ep = ZenohEndpoints.from_dict(info.endpoints)
-    session = open_session(ep, **info.credentials(run_dir, node_name))
-    transport = _transport(session, info, run_dir, node_name, kind, sc)
-    node: Any = None
+    session = open_session(ep, **access.credentials(info, run_dir, node_name))
+    transport = _transport(session, info, run_dir, node_name, role, sc)
+    node: AgentNode | None = None
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     link: Link | None = None
     status = "error"
@@ -67,21 +68,19 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
         stats["radio_lost"] = []  # [sender, tick] of every batch lost on the radio (PeerInbox.close_tick)
     code = EXIT_ERROR
     try:
-        node = make_node(kind, sc, info.run_id, idx, node_tel)
-        from comms.faults import FaultTimeline
-
-        fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if kind == "robot" else None
+        node = make_node(role, sc, info.run_id, idx, node_tel)
+        fm = FaultTimeline(sc.seed, sc.dt, kinds.base_faults(sc)) if role == "robot" else None
         link = Link(transport, node_name, nodes.sysid_of(table, node_name), table, fm,
                     signing_key=info.key(run_dir))
         for key, faulty in node.subscriptions():
             link.subscribe(key, faulty)
         transport.declare_alive(keys.alive(info.run_id, node_name))
         link.watch_alive(keys.alive(info.run_id, nodes.WORLD))
-        if not _handshake(kind, node, link, sc, node_name, keys.cmd(info.run_id, node_name), len(table)):
+        if not _handshake(role, node, link, sc, node_name, keys.cmd(info.run_id, node_name), len(table)):
             code = EXIT_STARTUP
             return code
         stats["cpu_start_s"] = usage()["cpu_s"]  # CPU of the start-up (imports, sessions, handshake)
-        code = _lock_step(kind, node, link, sc, node_name, stats)
+        code = _lock_step(role, node, link, sc, node_name, stats)
         return code
     except Stop:
         status = "stopped"
@@ -124,22 +123,25 @@ def run(kind: str, run_dir: Path, node_name: str) -> int:
             session.close()
 
 
-def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, kind: str, sc: Any) -> Any:
+def _transport(session: Any, info: RunInfo, run_dir: Path, node_name: str, role: str,
+               sc: Any) -> ZenohTransport | Planes:
     """The node's transport: with a radio plane (``runtime.radio``: "separate", "mesh"), a robot's
     ``nbr`` keys go over a second session, to the radio router or its peers (comms/planes.py,
     which closes it); otherwise everything over ``session``."""
     control = ZenohTransport(session)
-    if info.radio is None or kind != "robot":
+    if info.radio is None or role != "robot":
         return control
-    mesh = "peers" in info.radio  # peers do not authenticate each other (launch_scripts/radio_plane.py)
-    radio = open_session(radio_endpoints(info.radio, node_name), **({} if mesh else info.credentials(run_dir, node_name)))
+    mesh = "peers" in info.radio  # peers do not authenticate each other (launch_scripts/run/radio_plane.py)
+    radio = open_session(radio_endpoints(info.radio, node_name),
+                         **({} if mesh else access.credentials(info, run_dir, node_name)))
     return Planes(control, ZenohTransport(radio, best_effort=sc.runtime.radio_link == "udp"), radio)
 
 
-def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, fields: dict[str, Any]) -> None:
+def _write_result(run_dir: Path, node_name: str, node: AgentNode | None, link: Link | None,
+                  fields: dict[str, Any]) -> None:
     """results/<node>.json: the node's own result, ``fields``, usage, draws and the link report,
     into the space held for it at start; a write that fails says so in one line."""
-    res = node.result() if node is not None else {"node": node_name}
+    res: dict[str, Any] = node.result() if node is not None else {"node": node_name}
     res.update({**fields, "usage": usage(), "draws": rng.drawn()})
     if link is not None:
         res["link"] = link.report()
@@ -150,14 +152,14 @@ def _write_result(run_dir: Path, node_name: str, node: Any, link: Link | None, f
         print(f"{node_name}: cannot write results/{node_name}.json: {e.strerror}", file=sys.stderr)
 
 
-def make_node(kind: str, sc: Any, run_id: str, idx: int, node_tel: Telemetry | None) -> Any:
-    """The scenario kind's ``kind`` ("robot" or "intruder") node (picket/kinds.py)."""
-    from picket import kinds
+def make_node(role: str, sc: Any, run_id: str, idx: int, node_tel: TelemetryStream | None) -> AgentNode:
+    """The scenario kind's node of ``role`` ("robot" or "intruder"; picket/kinds.py)."""
+    k = kinds.of(sc)
+    cls = kinds.robot_class(k) if role == "robot" else kinds.intruder_class(k)
+    return cls(sc, run_id, idx, node_tel)
 
-    return kinds.node_class(sc, kind)(sc, run_id, idx, node_tel)
 
-
-def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_key: str, n_nodes: int) -> bool:
+def _handshake(role: str, node: Any, link: Link, sc: Any, node_name: str, cmd_key: str, n_nodes: int) -> bool:
     """Heartbeat (ready once every neighbour is heard) until the world's START; False when it
     does not come within ``runtime.startup_timeout`` s."""
     peers = {nodes.robot(j) for j in node.neighbours}
@@ -175,7 +177,7 @@ def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_ke
         if now >= next_hb:
             ready = peers <= heard
             link.send(cmd_key, [heartbeat(ready)], droppable=True)
-            if kind == "robot":
+            if role == "robot":
                 link.send(node.state_key(), [heartbeat(ready)], droppable=True)
             next_hb = now + hb_period
         arr = link.recv(max(0.0, next_hb - time.monotonic()))
@@ -187,16 +189,16 @@ def _handshake(kind: str, node: Any, link: Link, sc: Any, node_name: str, cmd_ke
             return True
 
 
-def _lock_step(kind: str, node: Any, link: Link, sc: Any, node_name: str, stats: dict[str, Any]) -> int:
+def _lock_step(role: str, node: Any, link: Link, sc: Any, node_name: str, stats: dict[str, Any]) -> int:
     """Tick after tick: a robot waits for its neighbours (up to ``neighbour_deadline``), decides
     and sends; every node then waits for the world's next observation. Ends by Stop / WorldLost
     (raised from dispatch), or EXIT_WORLD_LOST when nothing comes to a robot from the world for
     long. An intruder has no such limit: the world stops observing one that has left (escaped,
     caught), and it then waits for the STOP or for the world's token to go, however long the run
     goes on (it used to give up after the limit, and fail a slow run: docs/radio.md)."""
-    idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0 if kind == "robot" else None
+    idle = max(sc.runtime.command_deadline, sc.runtime.neighbour_deadline) * 4 + 10.0 if role == "robot" else None
     while True:
-        if kind == "robot":
+        if role == "robot":
             wait_until = time.monotonic() + sc.runtime.neighbour_deadline
             while node.waiting_for():
                 left = wait_until - time.monotonic()
@@ -248,8 +250,8 @@ def _stop_queued(link: Link | None) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents", description="Run one picket agent process.")
-    ap.add_argument("kind", choices=["robot", "intruder"])
+    ap.add_argument("role", choices=["robot", "intruder"])
     ap.add_argument("--run-dir", required=True, type=Path)
     ap.add_argument("--node", required=True, help="r<i> or x<j>")
     a = ap.parse_args(argv)
-    return run(a.kind, a.run_dir, a.node)
+    return run(a.role, a.run_dir, a.node)

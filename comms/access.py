@@ -17,10 +17,13 @@ Pure functions: the ACL is data, the config keys are set in comms/session.py.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from comms import keys
+from comms.kdf import hkdf_sha256
 from picket import nodes
+from picket.runinfo import RunInfo, read_key
 
 #: HKDF salt of the Zenoh passwords (distinct from the MAVLink key secrets').
 _PW_SALT = b"picket/zenoh-usrpwd/v1"
@@ -28,14 +31,21 @@ _PW_SALT = b"picket/zenoh-usrpwd/v1"
 
 def password(run_key: bytes, node: str) -> str:
     """Node ``node``'s Zenoh password: 48 hex digits, HKDF-SHA256 of the run key with its name."""
-    from comms.mavlink import hkdf_sha256
-
     return hkdf_sha256(run_key, _PW_SALT, node.encode(), 24).hex()
 
 
 def dictionary(run_key: bytes, node_names: list[str]) -> str:
     """The router's usrpwd dictionary: one ``user:password`` line per node."""
     return "".join(f"{n}:{password(run_key, n)}\n" for n in node_names)
+
+
+def credentials(info: RunInfo, run_dir: Path, node: str) -> dict[str, str]:
+    """``node``'s Zenoh credentials (``user``, ``password``) for the run ``info`` describes (its
+    runtime.json) when the run's router authenticates, else none: keyword arguments of
+    comms.session.open_session."""
+    if not info.auth:
+        return {}
+    return {"user": node, "password": password(read_key(run_dir), node)}
 
 
 def _rule(rid: str, messages: list[str], flow: str, exprs: list[str]) -> dict[str, Any]:

@@ -22,13 +22,15 @@ from __future__ import annotations
 
 import hashlib
 import struct
-from math import isfinite
+from collections.abc import Callable
 from dataclasses import dataclass
+from math import isfinite
 from operator import attrgetter, itemgetter
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from fastcrc.crc16 import mcrf4xx
+from pymavlink.generator import mavparse
 
 #: MAVLink v2 header: magic, payload length, incompat flags, compat flags, seq, system,
 #: component, message id (low 16 bits, high 8 bits).
@@ -55,16 +57,14 @@ class Layout:
     msgid: int
     crc_extra: int
     body: struct.Struct
-    values: Callable[[Any], tuple]
-    fields: Callable[[tuple], list]
+    values: Callable[[Any], tuple[Any, ...]]
+    fields: Callable[[tuple[Any, ...]], list[Any]]
     #: whether every float field of a message (scalars and arrays) is finite
     finite: Callable[[Any], bool]
 
 
 def _wire(xml_paths: list[Path]) -> dict[int, Any]:
     """Every message of the dialect files, by id, as pymavlink's parser reads it (v2)."""
-    from pymavlink.generator import mavparse
-
     out: dict[int, Any] = {}
     for p in xml_paths:
         for m in mavparse.MAVXML(str(p), mavparse.PROTOCOL_2_0).message:
@@ -72,7 +72,7 @@ def _wire(xml_paths: list[Path]) -> dict[int, Any]:
     return out
 
 
-def _values(wire: Any) -> Callable[[Any], tuple]:
+def _values(wire: Any) -> Callable[[Any], tuple[Any, ...]]:
     """The struct arguments of a message in wire order: scalars as they are, numeric arrays
     spread, char arrays as their raw bytes (pymavlink keeps those in ``_<name>_raw``)."""
     names, spread = [], []
@@ -85,9 +85,9 @@ def _values(wire: Any) -> Callable[[Any], tuple]:
         return (lambda msg: (get(msg),)) if len(names) == 1 else get
     flags = tuple(spread)
 
-    def values(msg: Any) -> tuple:
+    def values(msg: Any) -> tuple[Any, ...]:
         got = get(msg) if len(names) > 1 else (get(msg),)
-        out: list = []
+        out: list[Any] = []
         for v, s in zip(got, flags):
             if s:
                 out.extend(v)
@@ -97,7 +97,7 @@ def _values(wire: Any) -> Callable[[Any], tuple]:
     return values
 
 
-def _fields(wire: Any) -> Callable[[tuple], list]:
+def _fields(wire: Any) -> Callable[[tuple[Any, ...]], list[Any]]:
     """The unpacked wire tuple to the fields in XML order."""
     slot, at = {}, 0
     for f in wire.ordered_fields:
@@ -111,7 +111,7 @@ def _fields(wire: Any) -> Callable[[tuple], list]:
         pick = itemgetter(*idx)
         return (lambda t: [t[idx[0]]]) if len(idx) == 1 else (lambda t: list(pick(t)))
 
-    def fields(t: tuple) -> list:
+    def fields(t: tuple[Any, ...]) -> list[Any]:
         return [t[a].rstrip(b"\x00") if c else (list(t[a:a + n]) if n > 1 else t[a])
                 for a, n, c in order]
     return fields

@@ -30,11 +30,14 @@ names it in the counters.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, get_args
 
 from comms.link import DELIVER, Verdict
+from comms.mavlink import mav
 from picket import rng
+from picket.config import to_dict
 from picket.faultspec import FaultKind, FaultSpec
 from picket.registry import Registry
 
@@ -144,8 +147,8 @@ class FaultTimeline:
             # a draw that cannot change the verdict (p = 0 or 1, no jitter) is not made, so that
             # the seed is reported to drive only the draws that matter (picket.rng.drawn)
             if spec.kind == "drop":
-                if spec.p >= 1.0 or (spec.p > 0.0 and
-                                     rng.uniform(self.seed, "drop", idx, sender, receiver, mid, ordinal, tick) < spec.p):
+                if spec.p >= 1.0 or (spec.p > 0.0 and rng.uniform(
+                        self.seed, "drop", idx, sender, receiver, mid, ordinal, tick) < spec.p):
                     return Verdict(False, 0, "drop")
             elif spec.kind == "burst":
                 bad = self._ge_bad(idx, spec, sender, receiver, tick)
@@ -197,10 +200,6 @@ def spec_from_event(m: Any, tick: int, dt: float, nodes_by_sysid: dict[int, str]
 
 def spec_to_dict(s: FaultSpec) -> dict[str, Any]:
     """The entry as a ``[[faults]]`` table: the kind, start, and what differs from the defaults."""
-    import dataclasses
-
-    from picket.config import to_dict
-
     d = to_dict(s)
     base = {f.name: to_dict(f.default) for f in dataclasses.fields(FaultSpec)
             if f.default is not dataclasses.MISSING}
@@ -210,8 +209,6 @@ def spec_to_dict(s: FaultSpec) -> dict[str, Any]:
 def event_from_spec(spec: FaultSpec, tick: int, dt: float, sysid_of: dict[str, int], request: int = 0) -> Any:
     """The FAULT_EVENT frame that carries a timeline entry (inverse of :func:`spec_from_event`);
     ``request``: the id its FAULT_ACK names (runtime injection)."""
-    from comms.mavlink import mav
-
     groups = [0] * 64
     for k, g in enumerate(spec.groups):
         for n in g:

@@ -11,7 +11,7 @@ and the same hand-off from Zenoh's threads to the main thread. Per tick:
 - the world waits for every command of the tick.
 
 A payload is the tick (uint32, little-endian) padded with zeros. ``python -m comms.floor world|node
-…`` is started by launch_scripts/floor.py; each process writes ``<out>/<name>.json``: its CPU
+…`` is started by launch_scripts/bench/floor.py; each process writes ``<out>/<name>.json``: its CPU
 (getrusage, every thread) over the lock-step.
 """
 
@@ -53,11 +53,14 @@ def node(rid: str, name: str, index: int, n: int, ep: ZenohEndpoints, out: Path)
     when every node is ready every subscription of the run has delivered."""
     s = open_session(ep)
     t = ZenohTransport(s)
-    q: "queue.SimpleQueue[tuple[int, bytes]]" = queue.SimpleQueue()
+    q: queue.SimpleQueue[tuple[int, bytes]] = queue.SimpleQueue()
     nbrs = [j for j in (index - 1, index + 1) if index and 1 <= j <= n]
     t.subscribe(keys.obs(rid, name), lambda k, p: q.put((-1, p)))
     for j in nbrs:
-        t.subscribe(keys.nbr_idx(rid, j), lambda k, p, j=j: q.put((j, p)))
+        def on_nbr(k: str, p: bytes, j: int = j) -> None:
+            q.put((j, p))
+
+        t.subscribe(keys.nbr_idx(rid, j), on_nbr)
     me_nbr, me_cmd = keys.nbr_idx(rid, index), keys.cmd(rid, name)
     hello: set[int] = set()
     heard: dict[int, int] = {}
@@ -99,7 +102,7 @@ def world(rid: str, names: list[str], ticks: int, ep: ZenohEndpoints, out: Path,
     ``ticks`` lock-step ticks; writes its loop time and CPU."""
     s = open_session(ep)
     t = ZenohTransport(s)
-    q: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
+    q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     t.subscribe(keys.cmd_all(rid), lambda k, p: q.put(p))
     obs = {nm: keys.obs(rid, nm) for nm in names}
     waiting = set(names)

@@ -105,7 +105,7 @@ def owner(key: str) -> str | None:
     return ""  # a key under the run we do not know: nobody owns it
 
 
-def origins(key: str, sender: str, names: "list[str] | tuple[str, ...]") -> list[str]:
+def origins(key: str, sender: str, names: list[str] | tuple[str, ...]) -> list[str]:
     """Keys of the run of ``key`` that ``sender`` publishes on, among ``names`` (the run's node
     names): where a frame of ``sender`` refused on ``key`` could have come from (a relay). The
     world's are every node's ``obs`` plus ``ctl`` and ``fault_ack``; a node's are its ``cmd`` and

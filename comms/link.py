@@ -30,8 +30,9 @@ import heapq
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 from comms import keys
 from comms import mavlink as M
@@ -103,7 +104,7 @@ class ZenohTransport:
         """``best_effort``: the radio plane over UDP (comms/planes.py): publishers best-effort, so
         a lost packet is a lost batch, not a delay. Still not ``express``: on loopback, express
         best-effort frames were lost inside Zenoh (docs/radio.md)."""
-        import zenoh
+        import zenoh  # noqa: PLC0415 - only the shells need Zenoh, not the in-process engine
 
         self._z = zenoh
         self.session = session
@@ -283,7 +284,8 @@ class Link:
         self._decoder = M.Decoder(  # decode_memo: see M.Decoder; signed frames are bound to their key
             signing_key, decode_memo, bound=True,
             origins=lambda key, sysid: keys.origins(key, self.sysids.get(sysid, ""), names))
-        self._inbox: "queue.SimpleQueue[tuple[str, bytes, bool]]" = queue.SimpleQueue()
+        #: (key, payload, faulty) of each arrival; payload None: a liveliness change (alive in the third)
+        self._inbox: queue.SimpleQueue[tuple[str, bytes | None, bool]] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self.links: dict[str, LinkCounters] = {}  # sender -> counters (this node receiving)
         self.published: dict[str, int] = {}  # key -> frames published by this node
@@ -328,7 +330,7 @@ class Link:
         def cb(key: str, alive: bool) -> None:
             self._inbox.put((key, None, alive))
 
-        self.transport.watch_alive(keyexpr, cb)  # type: ignore[attr-defined]
+        self.transport.watch_alive(keyexpr, cb)  # type: ignore[attr-defined]  # not every Transport has liveliness
 
     @property
     def decode_stats(self) -> M.DecodeStats:

@@ -19,12 +19,17 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Callable, Iterable
+from typing import Any
+
+import pymavlink
+from pymavlink.generator import mavparse
 
 from comms import codec
+from comms.kdf import hkdf_sha256
 
 _DIALECT_DIR = Path(__file__).with_name("dialect")
 _XML = _DIALECT_DIR / "picket.xml"
@@ -39,8 +44,6 @@ def _dialect_hash() -> str:
     for p in sorted(_DIALECT_DIR.glob("*.xml")):
         h.update(p.name.encode())
         h.update(p.read_bytes())
-    import pymavlink
-
     h.update(getattr(pymavlink, "__version__", "?").encode())
     return h.hexdigest()[:16]
 
@@ -54,7 +57,7 @@ def _cache_dirs() -> list[Path]:
 
 
 def _generate(target: Path) -> None:
-    from pymavlink.generator import mavgen, mavparse
+    from pymavlink.generator import mavgen  # noqa: PLC0415 - only when the dialect is not cached yet
 
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".gen-", suffix=".py")
@@ -128,20 +131,6 @@ class SigningClock:
 
     def __init__(self) -> None:
         self.t = int((time.time() - _SIGNING_EPOCH) * 1e5)
-
-
-def hkdf_sha256(ikm: bytes, salt: bytes, info: bytes, length: int = 32) -> bytes:
-    """HKDF (RFC 5869) with SHA-256: extract a pseudorandom key from ``ikm`` with ``salt``, expand
-    it to ``length`` bytes (<= 8160) bound to ``info``. Exact (stdlib ``hmac``); tested against the
-    RFC's test vectors."""
-    if not 0 < length <= 255 * 32:
-        raise ValueError(f"HKDF-SHA256 length must be 1..8160, not {length}")
-    prk = hmac.new(salt or bytes(32), ikm, hashlib.sha256).digest()
-    out, block = b"", b""
-    for i in range(1, -(-length // 32) + 1):
-        block = hmac.new(prk, block + info + bytes([i]), hashlib.sha256).digest()
-        out += block
-    return out[:length]
 
 
 #: HKDF salt of the per-key signing secrets (a version label: change it to change every secret).
@@ -350,15 +339,14 @@ class Decoder:
     def _fast(self, payload: bytes) -> list[Any] | None:
         """:meth:`_split`, then the value check of every message (counted in ``stats``). With a
         memo, a batch another decoder of this process has split already is taken from it."""
-        memo = self._memo
-        shared = memo is not None and type(payload) is bytes
-        checked = memo.get(payload) if shared else None
+        memo = self._memo if type(payload) is bytes else None  # shared with the other decoders
+        checked = memo.get(payload) if memo is not None else None
         if checked is None:
             frames = self._split(payload)
             if frames is None:
                 return None
             checked = [(msg, finite_fields(msg)) for msg in frames]
-            if shared:
+            if memo is not None:
                 memo[payload] = checked
         return self._counted(checked)
 

@@ -3,15 +3,17 @@ each other on a radio plane of their own, everything else on the control plane.
 
 The control plane is the run's router: observations, commands, run control, faults, liveliness.
 The radio plane is a second Zenoh session per robot, to the radio router or to every other robot
-(a mesh: launch_scripts/radio_plane.py), on its own endpoints, so that its network can be impaired or cut without touching
-the physics (docs/radio.md). Which keys are radio keys is :func:`comms.keys.on_radio`.
+(a mesh: launch_scripts/run/radio_plane.py), on its own endpoints, so that its network can be
+impaired or cut without touching the physics (docs/radio.md). Which keys are radio keys is :func:`comms.keys.on_radio`.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from comms import keys
+from comms.link import ZenohTransport
 from comms.session import ZenohEndpoints
 
 
@@ -30,11 +32,11 @@ class Planes:
     """A Transport (comms/link.py) that sends and subscribes each key on its plane: radio keys on
     ``radio``, the rest on ``control``. Liveliness and the world's matching checks are control's."""
 
-    def __init__(self, control: Any, radio: Any, radio_session: Any = None):
+    def __init__(self, control: ZenohTransport, radio: ZenohTransport, radio_session: Any = None):
         """``radio_session``: the radio plane's Zenoh session, closed with the planes."""
         self.control, self.radio, self._session = control, radio, radio_session
 
-    def _plane(self, key: str) -> Any:
+    def _plane(self, key: str) -> ZenohTransport:
         return self.radio if keys.on_radio(key) else self.control
 
     def publish(self, key: str, payload: bytes) -> None:

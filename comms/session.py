@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from dataclasses import dataclass
-
 from typing import Any
 
 import zenoh
@@ -40,9 +40,10 @@ class ZenohEndpoints:
     keep_alive: int = 0
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "ZenohEndpoints":
+    def from_dict(d: dict[str, Any]) -> ZenohEndpoints:
         """The endpoints as runtime.json holds them (JSON lists for the tuples)."""
-        return ZenohEndpoints(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return ZenohEndpoints(**kw)
 
 
 #: The environment variable zenoh reads its runtime thread counts from (RON), once per process.
@@ -103,13 +104,11 @@ def open_session(ep: ZenohEndpoints, user: str = "", password: str = "") -> zeno
     return zenoh.open(c)
 
 
-def open_router(ep: ZenohEndpoints, dictionary: str, acl: dict) -> zenoh.Session:
+def open_router(ep: ZenohEndpoints, dictionary: str, acl: dict[str, Any]) -> zenoh.Session:
     """Open a session in router mode that admits only the users of ``dictionary`` (usrpwd lines
     ``user:password``) and applies the access control ``acl`` (comms/access.py). Zenoh reads the
     dictionary from a file, and only while the session opens: it is written readable by the owner
     alone and removed as soon as the router is up."""
-    import tempfile
-
     if ep.mode != "router":
         raise ValueError("open_router needs mode = router")
     c = make_config(ep)

@@ -20,22 +20,38 @@
     picket report SWEEP_DIR               the sweep's statistics, comparisons and report.md
     picket rerun SWEEP_DIR RUN_ID [--engine E] [--record] [--viewer]   re-run a row, check its digest
     picket falsify SCENARIO --over FIELD[,FIELD...] --budget N [--premise]   the worst case (CMA-ES)
+    picket digests [--check FILE] [--out FILE] [--rows N] [--jobs N]   scenarios' and published rows' digests
     picket completion bash|zsh            shell completion (eval "$(picket completion bash)")
     picket --version
 
 ``--out`` is always the parent directory of a command's outputs.
-Exit codes: 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad input, 130 interrupted.
+Exit codes (launch_scripts/exits.py): 0 ok, 1 the run failed (a crashed process, a timeout), 2 bad
+input, 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import os
+import shutil
+import signal
 import sys
+import tempfile
+import threading
+import tomllib
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from comms.session import ZenohEndpoints, open_session, widen_runtime
+from launch_scripts import exits
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.run import fault_cli, launcher
 from picket.config import ConfigError
+from picket.proc import die_with_parent
+from picket.runinfo import DISK_FULL
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 DEFAULT_SCENARIO = "eps_straight"
@@ -52,13 +68,10 @@ def _scenario_path(arg: str) -> str:
 
 def _err(msg: str) -> int:
     print(f"picket: error: {msg}", file=sys.stderr)
-    return 2
+    return exits.BAD_INPUT
 
 
 def cmd_run(a: argparse.Namespace) -> int:
-    from launch_scripts import fault_cli, launcher
-    from launch_scripts.kinds import of as outcomes
-
     path = _scenario_path(a.scenario)
     try:
         launcher.validate_file(path)
@@ -89,7 +102,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     s = out.summary
     brief = outcomes(s["kind"]).brief(s) if s.get("kind") else ""
     print(f"picket: {s.get('status')}: {s.get('ticks')} ticks, {brief}; outputs in {out.run_dir}", file=sys.stderr)
-    if out.code != 0:
+    if out.code != exits.OK:
         print(f"picket: {out.reason}", file=sys.stderr)
     replay = (s.get("radio") or {}).get("replay")
     if replay and not replay["exact"]:  # summary.py: _replay
@@ -102,8 +115,6 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 def _save(out: Any, save: str | None) -> None:
     """--save: a copy of the merged recording at FILE.rrd (the run directory keeps its own)."""
-    import shutil
-
     rec = out.run_dir / "recording.rrd"
     if save and rec.is_file():
         Path(save).parent.mkdir(parents=True, exist_ok=True)
@@ -115,9 +126,6 @@ def _save(out: Any, save: str | None) -> None:
 
 def _serve_until_interrupted(live: Any) -> None:
     """--serve: keep the web viewer up after the run until Ctrl-C (or SIGTERM), then stop it."""
-    import signal
-    import threading
-
     done = threading.Event()
     old = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     print(f"picket: serving the run at {live.web_url} until Ctrl-C", file=sys.stderr, flush=True)
@@ -131,8 +139,6 @@ def _serve_until_interrupted(live: Any) -> None:
 
 
 def cmd_validate(a: argparse.Namespace) -> int:
-    from launch_scripts import launcher
-
     code = 0
     for f in a.scenarios:
         path = _scenario_path(f)
@@ -145,20 +151,13 @@ def cmd_validate(a: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(_a: argparse.Namespace) -> int:
-    import tomllib
-
     for p in sorted(SCENARIO_DIR.glob("*.toml")):
         d = tomllib.loads(p.read_text())
         print(f"{p.stem:24s} {d.get('description', '')}")
-    return 0
+    return exits.OK
 
 
 def cmd_router(a: argparse.Namespace) -> int:
-    import signal
-    import threading
-
-    from comms.session import ZenohEndpoints, open_session, widen_runtime
-
     widen_runtime(a.links)  # closing the links of cut clients must not stall it (comms/session.py)
     s = open_session(ZenohEndpoints(listen=tuple(a.listen), mode="router"))
     print(f"picket router listening on {', '.join(a.listen)}", file=sys.stderr)
@@ -169,15 +168,10 @@ def cmd_router(a: argparse.Namespace) -> int:
         done.wait()
     finally:
         s.close()
-    return 0
+    return exits.OK
 
 
 def cmd_bench_tick(a: argparse.Namespace) -> int:
-    import os
-    import tempfile
-
-    from launch_scripts import launcher
-
     path = _scenario_path(a.scenario)
     rates = []
     with tempfile.TemporaryDirectory() as td:
@@ -192,7 +186,7 @@ def cmd_bench_tick(a: argparse.Namespace) -> int:
            "cores": os.cpu_count(), "telemetry": not a.no_telemetry, "runs": a.runs,
            "ticks_per_s": rates, "median_ticks_per_s": sorted(rates)[len(rates) // 2]}
     print(json.dumps(res, indent=1))
-    return 0
+    return exits.OK
 
 
 def _add_run_commands(sub: Any) -> None:
@@ -254,8 +248,6 @@ def _add_run_commands(sub: Any) -> None:
                     help="clients that may be cut off at once without stalling the router (default 14)")
     ro.set_defaults(fn=cmd_router)
 
-    from launch_scripts import fault_cli
-
     fault_cli.add_parser(sub)
 
 
@@ -272,7 +264,7 @@ def _add_other_commands(sub: Any) -> None:
     nt.add_argument("--out", default=None, metavar="DIR",
                     help="parent directory; writes DIR/obstacles_tables.md (default: stdout)")
     nt.add_argument("--dt-factors", default="5,25", help="also run each set-up at dt/F ('' for none)")
-    nt.set_defaults(fn=lambda a: __import__("launch_scripts.kinds.nav_tables", fromlist=["main"]).main(
+    nt.set_defaults(fn=lambda a: __import__("launch_scripts.studies.nav_tables", fromlist=["main"]).main(
         (["--out", a.out] if a.out else []) + ["--dt-factors", a.dt_factors]))
 
     sub.add_parser("bench", help="the benchmark suite: comms floor, tick rate vs N, fan-out, Rerun, RSS, "
@@ -287,12 +279,12 @@ def _add_other_commands(sub: Any) -> None:
                    "picket radio-study --help")
     sub.add_parser("soak", help="benchmark: RSS of every process over a long run (100k ticks, 10 robots); "
                    "picket soak --help")
+    sub.add_parser("digests", help="every shipped scenario's digests and published rows re-run, or --check "
+                   "against a saved file: the regression check of a refactor; picket digests --help")
 
 
 def version() -> str:
     """picket's version and the versions of the libraries its wire and recordings depend on."""
-    from importlib import metadata
-
     def v(d: str) -> str:
         try:
             return metadata.version(d)
@@ -304,10 +296,10 @@ def version() -> str:
 
 
 def cmd_completion(a: argparse.Namespace) -> int:
-    import argcomplete
+    import argcomplete  # noqa: PLC0415 - optional shell completion: only to print its script
 
     sys.stdout.write(argcomplete.shellcode(["picket"], shell=a.shell))
-    return 0
+    return exits.OK
 
 
 def parser() -> argparse.ArgumentParser:
@@ -315,7 +307,7 @@ def parser() -> argparse.ArgumentParser:
                                  "intruder interception, one OS process per robot, over Zenoh.")
     ap.add_argument("--version", action="version", version=version())
     sub = ap.add_subparsers(dest="cmd", required=True)
-    from launch_scripts.sweep.cli import add_parsers
+    from launch_scripts.sweep.cli import add_parsers  # noqa: PLC0415 - the sweep package (numpy): not for own-parser commands
 
     for add in (_add_run_commands, add_parsers, _add_other_commands):
         add(sub)
@@ -326,39 +318,33 @@ def parser() -> argparse.ArgumentParser:
 
 
 #: the commands with a parser of their own: command -> its module under launch_scripts
-OWN_PARSER = {"soak": "soak", "bench": "bench", "falsify": "falsify", "bench-sweep": "bench_sweep",
-              "bench-comms": "bench_comms", "radio-study": "radio_study"}
+OWN_PARSER = {"soak": "bench.soak", "bench": "bench.bench", "falsify": "falsify", "bench-sweep": "bench.bench_sweep",
+              "bench-comms": "bench.bench_comms", "radio-study": "studies.radio_study", "digests": "digests"}
 
 
 def main(argv: list[str] | None = None) -> int:
-    from picket.proc import die_with_parent
-
     die_with_parent()  # when started by `picket sweep`
     args = sys.argv[1:] if argv is None else list(argv)
     if args and args[0] in OWN_PARSER:  # (argparse.REMAINDER does not pass options through)
-        import importlib
-
         return int(importlib.import_module(f"launch_scripts.{OWN_PARSER[args[0]]}").main(args[1:]))
     ap = parser()
-    import argcomplete
+    import argcomplete  # noqa: PLC0415 - optional shell completion: not for own-parser commands
 
     argcomplete.autocomplete(ap)  # a no-op unless the shell's completion hook called us
     a = ap.parse_args(args)
     if a.cmd == "router" and not a.listen:
         a.listen = ["tcp/127.0.0.1:7447"]
     try:
-        return int(a.fn(a) or 0)
+        return int(a.fn(a) or exits.OK)
     except ConfigError as e:
         return _err(str(e))
     except OSError as e:
-        from picket.runinfo import DISK_FULL
-
         if e.errno not in DISK_FULL:
             raise
         print(f"picket: error: the disk is full: {e.filename or ''} ({e.strerror})", file=sys.stderr)
-        return 1
+        return exits.FAILED
     except KeyboardInterrupt:
-        return 130
+        return exits.INTERRUPTED
 
 
 if __name__ == "__main__":

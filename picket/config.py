@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
 
@@ -53,7 +54,7 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         if value not in get_args(tp):
             raise ConfigError(path, f"must be one of {list(get_args(tp))}, not {value!r}")
         return value
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return load(tp, value, path)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
@@ -135,11 +136,9 @@ def to_dict(obj: Any) -> Any:
 MAX_INPUT_BYTES = 16 * 1024 * 1024
 
 
-def read_text(path: Any, what: str) -> str:
+def read_text(path: str | Path, what: str) -> str:
     """The text of an input file, or ConfigError naming ``what``: missing, unreadable, too large,
     not UTF-8."""
-    from pathlib import Path
-
     p = Path(path)
     try:
         if not p.is_file():
@@ -153,9 +152,9 @@ def read_text(path: Any, what: str) -> str:
         raise ConfigError(what, f"cannot read {path}: {e.strerror or e}") from None
 
 
-def read_toml(path: Any, what: str) -> dict[str, Any]:
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     """A TOML input file as a table, or ConfigError naming ``what`` (see read_text)."""
-    import tomllib
+    import tomllib  # noqa: PLC0415 - compiles its regexes (~5 ms); the run's processes read JSON only
 
     text = read_text(path, what)
     try:

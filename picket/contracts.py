@@ -1,4 +1,4 @@
-"""What the shells (world/process.py, agents/process.py, launch_scripts/engine.py) rely on of a
+"""What the shells (world/process.py, agents/process.py, launch_scripts/run/engine.py) rely on of a
 kind's scenario and nodes. A kind's classes satisfy these Protocols structurally;
 tests/kinds/test_contract.py checks every registered kind against them.
 
@@ -8,26 +8,43 @@ one Zenoh key (comms/keys.py).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable, Protocol, runtime_checkable
+from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Set as AbstractSet
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+if TYPE_CHECKING:
+    from picket.faultspec import FaultSpec
 
 Batch = list[Any]
 Sends = list[tuple[str, Batch]]  # (key, batch) pairs to publish
+#: what a world node emits: one line of events.jsonl
+Emit = Callable[[dict[str, Any]], None]
 
 
 @runtime_checkable
 class ScenarioSpec(Protocol):
     """A resolved scenario of any kind: the header every kind shares (picket/scenarios/common.py)."""
 
-    name: str
-    seed: int
-    dt: float  # s
-    duration: float  # s
-    kind: str
-    intruders: tuple
-    faults: tuple
-    runtime: Any  # picket.scenarios.common.RuntimeSpec
-    telemetry: Any  # picket.scenarios.common.TelemetrySpec
-
+    # read-only: the scenarios are frozen dataclasses
+    @property
+    def name(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def dt(self) -> float: ...  # s
+    @property
+    def duration(self) -> float: ...  # s
+    @property
+    def kind(self) -> str: ...
+    @property
+    def intruders(self) -> tuple[Any, ...]: ...
+    @property
+    def faults(self) -> tuple[FaultSpec, ...]: ...
+    @property
+    def runtime(self) -> Any: ...  # picket.scenarios.common.RuntimeSpec
+    @property
+    def telemetry(self) -> Any: ...  # picket.scenarios.common.TelemetrySpec
     @property
     def n_robots(self) -> int: ...
 
@@ -36,7 +53,8 @@ class ScenarioSpec(Protocol):
 class WorldCore(Protocol):
     """A kind's pure world state (world/<kind>/sim.py), integrated one tick at a time."""
 
-    tick: int
+    @property
+    def tick(self) -> int: ...
 
 
 @runtime_checkable
@@ -45,19 +63,25 @@ class WorldNode(Protocol):
 
     Built as ``cls(sc, run_id, emit, telemetry=None)``; ``emit(event_dict)`` appends to events.jsonl."""
 
-    core: WorldCore
+    def __init__(self, sc: Any, run_id: str, emit: Emit, telemetry: Any = None) -> None: ...
+
+    @property
+    def core(self) -> WorldCore: ...
+
     robots: list[str]  # node names
     intruders: list[str]
-    lost: Any  # robots whose liveliness went (world/fault_apply.py)
+    lost: dict[str, int]  # robot -> the tick its liveliness went (world/fault_apply.py)
     sysid_of: dict[str, int]
     kill_requests: list[str]  # robots whose process the shell is to end this tick
     fault_acks: list[Any]  # FAULT_ACK messages to publish
-    on_record: Callable[[Any], None] | None  # set by the shell: each tick's trajectory row
+    #: set by the shell: called with each tick's trajectory row, a JSON object (one line of
+    #: results/trajectory.json, written as it is); a kind without a trajectory never calls it
+    on_record: Callable[[dict[str, Any]], None] | None
 
     def observations(self) -> Iterable[tuple[str, Batch]]: ...
-    def on_command(self, sender: str, msgs: Batch) -> None: ...
-    def expected(self) -> Any: ...  # the nodes whose command this tick waits for
-    def integrate(self, expected: Any) -> None: ...
+    def on_command(self, sender: str, msgs: Batch) -> bool: ...  # True: it answered the current tick
+    def expected(self) -> AbstractSet[str]: ...  # the nodes whose command this tick waits for
+    def integrate(self, missing: AbstractSet[str]) -> object: ...  # their commands count as zero
     def done(self) -> bool: ...
     def result(self) -> dict[str, Any]: ...
     def trajectory_digest(self) -> str: ...
@@ -72,9 +96,12 @@ class AgentNode(Protocol):
     """A robot or an intruder: reacts to its observation, its teammates' states and their delayed
     frames. Built as ``cls(sc, run_id, index, telemetry=None)`` (index 1-based)."""
 
+    def __init__(self, sc: Any, run_id: str, index: int, telemetry: Any = None) -> None: ...
+
     name: str
     tick: int
-    neighbours: Any  # the robot indices whose nbr/idx keys it subscribes to (none for intruders)
+    @property
+    def neighbours(self) -> Sequence[int]: ...  # the robots whose nbr/idx keys it hears (none for intruders)
 
     def subscriptions(self) -> list[tuple[str, bool]]: ...  # (key, judged by the fault model)
     def on_obs(self, msgs: Batch) -> Sends: ...
@@ -101,3 +128,18 @@ class Policy(Protocol):
     ``cls(ctx)``; ``act(obs)`` answers the velocity (vx, vy) in m/s."""
 
     def act(self, obs: Any) -> tuple[float, float]: ...
+
+
+@runtime_checkable
+class TelemetryStream(Protocol):
+    """A process's Rerun stream (comms/telemetry/<kind>.py, on comms.telemetry.core.TelemetryCore),
+    as the shells use it; the nodes call the kind's own logging methods on it. Built as
+    ``cls(run_id, node, path, grpc_url, enabled)``; ``enabled`` is False when nothing is recorded
+    (the shells then give the nodes no stream)."""
+
+    def __init__(self, run_id: str, node: str, path: str | Path | None, grpc_url: str | None = None,
+                 enabled: bool = True) -> None: ...
+
+    enabled: bool
+
+    def close(self) -> None: ...

@@ -9,17 +9,25 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 TAU = 2.0 * math.pi
 
 
+def pair(p: Sequence[float]) -> tuple[float, float]:
+    """A point (x, y) given as any sequence (a scenario's tuple, a caller's list), as a tuple."""
+    return (p[0], p[1])
+
+
 class Curve(Protocol):
-    length: float
-    closed: bool
+    @property
+    def length(self) -> float: ...
+    @property
+    def closed(self) -> bool: ...
 
     def point(self, s: float | np.ndarray) -> np.ndarray: ...
     def project(self, p: np.ndarray) -> float: ...
@@ -446,7 +454,7 @@ def cell_diameter(curve: Curve, cell: tuple[float, float], ratio: float, step: f
 
 
 def cell_condition(curve: Curve, cs: np.ndarray, x: np.ndarray, ratio: float, eps: float,
-                   v_r: float, dt: float, step: float = 0.02) -> dict:
+                   v_r: float, dt: float, step: float = 0.02) -> dict[str, Any]:
     """picket's sufficient condition (C) for the ``cell_guard`` law (docs/results/intercept.md):
     with the cells I_i fixed at t0 and δ = V_R·dt, for every robot i
 
@@ -455,7 +463,7 @@ def cell_condition(curve: Curve, cs: np.ndarray, x: np.ndarray, ratio: float, ep
     Returns {"holds", "worst" (the largest left-hand side), "per_robot": [...]}.
     """
     delta = v_r * dt
-    per = []
+    per: list[dict[str, Any]] = []
     for i, cell in enumerate(cells_at(cs, curve.length)):
         lo, up = cell_bounds(curve, cell, x, ratio, step)
         ci = float(np.sort(np.asarray(cs, float))[i])

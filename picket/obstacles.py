@@ -16,10 +16,11 @@ the first obstacle point within the radius R (the "visible points" of Ch. 8, eq.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def _rot(angle: float) -> np.ndarray:
@@ -158,7 +159,7 @@ class PolygonObs:
             object.__setattr__(self, "vertices", tuple(map(tuple, v[::-1].tolist())))
 
     @classmethod
-    def ccw(cls, vertices: np.ndarray) -> "PolygonObs":
+    def ccw(cls, vertices: np.ndarray) -> PolygonObs:
         """A polygon from vertices (k, 2) already counter-clockwise (no orientation check)."""
         obj = object.__new__(cls)
         object.__setattr__(obj, "vertices", tuple(map(tuple, np.asarray(vertices, float).tolist())))
@@ -216,7 +217,7 @@ class PolygonObs:
         return (float(c[0]), float(c[1]))
 
 
-Obstacle = Union[CircleObs, EllipseObs, PolygonObs]
+Obstacle = CircleObs | EllipseObs | PolygonObs
 
 
 def ray_dirs(n_rays: int, angle0: float = 0.0) -> np.ndarray:
@@ -225,7 +226,7 @@ def ray_dirs(n_rays: int, angle0: float = 0.0) -> np.ndarray:
     return np.c_[np.cos(a), np.sin(a)]
 
 
-def scan(origin: Sequence[float], obstacles: Sequence[Obstacle], radius: float, n_rays: int,
+def scan(origin: ArrayLike, obstacles: Sequence[Obstacle], radius: float, n_rays: int,
          angle0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The range sensor: for each ray the distance to the first obstacle point within ``radius``
     (``inf`` if none) and which obstacle it hit (−1 if none). Shapes (n_rays,), (n_rays,)."""
@@ -241,7 +242,7 @@ def scan(origin: Sequence[float], obstacles: Sequence[Obstacle], radius: float, 
     return best, who
 
 
-def hit_points(origin: Sequence[float], ranges: np.ndarray, angle0: float = 0.0) -> np.ndarray:
+def hit_points(origin: ArrayLike, ranges: np.ndarray, angle0: float = 0.0) -> np.ndarray:
     """Ray hits as points (n_rays, 2); NaN where a ray saw nothing."""
     d = ray_dirs(len(ranges), angle0)
     r = np.where(np.isfinite(ranges), ranges, np.nan)

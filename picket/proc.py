@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import ctypes
 import os
+import resource
+import select
 import signal
-from typing import Any
+import threading
+import time
+from pathlib import Path
+from types import FrameType
 
 PARENT_ENV = "PICKET_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
@@ -32,8 +37,6 @@ def die_with_parent_pid(parent: int) -> None:
 
 def procs_mentioning(text: str) -> list[int]:
     """Pids of live (not zombie) processes other than this one whose command line contains ``text``."""
-    from pathlib import Path
-
     out = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit() or int(d.name) == os.getpid():
@@ -51,8 +54,6 @@ def procs_mentioning(text: str) -> list[int]:
 def usage() -> dict[str, float]:
     """This process's resources so far (getrusage): ``cpu_s`` (user + system, s, every thread —
     Zenoh's too) and ``maxrss_kib`` (peak resident set, KiB)."""
-    import resource
-
     ru = resource.getrusage(resource.RUSAGE_SELF)
     return {"cpu_s": round(ru.ru_utime + ru.ru_stime, 4), "maxrss_kib": int(ru.ru_maxrss)}
 
@@ -71,9 +72,6 @@ def install_exit_handlers() -> None:
     launcher still alive 15 s later."""
     want = os.environ.get(PARENT_ENV)
     if want and want.isdigit():
-        import threading
-        import time
-
         def _watch() -> None:
             while os.getppid() == int(want):
                 time.sleep(0.1)
@@ -82,8 +80,59 @@ def install_exit_handlers() -> None:
 
         threading.Thread(target=_watch, name="orphan-watchdog", daemon=True).start()
 
-    def _h(signum: int, _frame: Any) -> None:
+    def _h(signum: int, _frame: FrameType | None) -> None:
         raise SystemExit(128 + signum)
 
     signal.signal(signal.SIGTERM, _h)
     signal.signal(signal.SIGINT, _h)
+
+
+def group_members(pgid: int) -> list[int]:
+    """Pids of the live (not zombie) processes of process group ``pgid`` (from /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        # the fields after the command's ")": state, ppid, pgrp, ...
+        fields = stat.rsplit(")", 1)[1].split()
+        if fields[0] != "Z" and int(fields[2]) == pgid:
+            out.append(int(d))
+    return out
+
+
+def wait_exited(pids: list[int], timeout: float) -> list[int]:
+    """Wait until every process of ``pids`` has exited (a pidfd is readable once its process has
+    ended: an event, not a poll), at most ``timeout`` s; the pids still alive then."""
+    fds: dict[int, int] = {}
+    for pid in pids:
+        try:
+            fds[os.pidfd_open(pid)] = pid
+        except ProcessLookupError:
+            pass
+    end = time.monotonic() + timeout
+    try:
+        while fds and (left := end - time.monotonic()) > 0:
+            ready, _, _ = select.select(list(fds), [], [], left)
+            for fd in ready:
+                os.close(fd)
+                del fds[fd]
+        return sorted(fds.values())
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def end_group(pgid: int, timeout: float = 30.0) -> list[int]:
+    """SIGKILL every process left in group ``pgid`` (a command's children that outlived it) and wait
+    for each to exit; the pids still alive after ``timeout`` s (none, unless the kernel is stuck)."""
+    left = group_members(pgid)
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except ProcessLookupError:
+        return []
+    return wait_exited(left, timeout)

@@ -5,7 +5,8 @@ A duplicate name is an error. ``Registry.get`` of an unknown name names the choi
 
 from __future__ import annotations
 
-from typing import Callable, Generic, Iterator, TypeVar
+from collections.abc import Callable, Iterator
+from typing import Generic, TypeVar
 
 T = TypeVar("T")
 

@@ -38,7 +38,7 @@ DRAWS: dict[str, tuple[str, bool]] = {
 _drawn: set[str] = set()
 
 
-def _note(parts: tuple) -> None:
+def _note(parts: tuple[object, ...]) -> None:
     if len(parts) > 1 and isinstance(parts[1], str):
         _drawn.add(parts[1])
 
@@ -52,7 +52,7 @@ def reset_drawn() -> None:
     _drawn.clear()
 
 
-def describe(tags: "list[str] | set[str]") -> list[str]:
+def describe(tags: list[str] | set[str]) -> list[str]:
     """The words for draw tags (DRAWS), duplicates merged, in a stable order."""
     out: list[str] = []
     for t in sorted(tags):
@@ -62,12 +62,12 @@ def describe(tags: "list[str] | set[str]") -> list[str]:
     return out
 
 
-def per_tick(tags: "list[str] | set[str]") -> list[str]:
+def per_tick(tags: list[str] | set[str]) -> list[str]:
     """The tags among ``tags`` drawn per tick (unknown tags count as per tick: a plug-in's own)."""
     return sorted(t for t in tags if DRAWS.get(t, ("", True))[1])
 
 
-def _digest(parts: tuple) -> bytes:
+def _digest(parts: tuple[object, ...]) -> bytes:
     h = hashlib.blake2b(digest_size=16)
     for p in parts:
         b = repr(p).encode()
@@ -76,19 +76,19 @@ def _digest(parts: tuple) -> bytes:
     return h.digest()
 
 
-def uniform(*parts) -> float:
+def uniform(*parts: object) -> float:
     """A uniform number in [0, 1) determined only by ``parts`` (ints, strings, floats)."""
     _note(parts)
     v = int.from_bytes(_digest(parts)[:8], "little") >> 11
     return v * _SCALE
 
 
-def seed_int(*parts) -> int:
+def seed_int(*parts: object) -> int:
     """A 63-bit integer seed determined only by ``parts``."""
     _note(parts)
     return int.from_bytes(_digest(parts)[:8], "little") >> 1
 
 
-def generator(*parts) -> np.random.Generator:
+def generator(*parts: object) -> np.random.Generator:
     """A numpy Generator seeded only by ``parts``."""
     return np.random.default_rng(seed_int(*parts))

@@ -45,7 +45,7 @@ class RunInfo:
     radio: dict[str, Any] | None = None
 
     @staticmethod
-    def read(run_dir: Path) -> "RunInfo":
+    def read(run_dir: Path) -> RunInfo:
         d = json.loads((run_dir / RUNTIME).read_text())
         return RunInfo(d["run_id"], d["endpoints"], bool(d.get("telemetry", True)), d.get("grpc_url"),
                        bool(d.get("signed", False)), bool(d.get("auth", False)), d.get("radio"))
@@ -59,19 +59,10 @@ class RunInfo:
         """The run's signing key (None for an unsigned run). Raises if a signed run has none."""
         return read_key(run_dir) if self.signed else None
 
-    def credentials(self, run_dir: Path, node: str) -> dict[str, str]:
-        """``node``'s Zenoh credentials (``user``, ``password``: comms/access.py) when the run's
-        router authenticates, else none."""
-        if not self.auth:
-            return {}
-        from comms.access import password
-
-        return {"user": node, "password": password(read_key(run_dir), node)}
-
 
 def create_key(run_dir: Path) -> bytes:
     """Make the run's 32-byte signing key and store it in ``run.key``, readable by the owner only."""
-    import secrets
+    import secrets  # noqa: PLC0415 - only the launcher makes a key; every process imports runinfo
 
     key = secrets.token_bytes(32)
     fd = os.open(Path(run_dir) / KEY, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
@@ -147,7 +138,7 @@ def reserve_path(run_dir: Path, name: str) -> Path:
     return Path(run_dir) / f".{name}.reserve"
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
+def write_json_atomic(path: Path, obj: object) -> None:
     """Write JSON to a temporary file in the same directory, fsync, then rename over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -185,8 +176,8 @@ _UMASK = _read_umask()  # read once, at import: os.umask is process-wide and thr
 FILE_MODE = 0o666 & ~_UMASK
 
 
-def _default(o: Any) -> Any:
-    import numpy as np
+def _default(o: object) -> object:
+    import numpy as np  # noqa: PLC0415 - numpy takes ~0.1 s to import; only non-JSON values need it
 
     if isinstance(o, np.generic):
         return o.item()

@@ -20,12 +20,14 @@ series of W values. Units: metres.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence, get_args
+from typing import Literal, get_args
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from picket.geometry import Arc, Circle, alpha
+from picket.geometry import Arc, Circle, alpha, pair
 
 #: The readings of the intruders' distance g(P) (``robots.eta``), see :func:`eta`.
 Mode = Literal["thesis", "nearest", "half"]
@@ -57,14 +59,14 @@ class Ring:
     @property
     def circle(self) -> Circle:
         """The whole ring as a closed curve with the global coordinate s."""
-        return Circle(tuple(self.center), self.radius, self.theta_p1)
+        return Circle(pair(self.center), self.radius, self.theta_p1)
 
     def half(self, h: int) -> Arc:
         """Half h (1: S1 from P1, 2: S2 from P2) as an arc with the half coordinate."""
         if h not in (1, 2):
             raise ValueError("half is 1 or 2")
         t0 = self.theta_p1 + (0.0 if h == 1 else math.pi)
-        return Arc(tuple(self.center), self.radius, t0, t0 + math.pi)
+        return Arc(pair(self.center), self.radius, t0, t0 + math.pi)
 
     def point(self, s: float | np.ndarray) -> np.ndarray:
         """Points (…, 2) of the ring at global coordinates s (m)."""
@@ -139,7 +141,7 @@ def h_numbers(ring: Ring, h: int, cs: Sequence[float], i: int, x: np.ndarray, ra
     return (cs[i] - d_m) - ratio * float(g[0]), (d_p - cs[i]) - ratio * float(g[1]), d_m, d_p
 
 
-def max_h(ring: Ring, s: Sequence[float], m1: int, x: np.ndarray, ratio: float, mode: Mode,
+def max_h(ring: Ring, s: Sequence[float] | np.ndarray, m1: int, x: np.ndarray, ratio: float, mode: Mode,
           d_r: float) -> float:
     """max 𝓗 of (5.22) (Theorem 5.2) over every robot of both halves; ``s`` (n,) global
     coordinates sorted (robots 1..m1 on S1). The condition holds at t0 when max 𝓗 ≤ ε."""
@@ -151,7 +153,7 @@ def max_h(ring: Ring, s: Sequence[float], m1: int, x: np.ndarray, ratio: float, 
     return best
 
 
-def ring_threat(ring: Ring, s: Sequence[float], m1: int, x: np.ndarray, ratio: float, mode: Mode,
+def ring_threat(ring: Ring, s: ArrayLike, m1: int, x: np.ndarray, ratio: float, mode: Mode,
                 d_r: float, step: float = 0.02, within_half: bool = True) -> tuple[float, float]:
     """W of (5.10)/(6.14): sup over P ∈ S of ξ(P) − g(P)·V_R/V_I, and its arg-sup (global s).
 

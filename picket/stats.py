@@ -17,8 +17,8 @@ A difference is *shown* only when its interval excludes 0.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 CONF = 0.95
 NAN = math.nan
@@ -29,7 +29,7 @@ def rate_ci(k: int, n: int, method: str = "wilson", conf: float = CONF) -> tuple
     (nan, nan) when n = 0."""
     if n == 0:
         return (NAN, NAN)
-    from scipy.stats import binomtest
+    from scipy.stats import binomtest  # noqa: PLC0415 - scipy.stats takes ~0.8 s to import
 
     ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=conf, method=method)
     return (float(ci.low), float(ci.high))
@@ -50,7 +50,7 @@ def t_half_width(xs: Sequence[float], conf: float = CONF) -> float:
     n = len(xs)
     if n < 2:
         return NAN
-    from scipy.stats import t
+    from scipy.stats import t  # noqa: PLC0415 - scipy.stats takes ~0.8 s to import
 
     m = sum(xs) / n
     sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1))
@@ -95,7 +95,7 @@ def rate_diff(ka: int, na: int, kb: int, nb: int) -> Diff:
     """Unpaired difference of two rates: Newcombe's hybrid score interval and Fisher's exact test."""
     if na == 0 or nb == 0:
         return Diff(NAN, NAN, NAN, NAN, False, (na, nb), "fisher")
-    from scipy.stats import fisher_exact
+    from scipy.stats import fisher_exact  # noqa: PLC0415 - scipy.stats takes ~0.8 s to import
 
     p1, l1, u1 = _wilson_parts(ka, na)
     p2, l2, u2 = _wilson_parts(kb, nb)
@@ -114,7 +114,7 @@ def rate_diff_paired(a: Sequence[bool], b: Sequence[bool]) -> Diff:
     n = len(a)
     if n == 0:
         return Diff(NAN, NAN, NAN, NAN, True, (0,), "mcnemar")
-    from scipy.stats import binomtest
+    from scipy.stats import binomtest  # noqa: PLC0415 - scipy.stats takes ~0.8 s to import
 
     r = sum(1 for x, y in zip(a, b) if x and y)  # both
     s = sum(1 for x, y in zip(a, b) if x and not y)  # A only
@@ -137,7 +137,7 @@ def rate_diff_paired(a: Sequence[bool], b: Sequence[bool]) -> Diff:
 
 def mean_diff(a: Sequence[float], b: Sequence[float], paired: bool) -> Diff:
     """Difference of two means: the paired t interval of the differences (``paired``), else Welch's."""
-    from scipy.stats import ttest_ind, ttest_rel
+    from scipy.stats import ttest_ind, ttest_rel  # noqa: PLC0415 - scipy.stats takes ~0.8 s to import
 
     if paired:
         if len(a) != len(b):

@@ -4,12 +4,15 @@ start and end of scenario faults, and kills, applied at the start of a tick."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from comms.faults import event_from_spec, spec_from_event, spec_to_dict
+from comms.faults import FaultTimeline, event_from_spec, spec_from_event, spec_to_dict
 from comms.mavlink import mav
+from picket import kinds, nodes
+from picket.contracts import WorldCore
 
 
 class _Probe:
@@ -32,15 +35,15 @@ class FaultApplier:
     (ordered robot-name pairs), ``link_view`` and ``tel``."""
 
     #: set by the shell to take each tick's trajectory row (a kind without one never calls it)
-    on_record: Any = None
+    on_record: Callable[[dict[str, Any]], None] | None = None
+    #: the node's own
+    core: WorldCore
+    missing_commands: dict[str, int]
 
     def _init_world(self, sc: Any, run_id: str, emit: Any, telemetry: Any, n: int, m: int) -> None:
         """The set-up the kind-registered world nodes share: names and system ids of n robots and m
         intruders, the fault timeline with the kind's base faults (picket/kinds.py), every ordered
         pair of robots for the comms graph."""
-        from comms.faults import FaultTimeline
-        from picket import kinds, nodes
-
         self.sc, self.run_id, self.emit, self.tel = sc, run_id, emit, telemetry
         self.robots = [nodes.robot(i) for i in range(1, n + 1)]
         self.intruders = [nodes.intruder(j) for j in range(1, m + 1)]
@@ -204,8 +207,8 @@ class FaultApplier:
             d[s] = d.get(s, 0) + 1
         if self.tel is not None:
             counts: dict[str, int] = {}
-            for v in state.values():
-                counts[v] = counts.get(v, 0) + 1
+            for link_state in state.values():
+                counts[link_state] = counts.get(link_state, 0) + 1
             self.tel.link_states(counts)
             segs, states = [], []
             for (ia, ib), s in state.items():

@@ -15,14 +15,14 @@ def isotonic(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
     sequence to ``values`` in the weighted L2 sense. Shapes (n,)."""
     v = [float(a) for a in values]
     w = [float(b) for b in weights]
-    blocks: list[list[float]] = []  # [mean, weight, count]
+    blocks: list[tuple[float, float, int]] = []  # (mean, weight, count)
     for x, wt in zip(v, w):
-        blocks.append([x, wt, 1])
+        blocks.append((x, wt, 1))
         while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
             m2, w2, n2 = blocks.pop()
             m1, w1, n1 = blocks.pop()
             ww = w1 + w2
-            blocks.append([(m1 * w1 + m2 * w2) / ww, ww, n1 + n2])
+            blocks.append(((m1 * w1 + m2 * w2) / ww, ww, n1 + n2))
     out = []
     for m, _, n in blocks:
         out.extend([m] * n)

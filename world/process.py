@@ -4,8 +4,9 @@
 
 It waits until every node reports standby (see agents/process.py), then ticks: observations
 out, commands in (deadline ``runtime.command_deadline``; a missing command is an event and is
-treated as zero), integrate. It writes ``events.jsonl`` line by line (one append write per whole line) and ``results/world.json``
-atomically at the end, whatever the end (finished, signalled, error), and sends RUN_CONTROL STOP.
+treated as zero), integrate. It writes ``events.jsonl`` line by line (one append write per whole
+line) and ``results/world.json`` atomically at the end, whatever the end (finished, signalled,
+error), and sends RUN_CONTROL STOP.
 """
 
 from __future__ import annotations
@@ -16,14 +17,16 @@ import os
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from comms import keys
-from comms.link import Link, ZenohTransport
+from comms import access, keys
+from comms.link import Arrival, Link, ZenohTransport
 from comms.mavlink import mav
 from comms.session import ZenohEndpoints, open_session
-from picket import nodes, rng, runinfo
+from picket import kinds, nodes, rng, runinfo
+from picket.contracts import ScenarioSpec, WorldNode
 from picket.proc import install_exit_handlers, usage
 from picket.runinfo import RunInfo, write_json_atomic
 from picket.scenarios.load import loads
@@ -43,8 +46,8 @@ RESULT_RESERVE = 4 * 1024
 #: s between the world's progress files (runinfo.write_progress)
 PROGRESS_EVERY = 1.0
 
-def _lock_step(world: Any, link: Any, sc: Any, run_dir: Path, timing: dict[str, Any], take: Any,
-               after_obs: Any) -> None:
+def _lock_step(world: WorldNode, link: Link, sc: ScenarioSpec, run_dir: Path, timing: dict[str, Any],
+               take: Callable[[Arrival], bool], after_obs: Callable[[], None]) -> None:
     """The lock-step until ``world.done()``: per tick the arrivals between ticks (paced by
     ``runtime.real_time`` when it is > 0), the observations out, ``after_obs()`` (kills, fault
     acknowledgements), the commands in until ``runtime.command_deadline``, one integration.
@@ -84,8 +87,9 @@ def _lock_step(world: Any, link: Any, sc: Any, run_dir: Path, timing: dict[str, 
     timing["loop_s"] = time.monotonic() - t_loop
 
 
-def _await_ready(want: set[str], link: Any, transport: Any, run_id: str, timeout: float, fault_key: str,
-                 world: Any, send_acks: Any, note_alive: Any) -> bool:
+def _await_ready(want: set[str], link: Link, transport: ZenohTransport, run_id: str, timeout: float,
+                 fault_key: str, world: WorldNode, send_acks: Callable[[], None],
+                 note_alive: Callable[[Arrival], None]) -> bool:
     """Start-up: wait until every node in ``want`` is on standby (HEARTBEAT) and its observation
     key is matched by the world's publisher (tick 0 is the first frame on it, and must not go out
     before the route to its subscriber is known). An injection that comes meanwhile is queued for
@@ -118,7 +122,8 @@ def _await_ready(want: set[str], link: Any, transport: Any, run_id: str, timeout
 class _Trajectory:
     """results/trajectory.json streamed to a part file (a JSON list, one tick a line; renamed at the
     end by :func:`_write_results`): the world keeps nothing per tick in memory. Each row is one
-    write, so on a full disk the file ends with a whole row. Called with each TickRecord."""
+    write, so on a full disk the file ends with a whole row. Called with each tick's row, a JSON
+    object whatever the kind's world node gives (``WorldNode.on_record``), written with sorted keys."""
 
     def __init__(self, run_dir: Path):
         self.part = run_dir / runinfo.RESULTS / ".trajectory.json.part"
@@ -126,26 +131,25 @@ class _Trajectory:
         runinfo.append_whole(self.fd, b"[")
         self.rows = 0
 
-    def __call__(self, r: Any) -> None:
-        runinfo.append_whole(self.fd, (("\n" if self.rows == 0 else ",\n") + json.dumps(
-            {"tick": r.tick, "c": r.c, "xi": r.xi}, sort_keys=True)).encode())
+    def __call__(self, row: dict[str, Any]) -> None:
+        runinfo.append_whole(self.fd, (("\n" if self.rows == 0 else ",\n") + json.dumps(row, sort_keys=True)).encode())
         self.rows += 1
 
 
 class _Arrivals:
     """What the world does with each arrival, and the frames it sends after a tick's observations."""
 
-    def __init__(self, world: Any, link: Link, run_id: str):
+    def __init__(self, world: WorldNode, link: Link, run_id: str):
         self.world, self.link, self.run_id = world, link, run_id
         self.fault_key = keys.fault(run_id)
         self.started = False  # node losses count from tick 0 on
         self.alive: set[str] = set()  # the nodes whose liveliness token is up, as far as the world has seen
 
-    def note_alive(self, a: Any) -> None:
+    def note_alive(self, a: Arrival) -> None:
         if a.alive is not None and a.sender != nodes.WORLD:
             (self.alive.add if a.alive else self.alive.discard)(a.sender)
 
-    def take(self, a: Any) -> bool:
+    def take(self, a: Arrival) -> bool:
         """One arrival during a tick: a command (True if it answered the tick), an injection, or a
         node's liveliness change (a robot whose token goes is lost: see FaultApplier.on_node_lost)."""
         if a.alive is not None:
@@ -174,11 +178,11 @@ class _Arrivals:
         self.send_acks()
 
 
-def _open_link(info: RunInfo, run_dir: Path, table: dict[int, str]) -> tuple[Any, Any, Link]:
+def _open_link(info: RunInfo, run_dir: Path, table: dict[int, str]) -> tuple[Any, ZenohTransport, Link]:
     """The world's Zenoh session, transport and link: commands and injections in, every node's
     liveliness watched, its own token declared."""
     ep = ZenohEndpoints.from_dict(info.endpoints)
-    session = open_session(ep, **info.credentials(run_dir, nodes.WORLD))
+    session = open_session(ep, **access.credentials(info, run_dir, nodes.WORLD))
     transport = ZenohTransport(session)
     link = Link(transport, nodes.WORLD, nodes.WORLD_SYSID, table, signing_key=info.key(run_dir))
     link.subscribe(keys.cmd_all(info.run_id))
@@ -189,25 +193,24 @@ def _open_link(info: RunInfo, run_dir: Path, table: dict[int, str]) -> tuple[Any
 
 
 def run(run_dir: Path) -> int:
-    from picket import kinds
-
     install_exit_handlers()
     info = RunInfo.read(run_dir)
     sc = loads((run_dir / runinfo.SCENARIO).read_text())
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
-    tel = kinds.node_class(sc, "telemetry")(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd",
-                                            info.grpc_url, info.telemetry and sc.telemetry.enabled)
+    k = kinds.of(sc)
+    tel = kinds.telemetry_class(k)(info.run_id, "world", run_dir / runinfo.PARTS / "world.rrd",
+                                   info.grpc_url, info.telemetry and sc.telemetry.enabled)
     events = _EventLog(run_dir / runinfo.EVENTS)
     runinfo.reserve(runinfo.reserve_path(run_dir / runinfo.RESULTS, "world"), RESULT_RESERVE * len(table),
                     required=False)
     node_tel = tel if tel.enabled else None  # a node skips its telemetry work without one
     # built before any Zenoh session: a node that fails to build ends the process at once
-    world: Any = kinds.node_class(sc, "world")(sc, info.run_id, events.emit, node_tel)
+    world = kinds.world_class(k)(sc, info.run_id, events.emit, node_tel)
     session, transport, link = _open_link(info, run_dir, table)
     world.on_record = traj = _Trajectory(run_dir)
     arr = _Arrivals(world, link, info.run_id)
     status, reason, code = "error", REASON_ERROR, EXIT_ERROR
-    timing = {"startup_s": None, "loop_s": None, "ticks": 0}
+    timing: dict[str, Any] = {"startup_s": None, "loop_s": None, "ticks": 0}
     try:
         t_start = time.monotonic()
         want = set(world.robots) | set(world.intruders)
@@ -244,7 +247,7 @@ def run(run_dir: Path) -> int:
             session.close()
 
 
-def _finish(run_dir: Path, world: Any, events: "_EventLog", link: Link, traj: _Trajectory, arr: _Arrivals,
+def _finish(run_dir: Path, world: WorldNode, events: _EventLog, link: Link, traj: _Trajectory, arr: _Arrivals,
             verdict: dict[str, Any]) -> None:
     """The run's end: the link table logged, run_end in events.jsonl, results/world.json and the
     trajectory written, then up to STOP_GRACE s for the nodes to end."""
@@ -310,7 +313,7 @@ def _write_results(run_dir: Path, res: dict[str, Any], traj: int, traj_part: Pat
         os.close(traj)
 
 
-def _await_stopped(link: Link, alive: set[str], note_alive: Any) -> None:
+def _await_stopped(link: Link, alive: set[str], note_alive: Callable[[Arrival], None]) -> None:
     """Wait up to STOP_GRACE s for every node whose token is up to end (its token goes)."""
     deadline = time.monotonic() + STOP_GRACE
     try:

@@ -7,12 +7,13 @@ block its middle column), each robot taking the slot that the same assignment â€
 member from the same shared cells â€” gives it; then they step to the *diagonal formation* of
 Prop. 7.1 (slot s: one cell away), and the game starts. The schedule (epochs to the line: the
 farthest robot's king moves; one more to the diagonal) is computed with the assignment, so the
-later phases need no connectivity (for k >= 1 the blocks' lines are 3a > 2R apart). Cells and moves as in picket/corridor.py.
+later phases need no connectivity (for k >= 1 the blocks' lines are 3a > 2R apart). Cells and moves
+as in picket/corridor.py.
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

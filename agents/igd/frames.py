@@ -4,11 +4,13 @@ the consensus round (agents/igd/robot.py): bit fields of cell sets, a relayed co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from comms.mavlink import mav
+
+T = TypeVar("T")
 
 #: The frames of an epoch's snapshot (the relayed ones keep the originator in ``robot``).
 SNAP_TYPES = ("SCAN_SET", "LAST_SCAN", "LINK_STATE", "TEAM_CELLS")
@@ -49,6 +51,12 @@ class Teammate:
     snap_tick: int = -1
     cell_tick: int | None = None  # when ``cell`` holds, as a record (agents/igd/outside.py); None: no record
     seen: tuple[int, tuple[float, float]] | None = None  # (tick, position) of its last NEIGHBOUR_STATE
+
+
+def part(v: T | None) -> T:
+    """A part of a snapshot that every complete one (:meth:`Snapshot.complete`) has: never None."""
+    assert v is not None, "a part of an incomplete snapshot"
+    return v
 
 
 @dataclass

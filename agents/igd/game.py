@@ -25,8 +25,9 @@ step 4) and plays its best response (eq. 4.24): the best payoff with μ1 = 0 on 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Literal, Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
@@ -208,14 +209,17 @@ def _exhaustive(corridor: Corridor, ids: list[int], pu: Mapping[int, list[float]
 def _assignment(corridor: Corridor, ids: list[int], pu: Mapping[int, list[float]],
                 positions: Mapping[int, int], options: Mapping[int, list[int]]) -> dict[int, int]:
     """Robots to target cells as a rectangular assignment problem (Hungarian method, O(n²·m))."""
-    cells = sorted({corridor.move_target(positions[r], m) for r in ids for m in options[r]})
+    cells = sorted({t for r in ids for m in options[r]  # options: the moves that stay on the corridor
+                    if (t := corridor.move_target(positions[r], m)) is not None})
     col = {c: j for j, c in enumerate(cells)}
     big = 1e9
     cost = np.full((len(ids), len(cells)), big)
     move_of: dict[tuple[int, int], int] = {}
     for i, r in enumerate(ids):
         for m in options[r]:
-            j = col[corridor.move_target(positions[r], m)]
+            t = corridor.move_target(positions[r], m)
+            assert t is not None  # options: the moves that stay on the corridor
+            j = col[t]
             cost[i, j] = -pu[r][m]
             move_of[(i, j)] = m
     assign = hungarian(cost)

@@ -9,14 +9,14 @@ of the scenario's Python file (docs/plugins.md: ``entry(robots_xy)`` and ``act(o
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from comms import keys
+from agents.intruders import PolicyGuard, load_plugin
 from agents.peers import NoPeers
+from comms import keys
 from comms.mavlink import mav
 from picket import nodes, rng
 from picket.corridor import least_risk_cell, least_risk_entry
@@ -56,17 +56,13 @@ class IgdIntruderNode(NoPeers):
         self.placed = False
         self.status = "waiting"
         self.wp = 1  # scripted: the next waypoint
-        self.plugin = None
-        from agents.intruders import PolicyGuard
-
+        self.plugin: Any = None  # a plug-in policy's object (docs/plugins.md): entry(robots_xy), act(obs)
         self.guard = PolicyGuard(self.spec.v)
         self.tel = telemetry
         self._note: str | None = None  # a decision to log (its entry)
         if telemetry is not None:
             telemetry.intruder_static()
         if self.spec.policy == "plugin":
-            from agents.intruders import load_plugin
-
             cls = load_plugin(self.spec.plugin, self.spec.plugin_class)
             if not callable(getattr(cls, "entry", None)):
                 raise TypeError(f"IGD plug-in class {self.spec.plugin_class!r} has no entry(robots_xy) method")
@@ -159,3 +155,9 @@ class IgdIntruderNode(NoPeers):
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "kind": self.spec.kind, "appear": self.spec.appear, "last_tick": self.tick,
                 **self.guard.report()}
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.AgentNode] = IgdIntruderNode

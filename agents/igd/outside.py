@@ -31,7 +31,7 @@ record that counts as a robot on its cell.
 
 from __future__ import annotations
 
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 from picket.corridor import MOVES, Corridor
 from picket.scenarios.igd import Outsiders

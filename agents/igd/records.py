@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.igd.frames import Snapshot
+from agents.igd.frames import Snapshot, Teammate
 from agents.igd.outside import age_of, counted, decode, encode, kept_free, merge_records
 from comms.mavlink import mav
-from picket.corridor import heading_cell
-
+from picket.corridor import Corridor, heading_cell
+from picket.scenarios.igd import IgdScenario, Outsiders
 
 #: m: a teammate whose position changed by no more than this in a tick is at rest.
 _AT_REST = 1e-9
@@ -22,7 +22,18 @@ _AT_REST = 1e-9
 
 class TeamRecords:
     """Needs ``sc``, ``c`` (the corridor), ``i``, ``ep`` (ticks per epoch), ``team``
-    ({robot: Teammate}), ``dead``, ``cell``, ``tick`` and ``outsiders`` (the rule)."""
+    ({robot: Teammate}), ``dead``, ``cell``, ``tick``, ``outsiders`` (the rule) and ``snaps``."""
+
+    sc: IgdScenario
+    c: Corridor
+    i: int
+    ep: int
+    team: dict[int, Teammate]
+    dead: set[int]
+    cell: int
+    tick: int
+    outsiders: Outsiders
+    snaps: dict[int, dict[int, Snapshot]]  # t0 -> robot -> its snapshot of t0
 
     def _note_cell(self, j: int, cell: int, tick: int, relayed: bool = False) -> None:
         """Teammate j was on ``cell`` at ``tick``: its record, unless it has a younger one (rule

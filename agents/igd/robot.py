@@ -29,14 +29,25 @@ by the ``outsiders`` rule (agents/igd/outside.py).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from agents.igd.deploy import assign_slots, step_count, step_towards, wander_move
-from agents.igd.frames import SNAP_TYPES, Snapshot, Teammate, bits, cells_of, relay_copy
-from agents.igd.game import (Knowledge, Weights, absent_move, closure, joint_action, knowledge, link_up,
-                             noncoop_move, payoffs, predicted_targets, sequence_gaps)
+from agents.igd.frames import SNAP_TYPES, Snapshot, Teammate, bits, cells_of, part, relay_copy
+from agents.igd.game import (
+    Knowledge,
+    Weights,
+    absent_move,
+    closure,
+    joint_action,
+    knowledge,
+    link_up,
+    noncoop_move,
+    payoffs,
+    predicted_targets,
+    sequence_gaps,
+)
 from agents.igd.outside import counted
 from agents.igd.records import TeamRecords
 from agents.peers import PeerInbox
@@ -179,7 +190,8 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         if j not in self.team:
             return
         t = m.get_type()
-        self.team[j].heard = max(self.team[j].heard if self.team[j].heard is not None else -1, int(m.tick))
+        heard = self.team[j].heard
+        self.team[j].heard = max(heard if heard is not None else -1, int(m.tick))
         seq = m.get_seq() if hasattr(m, "get_seq") else None
         if seq is not None:  # link state from the frames themselves: gaps in j's sequence numbers
             if j in self._seq:
@@ -231,12 +243,13 @@ class IgdRobotNode(TeamRecords, PeerInbox):
                 tm.last_scan = np.full(self.c.n_cells, -math.inf)
             if snap is not None and snap.last is None:
                 snap.last = np.full(self.c.n_cells, -math.inf)
+            snap_last = snap.last if snap is not None else None
             for k, v in enumerate(m.scan_tick):
                 cell = m.first_cell + k
                 if v and cell < self.c.n_cells:
                     tm.last_scan[cell] = max(tm.last_scan[cell], (v - 1) * self.sc.dt)
-                    if snap is not None:
-                        snap.last[cell] = (v - 1) * self.sc.dt
+                    if snap_last is not None:
+                        snap_last[cell] = (v - 1) * self.sc.dt
             if snap is not None:
                 snap.chunks.add(int(m.first_cell))
         elif t == "TEAM_CELLS":
@@ -295,10 +308,10 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         no longer count. Returns the payoffs and the members' cells."""
         snaps = self.snaps[t0]
         top = max(snaps[r].period for r in comp)
-        data = {r: ((snaps[r].own, snaps[r].known) if snaps[r].period == top else (set(), set()))
+        data = {r: ((part(snaps[r].own), snaps[r].known) if snaps[r].period == top else (set(), set()))
                 for r in comp}
-        last = np.maximum.reduce([snaps[r].last for r in comp])
-        positions = {r: int(snaps[r].cell) for r in comp}
+        last = np.maximum.reduce([part(snaps[r].last) for r in comp])
+        positions = {r: int(part(snaps[r].cell)) for r in comp}
         seen = {**(outside or {}), **positions}
         now = t0 * self.sc.dt
         u = {}
@@ -340,7 +353,7 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         recs, outside = self._outsiders(t0, comp)
         if len(comp) > 1:
             self.mode = MODE_COOP
-            cells = {r: int(self.snaps[t0][r].cell) for r in comp}
+            cells = {r: int(part(self.snaps[t0][r].cell)) for r in comp}
             move = self._coop_move(t0, comp, {r: self._kept_free(recs, r, cells[r]) for r in comp}, outside)
         elif absent and self.cell != self.c.centre_cell():
             self.mode = MODE_ABSENT
@@ -363,7 +376,7 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         self.joint_log[t0] = dict(ja)
         self._after_joint(t0, ja, positions)
         snaps = self.snaps[t0]
-        if any(not snaps[r].mask >> (q - 1) & 1 for r in comp for q in comp if q != r):
+        if any(not part(snaps[r].mask) >> (q - 1) & 1 for r in comp for q in comp if q != r):
             self.multi_hop.add(t0)  # a member out of another's hearing: relayed data used
         self.last_payoffs = list(u[self.i])
         return ja[self.i]
@@ -389,7 +402,7 @@ class IgdRobotNode(TeamRecords, PeerInbox):
             alive = [r for r in range(1, self.n + 1) if r not in self.dead]
             if ready and comp == alive:
                 snaps = self.snaps[t0]
-                cells = {r: int(snaps[r].cell) for r in comp}
+                cells = {r: int(part(snaps[r].cell)) for r in comp}
                 line = self.c.line_formation(self.n)
                 self.slots = assign_slots(self.c, cells, line)
                 far = max(step_count(self.c, cells[r], line[self.slots[r]]) for r in comp)
@@ -406,8 +419,8 @@ class IgdRobotNode(TeamRecords, PeerInbox):
         if self.phase == "wander":
             move = wander_move(self.c, self.cell, self.sc.seed, self.i, e)
         else:
-            cells = self.c.line_formation(self.n) if self.phase == "line" else self.c.formation(self.n)
-            move = step_towards(self.c, self.cell, cells[self.slots[self.i]])
+            goals = self.c.line_formation(self.n) if self.phase == "line" else self.c.formation(self.n)
+            move = step_towards(self.c, self.cell, goals[self.slots[self.i]])
         t = self.c.move_target(self.cell, move)
         self.target = t if t is not None else self.cell
         self.mode = MODE_DEPLOY
@@ -463,8 +476,15 @@ class IgdRobotNode(TeamRecords, PeerInbox):
                 "periods": self.period, "last_tick": self.tick,
                 "deployed_at": self.deployed_at, "deploy_phases": {p: sum(1 for _, q in self.deploy_log if q == p)
                                                                  for p in ("wander", "line", "diagonal")},
-                "relayed_frames": self.relayed_frames, "multi_hop_epochs": len(self.multi_hop), "late_decisions": self.late_decisions,
+                "relayed_frames": self.relayed_frames, "multi_hop_epochs": len(self.multi_hop),
+                "late_decisions": self.late_decisions,
                 "heard": {nodes.robot(j): tm.heard for j, tm in self.team.items()},
                 "link_loss": {nodes.robot(j): round(self.seq_gaps[j] / max(1, self.seq_gaps[j] + self.frames_in[j]), 6)
                               for j in self.neighbours},
                 "seq_gaps": {nodes.robot(j): self.seq_gaps[j] for j in self.neighbours}}
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.RobotNode] = IgdRobotNode

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from agents.peers import NoPeers
 from agents.intruders import IntruderContext, IntruderObs, PolicyGuard, make_policy
+from agents.peers import NoPeers
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
@@ -80,3 +80,9 @@ class IntruderNode(NoPeers):
 
     def result(self) -> dict[str, Any]:
         return {"node": self.name, "policy": self.spec.policy, **self.guard.report(), "last_tick": self.tick}
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.AgentNode] = IntruderNode

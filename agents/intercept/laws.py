@@ -12,8 +12,8 @@ the typo c_{i+k} -> c_{i+1} of (3.14) read as c_{i+1}).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 

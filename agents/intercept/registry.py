@@ -3,13 +3,16 @@ LawOutput``; the names are the scenario's ``robots.law``."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from agents.intercept import laws, siege
+from agents.intruders import POLICIES
 from picket.registry import Registry
+from picket.scenarios.intercept import check_names as check_scenario_names
 from picket.siege import LAW_NAMES
 
-LAWS: Registry = Registry("control law")
+LAWS: Registry[Callable[..., laws.LawOutput]] = Registry("control law")
 LAWS.add("eps_general", lambda inp, curve, dt: laws.eps_general(inp, curve))
 LAWS.add("eps_simplified", lambda inp, curve, dt: laws.eps_simplified(inp, curve))
 LAWS.add("k_general", lambda inp, curve, dt: laws.k_general(inp, curve))
@@ -27,7 +30,4 @@ NEEDS_CELL = {"cell_guard"}
 
 def check_names(sc: Any) -> None:
     """The scenario's law and intruder policies are registered (ConfigError naming the field)."""
-    from agents.intruders import POLICIES
-    from picket.scenarios.intercept import check_names as check
-
-    check(sc, LAWS.names(), POLICIES.names())
+    check_scenario_names(sc, LAWS.names(), POLICIES.names())

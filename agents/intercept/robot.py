@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from agents.intercept.registry import LAWS, NEEDS_CELL, SIEGE_LAWS
-from agents.peers import PeerInbox
 from agents.intercept.laws import InterceptInput, LawOutput
+from agents.intercept.registry import LAWS, NEEDS_CELL, SIEGE_LAWS
 from agents.intercept.siege import SiegeInput
+from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
@@ -125,7 +125,7 @@ class RobotNode(PeerInbox):
                 lo = 0.0 if self.i == 1 else (c[self.i - 1] + self.c) / 2.0
                 hi = self.curve.length if self.i == self.n else (c[self.i + 1] + self.c) / 2.0
                 self.cell = (lo, hi)
-            if self.siege:
+            if self.ring is not None:  # a siege law (self.siege)
                 r = self.sc.robots
                 sin = SiegeInput(self.i, self.n, self.sc.m1, c, self.seen, r.v_max, self.intruder_vi, r.eta,
                                  r.d_r or 2.0 * self.ring.radius, r.s2_sign, r.sup_step)
@@ -163,3 +163,9 @@ class RobotNode(PeerInbox):
 
 def _ok(*v: float) -> bool:
     return all(math.isfinite(x) for x in v)
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.RobotNode] = RobotNode

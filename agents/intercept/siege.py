@@ -16,8 +16,9 @@ Commands are returned as ṡ (m/s) in the global anticlockwise coordinate.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 

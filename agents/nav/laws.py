@@ -209,7 +209,8 @@ def pesa_step(robot: np.ndarray, p1: np.ndarray, p2: np.ndarray, eps: float, hei
                  "p4": (p3 + eps * n).tolist(), "frame": "l1" if side else "chord"})
 
 
-def pesa_points(robot: np.ndarray, pts: np.ndarray, side: int, reading: str = "extreme") -> tuple[np.ndarray, np.ndarray]:
+def pesa_points(robot: np.ndarray, pts: np.ndarray, side: int,
+                reading: str = "extreme") -> tuple[np.ndarray, np.ndarray]:
     """p1, p2 of (8.2) on one visible obstacle ``pts`` (k, 2) m, rays counter-clockwise; the
     travel-side extreme is the last ray for side = +1, the first for −1.
     ``reading = "extreme"``: ℓ1, ℓ2 of (8.2) are the sups of the distance over the rays either
@@ -254,7 +255,7 @@ class Gap:
 def gaps(robot: np.ndarray, hits: np.ndarray, cl: list[list[int]]) -> list[Gap]:
     """Gaps between angularly consecutive visible obstacles (counter-clockwise, cyclically; none with
     fewer than two obstacles). The set 𝔇 of Definition 10.1 / Assumption 9.1."""
-    out = []
+    out: list[Gap] = []
     m = len(cl)
     if m < 2:
         return out
@@ -319,7 +320,8 @@ def mpesa_step(robot: np.ndarray, g: Gap, hits: np.ndarray, cl: list[list[int]],
     heading = wrap(f["x_axis"] + f["sigma"] * beta)
     tgt = robot + length * _unit(heading)
     return Step("mpesa", heading, length, (float(tgt[0]), float(tgt[1])),
-                {**f, "alpha1": a1, "alpha2": a2, "beta": beta, "L_9_12": L_9_12, "L_resultant": L_res, "gap_width": g.width})
+                {**f, "alpha1": a1, "alpha2": a2, "beta": beta, "L_9_12": L_9_12, "L_resultant": L_res,
+                 "gap_width": g.width})
 
 
 def trap_step(robot: np.ndarray, g: Gap, hits: np.ndarray, cl: list[list[int]], p: NavParams) -> Step:
@@ -330,14 +332,14 @@ def trap_step(robot: np.ndarray, g: Gap, hits: np.ndarray, cl: list[list[int]], 
     La, Lb, delta = max(f["L1a"], 1e-9), max(f["L1b"], 1e-9), f["delta"]
     a2 = math.atan2(p.alpha_height * p.eps, Lb)
     a3 = delta - a2
-    I = math.hypot(0.25 * Lb, p.eps) if p.trap_I == "length" else 0.25 * Lb
-    x, y = 0.25 * La + I * math.cos(a3), p.eps + I * math.sin(a3)
+    i_len = math.hypot(0.25 * Lb, p.eps) if p.trap_I == "length" else 0.25 * Lb  # I of (10.12)-(10.15)
+    x, y = 0.25 * La + i_len * math.cos(a3), p.eps + i_len * math.sin(a3)
     beta = math.atan2(y, x)
     length = math.hypot(x, y)
     heading = wrap(f["x_axis"] + f["sigma"] * beta)
     tgt = robot + length * _unit(heading)
     return Step("trap", heading, length, (float(tgt[0]), float(tgt[1])),
-                {**f, "alpha2": a2, "alpha3": a3, "I": I, "beta": beta, "gap_width": g.width})
+                {**f, "alpha2": a2, "alpha3": a3, "I": i_len, "beta": beta, "gap_width": g.width})
 
 
 # ---------------------------------------------------------------- the switching-point planner

@@ -24,18 +24,19 @@ scans and plans, and the stopped teammate is an obstacle its sensor sees.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from agents.nav.registry import NAV_LAWS
 from agents.nav.laws import RULES, NavParams, Step, make_safe, turn_then_drive
+from agents.nav.registry import NAV_LAWS
+from agents.nav.vff import VffParams
 from agents.peers import PeerInbox
 from comms import keys
 from comms.mavlink import mav
 from picket import nodes
-from picket.scenarios.nav import LEADER_LAWS, NavScenario
 from picket.obstacles import hit_points
+from picket.scenarios.nav import LEADER_LAWS, NavScenario
 
 ROLE_LEADER, ROLE_FOLLOWER, ROLE_ALONE = 0, 1, 2
 ROLE_NAMES = {ROLE_LEADER: "leader", ROLE_FOLLOWER: "follower", ROLE_ALONE: "alone"}
@@ -62,7 +63,8 @@ class NavRobotNode(PeerInbox):
         self.dead: set[int] = set()
         self._init_inbox()
         self.tick = -1
-        self.pose = tuple(float(v) for v in r.start[index - 1])
+        x0, y0, th0 = r.start[index - 1]
+        self.pose = (float(x0), float(y0), float(th0))
         if r.law not in LEADER_LAWS:
             self.role = ROLE_ALONE
         else:
@@ -95,8 +97,6 @@ class NavRobotNode(PeerInbox):
         self.finished: str | None = None
         self.goal_step = False  # the current segment ends at the goal
         if r.law == "vff":  # Ch. 11: a scan every sojourn interval, the source/sink field between
-            from agents.nav.vff import VffParams
-
             self.vff = VffParams(eps=r.eps, r=max(r.r_body, 1e-3), n_particles=r.n_particles, k_goal=r.k_goal,
                                  psi_rule=r.psi_rule, psi0=r.psi0)
             self.period = max(1, int(math.ceil(r.sojourn / sc.dt - 1e-9)))
@@ -273,6 +273,7 @@ class NavRobotNode(PeerInbox):
             if self.hold_left <= 0:
                 self.state = "drive"
         if self.state == "drive" and self.role != ROLE_FOLLOWER:
+            assert self.target_idx is not None  # set with the step that led to "drive"
             tgt = self.path[self.target_idx]
             if math.hypot(tgt[0] - self.pose[0], tgt[1] - self.pose[1]) <= REACHED_TOL:
                 self.reached = self.target_idx
@@ -307,8 +308,8 @@ class NavRobotNode(PeerInbox):
                 self.target_idx = None
         if self.target_idx is None:
             nxt = self.reached + 1
-            if nxt in self.path and self.pred_reached > nxt and self.pred_xy is not None and \
-                    math.hypot(self.path[nxt][0] - self.pred_xy[0], self.path[nxt][1] - self.pred_xy[1]) >= self.min_sep:
+            if nxt in self.path and self.pred_reached > nxt and self.pred_xy is not None and math.hypot(
+                    self.path[nxt][0] - self.pred_xy[0], self.path[nxt][1] - self.pred_xy[1]) >= self.min_sep:
                 self.target_idx = nxt
         if self.target_idx is None:
             return 0.0, 0.0
@@ -340,3 +341,9 @@ class NavRobotNode(PeerInbox):
                 **({"outside_11_12": self.outside_11_12,
                     "min_d_min": None if not math.isfinite(self.min_dmin) else round(self.min_dmin, 9)}
                    if self.law == "vff" else {})}
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.RobotNode] = NavRobotNode

@@ -111,7 +111,8 @@ def attraction(robot: np.ndarray, particles: np.ndarray) -> np.ndarray:
     return np.sum(attraction_terms(robot, particles), axis=0) if len(particles) else np.zeros(2)
 
 
-def sink_particles(hits: np.ndarray, p: VffParams, robot: np.ndarray | None = None) -> tuple[np.ndarray, list[list[int]]]:
+def sink_particles(hits: np.ndarray, p: VffParams,
+                   robot: np.ndarray | None = None) -> tuple[np.ndarray, list[list[int]]]:
     """(11.3), (11.5): n − 1 particles evenly along each passable gap between angularly consecutive
     visible obstacles (from the end ℘n of one to the start ℘1 of the next). With ``robot`` given, a
     gap whose free sweep seen from the robot is π or more gets none (its chord would run on the

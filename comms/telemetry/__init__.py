@@ -10,7 +10,7 @@ are in its own module (intercept.py, igd.py, nav.py), and blueprint.py has the l
 from __future__ import annotations
 
 from comms.telemetry.core import APP_ID, LINK_COLOURS, TelemetryCore, exit_if_stuck
-from comms.telemetry.files import merge, recording_ids, read_entities, rerun_exe, timeline_max, verify
+from comms.telemetry.files import merge, read_entities, recording_ids, rerun_exe, timeline_max, verify
 
 #: A process's Rerun stream without a kind's logging calls (a kind's own class adds them:
 #: picket/kinds.py names it, e.g. comms.telemetry.igd.IgdTelemetry).

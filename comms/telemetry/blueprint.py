@@ -12,8 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import rerun.blueprint
 
 #: what each view class draws (archetype names as the .rrd columns spell them)
 DRAWS = {"map": ("Points2D", "LineStrips2D", "Boxes2D", "Ellipses2D", "Arrows2D"),
@@ -61,16 +65,15 @@ def framed(maps: tuple[View, ...], pts: np.ndarray, margin: float = 0.1) -> tupl
     return tuple(replace(v, bounds=b) for v in maps)
 
 
-def build(layout: Layout):
+def build(layout: Layout) -> rerun.blueprint.Blueprint:
     """The rerun blueprint of a layout."""
-    import rerun.blueprint as rrb
-
-    import rerun as rr
+    import rerun as rr  # noqa: PLC0415 - rerun takes ~0.5 s to import; not every process records
+    import rerun.blueprint as rrb  # noqa: PLC0415 - rerun takes ~0.5 s to import; not every process records
 
     make = {"map": rrb.Spatial2DView, "series": rrb.TimeSeriesView, "text": rrb.TextLogView}
 
-    def one(v: View):
-        kw: dict = {}
+    def one(v: View) -> rrb.View:
+        kw: dict[str, Any] = {}
         if v.hide_labels:
             kw["overrides"] = {e: getattr(rr, arch).from_fields(show_labels=False) for e, arch in v.hide_labels}
         if v.bounds is not None:  # the maps are drawn with y flipped (y up): flip the range too
@@ -119,14 +122,14 @@ def matches(contents: tuple[str, ...] | list[str], origin: str, path: str) -> bo
 def read_views(path: Path) -> list[View]:
     """The views of the blueprint stored in a recording file (RrdReader: class, name, origin and
     the filter rules), in no particular order."""
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # noqa: PLC0415 - rerun takes ~0.5 s to import; only a reader needs it
 
     r = RrdReader(str(path))
     stores = r.blueprints()
     if not stores:
         return []
     inv = {v: k for k, v in CLASS_ID.items()}
-    heads: dict[str, dict[str, object]] = {}
+    heads: dict[str, dict[str, list[str]]] = {}  # view -> column -> its last cell (cells are lists)
     for c in r.stream(store=stores[-1]):
         e = c.entity_path
         if not e.startswith("/view/"):
@@ -143,16 +146,21 @@ def read_views(path: Path) -> list[View]:
                     d[name] = vals[-1]
     out = []
     for d in heads.values():
-        one = lambda k: (d.get(k) or [""])[0]  # noqa: E731 — cells are lists
-        out.append(View(inv.get(one("cls"), one("cls")), one("name"), one("origin") or "/",
+        cls = _first(d, "cls")
+        out.append(View(inv.get(cls, cls), _first(d, "name"), _first(d, "origin") or "/",
                         tuple(d.get("contents") or ())))
     return out
+
+
+def _first(cells: dict[str, list[str]], column: str) -> str:
+    """The first value of a view's cell of ``column`` ("" when it has none)."""
+    return (cells.get(column) or [""])[0]
 
 
 def archetypes(path: Path) -> dict[str, set[str]]:
     """Entity path -> the archetypes it has data of (non-empty, non-static rows or static rows of
     a drawable), read with RrdReader from the recording (not the blueprint) store."""
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # noqa: PLC0415 - rerun takes ~0.5 s to import; only a reader needs it
 
     r = RrdReader(str(path))
     rec = [s for s in r.recordings() if s.kind == "recording"]

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -120,11 +122,11 @@ class TelemetryCore:
         self.stopped: str | None = None  # why the recording stopped early (a nearly full disk)
         if not self.enabled:
             return
-        import rerun as rr
+        import rerun as rr  # noqa: PLC0415 - rerun takes ~0.5 s to import; not every process records
 
         self.rr = rr
         self.rec = _TimedStream(rr.RecordingStream(APP_ID, recording_id=run_id))
-        sinks = []
+        sinks: list[rr.FileSink | rr.GrpcSink] = []
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             # No footer on a part: the footer's manifest (one entry per chunk) is held in memory
@@ -278,7 +280,7 @@ class TelemetryCore:
             self.text(f"{base}/decisions", f"tick {self.tick}: {self.node} {note}")
 
     # ---- blueprint
-    def send_views(self, layout: "bp.Layout") -> None:
+    def send_views(self, layout: bp.Layout) -> None:
         """Send the run's blueprint (the world process does, once)."""
         if self.rec is None:
             return
@@ -292,8 +294,6 @@ class TelemetryCore:
         verifies) and ``exit_now`` tells the process shell to end with os._exit."""
         if self.rec is None:
             return
-        import threading
-
         self.flush_columns()
         rec, self.rec = self.rec, None
         try:

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import functools
 import os
+import shutil
 import sys
 from pathlib import Path
+
+from picket.proc import die_with_parent_pid
 
 
 def rerun_exe() -> str:
     """The rerun CLI of this environment (the venv's, else the one on PATH)."""
-    import shutil
-
     exe = Path(sys.executable).with_name("rerun")
     return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
 
@@ -20,10 +22,7 @@ def merge(parts: list[Path], out: Path, timeout: float = 120.0) -> None:
     renamed over ``out``. On any failure — the CLI's, a full disk, a signal, ``timeout`` — the
     child is killed and the ``.tmp`` removed before the error goes on; the child also dies with
     this process (PR_SET_PDEATHSIG), so a killed launcher leaves no merge behind."""
-    import functools
-    import subprocess
-
-    from picket.proc import die_with_parent_pid
+    import subprocess  # noqa: PLC0415 - ~10 ms to import; every process imports comms.telemetry
 
     tmp = out.with_suffix(".rrd.tmp")
     p = subprocess.Popen([rerun_exe(), "rrd", "merge", *map(str, parts), "-o", str(tmp)],
@@ -45,7 +44,7 @@ def merge(parts: list[Path], out: Path, timeout: float = 120.0) -> None:
 
 def verify(path: Path) -> tuple[bool, str]:
     """``rerun rrd verify`` on a file: (ok, output)."""
-    import subprocess
+    import subprocess  # noqa: PLC0415 - ~10 ms to import; every process imports comms.telemetry
 
     p = subprocess.run([rerun_exe(), "rrd", "verify", str(path)],
                        capture_output=True, text=True, timeout=120, start_new_session=True)
@@ -54,7 +53,7 @@ def verify(path: Path) -> tuple[bool, str]:
 
 def read_entities(path: Path) -> dict[str, int]:
     """Entity path -> number of rows, read back with rerun's RrdReader (tests, reports)."""
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # noqa: PLC0415 - rerun takes ~0.5 s to import; only a reader needs it
 
     r = RrdReader(str(path))
     out: dict[str, int] = {}
@@ -67,7 +66,7 @@ def timeline_max(path: Path, timeline: str, recording_id: str | None = None) -> 
     """The largest value of a sequence timeline over every chunk of a recording file (or of one
     recording in it), read with rerun's RrdReader; None if nothing was logged on it. Works on a
     file without a footer (a hub stopped by a signal)."""
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # noqa: PLC0415 - rerun takes ~0.5 s to import; only a reader needs it
 
     best = None
     for c in RrdReader(str(path)).stream():
@@ -81,6 +80,6 @@ def timeline_max(path: Path, timeline: str, recording_id: str | None = None) -> 
 
 
 def recording_ids(path: Path) -> list[str]:
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # noqa: PLC0415 - rerun takes ~0.5 s to import; only a reader needs it
 
     return [s.recording_id for s in RrdReader(str(path)).recordings()]

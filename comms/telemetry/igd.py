@@ -16,12 +16,12 @@ Entities
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import TelemetryCore, BLUE, GREY, ORANGE, RED
+from comms.telemetry.core import BLUE, GREY, ORANGE, RED, TelemetryCore
 from comms.telemetry.intercept import events_view, intruder_targets, links_view, per_robot, robot_tabs, swarm_map
 from picket import nodes
 
@@ -42,8 +42,8 @@ def layout(n: int, width: float = 0.0, height: float = 0.0, m: int = 0) -> Layou
     return Layout(maps, side)
 
 
-class IgdLog:
-    """Mixin of IgdTelemetry: what the IGD world and robots log."""
+class IgdLog(TelemetryCore):
+    """What the IGD world and robots log: IgdTelemetry's calls beyond the core."""
 
     def igd_static(self, corridor: Any, n_robots: int, n_intruders: int = 0) -> None:
         if self.rec is None:
@@ -125,3 +125,9 @@ class IgdLog:
 
 class IgdTelemetry(IgdLog, TelemetryCore):
     """The Rerun stream of an IGD run's process: the core and this kind's logging calls."""
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.TelemetryStream] = IgdTelemetry

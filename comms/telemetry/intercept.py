@@ -18,11 +18,12 @@ Entities
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
+from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED, TelemetryCore
 from picket import nodes
 
 #: robots that get a "belief against truth" tab of their own (the map shows them all)
@@ -70,15 +71,16 @@ def layout(n: int, frame: np.ndarray | None = None, m: int = 0) -> Layout:
     maps = (swarm_map("Map: truth, threats, comms", n, threats),) \
         + robot_tabs(n, ("/world/S", "/world/region"))
     maps = framed(maps, frame) if frame is not None else maps
-    side = (View("series", "W and margin ε − W", "/metrics", ("+ $origin/W/**", "+ $origin/margin/**", "+ $origin/eps")),
+    side = (View("series", "W and margin ε − W", "/metrics",
+                 ("+ $origin/W/**", "+ $origin/margin/**", "+ $origin/eps")),
             View("series", "Laws: M-, M+, u", "/agents", per_robot(n, "law")),
             View("series", "Belief age of neighbour values (ticks)", "/agents", per_robot(n, "staleness")),
             links_view(), events_view())
     return Layout(maps, side)
 
 
-class InterceptLog:
-    """Mixin of InterceptTelemetry: what the Ch. 3–6 world and robots log."""
+class InterceptLog(TelemetryCore):
+    """What the Ch. 3–6 world and robots log: InterceptTelemetry's calls beyond the core."""
 
     def world_static(self, region_outline: np.ndarray, curve_pts: np.ndarray, eps: float,
                      n_robots: int = 0, n_intruders: int = 0, groups: list[int] | None = None,
@@ -164,3 +166,9 @@ class InterceptLog:
 
 class InterceptTelemetry(InterceptLog, TelemetryCore):
     """The Rerun stream of an intercepting or siege run's process: the core and this kind's logging calls."""
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.TelemetryStream] = InterceptTelemetry

@@ -16,12 +16,12 @@ Entities
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from comms.telemetry.blueprint import Layout, View, framed
-from comms.telemetry.core import TelemetryCore, BLUE, GREEN, GREY, ORANGE, RED
+from comms.telemetry.core import BLUE, GREEN, GREY, ORANGE, RED, TelemetryCore
 from comms.telemetry.intercept import events_view, links_view, per_robot, robot_tabs
 from picket import nodes
 
@@ -46,8 +46,8 @@ def layout(n: int, law: str, frame: np.ndarray | None = None) -> Layout:
     return Layout(maps, side)
 
 
-class NavLog:
-    """Mixin of NavTelemetry: what the obstacle-navigation world and robots log."""
+class NavLog(TelemetryCore):
+    """What the obstacle-navigation world and robots log: NavTelemetry's calls beyond the core."""
 
     def nav_static(self, core: Any) -> None:
         """The obstacles (outlines, labelled o0, o1, …), the goals, the robots' style."""
@@ -91,9 +91,10 @@ class NavLog:
                 self._col(f"metrics/clearance/r{i + 1}", "scalars").add(t, core.now_clear[i])
             self._col("metrics/min_clearance", "scalars").add(t, [float(core.now_clear.min())])
         if t % 10 == 0:
-            tr = getattr(self, "_ntrails", None)
+            tr: list[list[list[float]]] | None = getattr(self, "_ntrails", None)
             if tr is None:
-                tr = self._ntrails = [[] for _ in range(core.n)]
+                tr = [[] for _ in range(core.n)]
+                self._ntrails = tr
             for i in range(core.n):
                 tr[i].append(core.xy[i].tolist())
             self.rec.log("world/paths", self.rr.LineStrips2D([np.asarray(p) for p in tr if len(p) >= 2],
@@ -108,12 +109,13 @@ class NavLog:
         base = f"agents/{self.node}"
         ok = np.isfinite(hits[:, 0])
         o = np.asarray(xy, float)
-        self.rec.log(f"{base}/rays", rr.LineStrips2D([np.asarray([o, h]) for h in hits[ok]], colors=[(250, 200, 60, 90)],
-                                                     radii=0.005))
+        self.rec.log(f"{base}/rays", rr.LineStrips2D([np.asarray([o, h]) for h in hits[ok]],
+                                                     colors=[(250, 200, 60, 90)], radii=0.005))
         self.rec.log(f"{base}/hits", rr.Points2D(hits[ok], radii=0.02, colors=[ORANGE]))
-        sw = getattr(self, "_switch_pts", None)
+        sw: list[list[float]] | None = getattr(self, "_switch_pts", None)
         if sw is None:
-            sw = self._switch_pts = []
+            sw = []
+            self._switch_pts = sw
         sw.append(o.tolist())
         self.rec.log(f"{base}/switching_points", rr.Points2D(np.asarray(sw), radii=0.05, colors=[RED]))
         self.rec.log(f"{base}/plan", rr.Arrows2D(origins=[o], vectors=[np.asarray(step.target) - o],
@@ -166,3 +168,9 @@ class NavLog:
 
 class NavTelemetry(NavLog, TelemetryCore):
     """The Rerun stream of an obstacle-navigation run's process: the core and this kind's logging calls."""
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.TelemetryStream] = NavTelemetry

@@ -4,7 +4,7 @@
                  [--no-rerun] [--json] [--out DIR]
 
 1. **Comms floor** — the Zenoh round trip between two processes through a loopback router and
-   MAVLink encode/decode µs per frame (``launch_scripts/bench_comms.py``).
+   MAVLink encode/decode µs per frame (``launch_scripts/bench/bench_comms.py``).
 2. **Lock-step scale** — ``--repeat`` runs per N (each N's figures are its median run's) of the
    intercept scenario (Ch. 3–4: one robot per 4 m of a straight boundary,
    a 16-m deep region, one intruder walking waypoints so the run never ends early) at fixed
@@ -16,7 +16,7 @@
    including the Zenoh router's threads), the peak RSS of each process (ru_maxrss) and of the
    whole run (the sum of VmRSS of every process, sampled every 0.2 s). The growth exponent of
    frames per tick against N is the least-squares slope of log(frames/tick) on log N. Each run is
-   followed by its **null-protocol floor** (launch_scripts/floor.py, comms/floor.py): the same
+   followed by its **null-protocol floor** (launch_scripts/bench/floor.py, comms/floor.py): the same
    processes, router, session config and lease exchanging bare payloads with no MAVLink, law or
    physics; ``tick / floor`` and ``CPU / floor`` are the median runs' ratios.
 3. **Rerun** — the N = 10 run again with telemetry on (every process logs to its part file,
@@ -33,6 +33,7 @@ test: minutes.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -45,7 +46,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.outdir import help_text, out_file
+from launch_scripts import exits
+from launch_scripts.bench import bench_comms
+from launch_scripts.bench.soak import _children, _rss_kib
+from launch_scripts.run.outdir import help_text, out_file
+from launch_scripts.sweep import sweep
+from picket.proc import end_group
 
 DT = 0.05
 #: the file ``--out DIR`` writes: DIR/bench.json
@@ -109,8 +115,6 @@ class _RssSampler(threading.Thread):
         self.stop = threading.Event()
 
     def run(self) -> None:
-        from launch_scripts.soak import _children, _rss_kib
-
         while not self.stop.is_set():
             pids = [self.root] + _children(self.root)
             tot = sum(v for v in (_rss_kib(p) for p in pids) if v)
@@ -144,9 +148,10 @@ def run_scale(n: int, ticks: int, telemetry: bool, workdir: Path) -> dict[str, A
         if p.poll() is None:
             os.killpg(p.pid, 9)
             p.wait()
+        end_group(p.pid)  # a child that outlived the run: bench returns only once it is gone
     wall = time.monotonic() - t0
     run_dirs = list((d / "runs").glob("*/summary.json"))
-    if not run_dirs or p.returncode != 0:
+    if not run_dirs or p.returncode != exits.OK:
         raise RuntimeError(f"bench run N={n} failed (exit {p.returncode}): {(err or '').strip()[-400:]}")
     run_dir = run_dirs[0].parent
     s = json.loads(run_dirs[0].read_text())
@@ -210,10 +215,10 @@ def lease_of(n: int) -> float:
 
 
 def run_floor(n: int, ticks: int, workdir: Path) -> dict[str, Any]:
-    """One null-protocol run (launch_scripts/floor.py) with the bench run's process count, router,
+    """One null-protocol run (launch_scripts/bench/floor.py) with the bench run's process count, router,
     session config and lease; its figures."""
     d = workdir / f"floor_n{n}"
-    argv = [sys.executable, "-m", "launch_scripts.floor", str(n), str(ticks), "--out", str(d),
+    argv = [sys.executable, "-m", "launch_scripts.bench.floor", str(n), str(ticks), "--out", str(d),
             "--lease", str(lease_of(n))]
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -222,7 +227,8 @@ def run_floor(n: int, ticks: int, workdir: Path) -> dict[str, Any]:
         if p.poll() is None:
             os.killpg(p.pid, 9)
             p.wait()
-    if p.returncode != 0:
+        end_group(p.pid)  # a floor node that outlived the floor's parent
+    if p.returncode != exits.OK:
         raise RuntimeError(f"floor run N={n} failed (exit {p.returncode}): {(err or '').strip()[-400:]}")
     return json.loads(out.strip().splitlines()[-1])
 
@@ -239,14 +245,10 @@ def growth_exponent(ns: list[int], ys: list[float]) -> float | None:
 
 
 def igd_table(seeds: int, jobs: int, workdir: Path) -> dict[str, Any]:
-    from launch_scripts.sweep import sweep
-
-    exp = Path(__file__).resolve().parent.parent / "experiments" / "igd_table71.toml"
+    exp = Path(__file__).resolve().parents[2] / "experiments" / "igd_table71.toml"
     t0 = time.monotonic()
     sd = sweep(exp, out=workdir / "igd", jobs=jobs, quiet=True, seeds=seeds)
     wall = time.monotonic() - t0
-    import csv
-
     rows = list(csv.DictReader(open(sd / "results.csv", newline="")))
     out = {"experiment": "igd_table71", "seeds": seeds, "jobs": jobs, "runs": len(rows),
            "finished": sum(r["status"] == "finished" for r in rows),
@@ -298,8 +300,6 @@ def _median(runs: list[dict[str, Any]]) -> tuple[dict[str, Any], list[dict[str, 
 
 def bench(sizes: list[int], ticks: int, igd_seeds: int, jobs: int, pings: int, frames: int,
           do_igd: bool, do_rerun: bool, repeat: int = 3, log: Any = sys.stderr) -> dict[str, Any]:
-    from launch_scripts import bench_comms
-
     res: dict[str, Any] = {
         "benchmark": "picket bench", "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
@@ -364,7 +364,8 @@ def verdict(res: dict[str, Any]) -> dict[str, Any]:
 
 def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
     c = res["comms"]
-    print(f"machine: {res['machine']['cpus']} cpus, {res['machine']['platform']}, Python {res['machine']['python']}", file=f)
+    m = res["machine"]
+    print(f"machine: {m['cpus']} cpus, {m['platform']}, Python {m['python']}", file=f)
     print(f"comms floor: Zenoh round trip p50 {c['rtt_p50_us']:.0f} µs (p90 {c['rtt_p90_us']:.0f}, "
           f"p99 {c['rtt_p99_us']:.0f}); NEIGHBOUR_STATE signed encode {c['encode_signed_us']:.1f} µs, "
           f"decode {c['decode_signed_us']:.1f} µs", file=f)
@@ -383,8 +384,9 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
     print_floor(res, f)
     for r in res["scale"]:
         if not r.get("same_digest_all_runs", True):
-            why = "; ".join(f"{x['ticks_per_s']:.0f} ticks/s: digest {(x['digest'] or '')[:8]}, lost {x['lost'] or 'none'}, "
-                            f"commands missing {sum(x['missing_commands'].values())}" for x in r.get("runs", []))
+            why = "; ".join(f"{x['ticks_per_s']:.0f} ticks/s: digest {(x['digest'] or '')[:8]}, "
+                            f"lost {x['lost'] or 'none'}, commands missing {sum(x['missing_commands'].values())}"
+                            for x in r.get("runs", []))
             print(f"N = {r['n']}: the runs' trajectories differ ({why})", file=f)
     g = res["growth_exponent"]
     fmt = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
@@ -441,10 +443,10 @@ def main(argv: list[str] | None = None) -> int:
         sizes = sorted({int(x) for x in a.sizes.split(",") if x.strip()})
     except ValueError:
         print(f"picket bench: error: --sizes must be a comma list of integers, not {a.sizes!r}", file=sys.stderr)
-        return 2
+        return exits.BAD_INPUT
     if not sizes or min(sizes) < 3 or a.ticks < 1 or a.repeat < 1:
         print("picket bench: error: --sizes must be >= 3 (k = 1 < N/2), --ticks and --repeat >= 1", file=sys.stderr)
-        return 2
+        return exits.BAD_INPUT
     res = bench(sizes, a.ticks, a.igd_seeds, a.jobs, a.pings, a.frames, not a.no_igd, not a.no_rerun, a.repeat)
     if a.json:
         print(json.dumps(res, indent=1))
@@ -452,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
         print_table(res)
     if out is not None:
         out.write_text(json.dumps(res, indent=1))
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

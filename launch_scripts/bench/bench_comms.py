@@ -24,9 +24,18 @@ import statistics
 import subprocess
 import sys
 import time
+import timeit
 from typing import Any
 
-from launch_scripts.outdir import help_text, out_file
+from comms import codec
+from comms import mavlink as M
+from comms.link import ZenohTransport
+from comms.mavlink import mav
+from comms.session import ZenohEndpoints, open_session
+from launch_scripts import exits
+from launch_scripts.run.outdir import help_text, out_file
+from launch_scripts.run.router import free_port
+from picket.proc import end_group
 
 PING, PONG = "picket/bench/ping", "picket/bench/pong"
 #: the file ``--out DIR`` writes: DIR/bench_comms.json
@@ -34,9 +43,6 @@ OUT_NAME = "bench_comms.json"
 
 
 def _frame_costs(n: int) -> dict[str, float]:
-    from comms import mavlink as M
-    from comms.mavlink import mav
-
     key = bytes(range(32))
     out: dict[str, float] = {}
     for name, enc, dec in (("unsigned", M.Encoder(2), M.Decoder()),
@@ -60,12 +66,6 @@ def codec_against_pymavlink(n: int = 20000, repeat: int = 5) -> dict[str, float]
     """µs per NEIGHBOUR_STATE frame, best of ``repeat`` × ``n`` calls in this process: pymavlink's
     ``MAVLink_message.pack`` / ``MAVLink.decode`` against the compiled codec's ``pack`` / ``unpack``
     (comms/codec.py), unsigned and signed (the receiver's replay state cleared before each call)."""
-    import timeit
-
-    from comms import codec
-    from comms import mavlink as M
-    from comms.mavlink import mav
-
     key = bytes(range(32))
     msg = mav.MAVLink_neighbour_state_message(1, 1, 0, 1.5, 2.5, -3.5, 0.25, 0.5)
     lay = M.LAYOUTS[msg.id]
@@ -82,20 +82,17 @@ def codec_against_pymavlink(n: int = 20000, repeat: int = 5) -> dict[str, float]
 
         def best(f: Any) -> float:
             return round(min(timeit.repeat(f, number=n, repeat=repeat)) / n * 1e6, 3)
-        out[f"pymavlink_encode_{name}_us"] = best(lambda: msg.pack(ref))
-        out[f"codec_encode_{name}_us"] = best(lambda: codec.pack(lay, msg, 0, 2, 1, sg))
-        out[f"pymavlink_decode_{name}_us"] = best(lambda: (rx.signing.stream_timestamps.clear(),
-                                                           rx.decode(bytearray(frame))))
-        out[f"codec_decode_{name}_us"] = best(lambda: (mine.stream_timestamps.clear(),
-                                                       codec.unpack(M.LAYOUTS, frame, mine, mav.MAVLink_header)))
+        out[f"pymavlink_encode_{name}_us"] = best(lambda: msg.pack(ref))  # noqa: B023 - timed at once, in this iteration
+        out[f"codec_encode_{name}_us"] = best(lambda: codec.pack(lay, msg, 0, 2, 1, sg))  # noqa: B023 - timed at once, in this iteration
+        out[f"pymavlink_decode_{name}_us"] = best(lambda: (rx.signing.stream_timestamps.clear(),  # noqa: B023 - timed at once, in this iteration
+                                                           rx.decode(bytearray(frame))))  # noqa: B023 - timed at once, in this iteration
+        out[f"codec_decode_{name}_us"] = best(lambda: (mine.stream_timestamps.clear(),  # noqa: B023 - timed at once, in this iteration
+                                                       codec.unpack(M.LAYOUTS, frame, mine, mav.MAVLink_header)))  # noqa: B023 - timed at once, in this iteration
     return out
 
 
 def _pong(endpoint: str) -> int:
-    from comms.link import ZenohTransport
-    from comms.session import ZenohEndpoints, open_session
-
-    q: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
+    q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     with open_session(ZenohEndpoints(connect=(endpoint,), mode="client")) as s:
         tr = ZenohTransport(s)
         tr.subscribe(PING, lambda _k, p: q.put(p))
@@ -106,25 +103,19 @@ def _pong(endpoint: str) -> int:
                 break
             tr.publish(PONG, p)
         tr.close()
-    return 0
+    return exits.OK
 
 
 def _rtt(pings: int) -> dict[str, Any]:
-    from comms import mavlink as M
-    from comms.link import ZenohTransport
-    from comms.mavlink import mav
-    from comms.session import ZenohEndpoints, open_session
-    from launch_scripts.router import free_port
-
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
-    q: "queue.SimpleQueue[bytes]" = queue.SimpleQueue()
+    q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     enc = M.Encoder(2, signing=M.new_signing(bytes(range(32))), clock=M.SigningClock())
     payload = enc.pack(mav.MAVLink_neighbour_state_message(1, 1, 0, 1.5, 2.5, -3.5, 0.25, 0.5))
     with open_session(ZenohEndpoints(listen=(ep,), mode="router")) as s:
         tr = ZenohTransport(s)
         tr.subscribe(PONG, lambda _k, p: q.put(p))
-        child = subprocess.Popen([sys.executable, "-m", "launch_scripts.bench_comms", "--pong", ep],
+        child = subprocess.Popen([sys.executable, "-m", "launch_scripts.bench.bench_comms", "--pong", ep],
                                  stdin=subprocess.DEVNULL, start_new_session=True)
         try:
             deadline = time.monotonic() + 30
@@ -151,6 +142,7 @@ def _rtt(pings: int) -> dict[str, Any]:
             if child.poll() is None:
                 child.kill()
                 child.wait(5)
+            end_group(child.pid)
             tr.close()
     rtts.sort()
 
@@ -183,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{res[f'pymavlink_decode_{k}_us']:.2f} → {res[f'codec_decode_{k}_us']:.2f} µs")
     if out is not None:
         out.write_text(json.dumps(res, indent=1))
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

@@ -32,18 +32,21 @@ import time
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.outdir import help_text, out_file
+from launch_scripts import exits
+from launch_scripts.run.outdir import help_text, out_file
+from launch_scripts.sweep import remote
+from launch_scripts.sweep.cluster import Cluster
+from launch_scripts.sweep.experiment import read_experiment, tasks_of
+from launch_scripts.sweep.runner import prepare, run_tasks, write_tables
 
 OUT_NAME = "bench_sweep.json"
 TRIVIAL = 400  # tasks that do nothing, to time the cluster path's per-task cost
-DEFAULT = Path(__file__).resolve().parent.parent / "experiments" / "igd_table71.toml"
+DEFAULT = Path(__file__).resolve().parents[2] / "experiments" / "igd_table71.toml"
 
 
 def _writes(sd: Path) -> dict[str, float]:
     """What the driver writes per row on a cluster: the packed run directory (bytes, mean) and
     the time to unpack it into place (ms, mean), over this sweep's run directories."""
-    from launch_scripts.sweep import remote
-
     sizes, times = [], []
     with tempfile.TemporaryDirectory(prefix="picket-bench-unpack-") as td:
         for i, rd in enumerate(sorted(p for p in (sd / "runs").iterdir() if p.is_dir())):
@@ -58,9 +61,6 @@ def _writes(sd: Path) -> dict[str, float]:
 
 def measure(path: Path, seeds: int, config: str, out: Path) -> dict[str, Any]:
     """One configuration's figures (module docstring), its sweep written under ``out``."""
-    from launch_scripts.sweep.experiment import read_experiment, tasks_of
-    from launch_scripts.sweep.runner import prepare, run_tasks, write_tables
-
     ld = read_experiment(path, seeds)
     sd = prepare(ld, out, False, None, ("csv",), None)
     tasks = tasks_of(ld)
@@ -69,8 +69,6 @@ def measure(path: Path, seeds: int, config: str, out: Path) -> dict[str, Any]:
     if config.startswith("pool:"):
         jobs = int(config[len("pool:"):])
     else:
-        from launch_scripts.sweep.cluster import Cluster
-
         cl = Cluster(config)
     t1 = time.monotonic()
     extra: dict[str, Any] = {}
@@ -117,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     figures = {"experiment": str(a.experiment), "seeds": a.seeds, "cores": os.cpu_count(), "configs": res}
     if a.out:
         out_file(a.out, OUT_NAME).write_text(json.dumps(figures, indent=1))
-    return 0 if all(m["same_table"] and not m["failed"] for m in res) else 1
+    return exits.OK if all(m["same_table"] and not m["failed"] for m in res) else exits.FAILED
 
 
 if __name__ == "__main__":

@@ -1,9 +1,9 @@
 """The null-protocol floor of a lock-step run, with the launcher's topology (comms/floor.py).
 
-    python -m launch_scripts.floor N TICKS --out DIR [--lease S]
+    python -m launch_scripts.bench.floor N TICKS --out DIR [--lease S]
 
 This process plays the launcher: it opens the run's Zenoh router on a free loopback port with
-the launcher's own function (launch_scripts/router.py) and lease, and starts the world, N robots
+the launcher's own function (launch_scripts/run/router.py) and lease, and starts the world, N robots
 and one intruder as child processes, clients of that router — the process count of ``picket
 run`` on the bench scenario. Writes ``DIR/floor.json``: ticks/s of the world's loop, and CPU per
 tick of each kind of process (the launcher's from the spawn of its children on: the router's
@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from launch_scripts import exits
+from launch_scripts.run import router
 from picket.proc import usage
 
 OUT_NAME = "floor.json"
@@ -34,8 +36,6 @@ def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
 
 def run(n: int, ticks: int, out: Path, lease_s: float, timeout: float = 600.0) -> dict[str, Any]:
     """One floor run of ``n`` robots for ``ticks`` ticks; its figures (also in ``out/floor.json``)."""
-    from launch_scripts import router
-
     out.mkdir(parents=True, exist_ok=True)
     rid = f"floor{os.getpid()}"
     lease_ms = int(round(lease_s * 1000))
@@ -45,13 +45,14 @@ def run(n: int, ticks: int, out: Path, lease_s: float, timeout: float = 600.0) -
     base = [sys.executable, "-m", "comms.floor"]
     common = ["--run-id", rid, "--endpoints", ep, "--out", str(out)]
     cpu_spawn = usage()["cpu_s"]
-    kids = {"world": _spawn(base + ["world", *common, "--names", ",".join(names), "--ticks", str(ticks),
-                                    "--deadline", str(max(60.0, 3.0 * n))], out / "world.log")}
-    for i, nm in enumerate(names, start=1):
-        idx = i if nm.startswith("r") else 0
-        kids[nm] = _spawn(base + ["node", *common, "--name", nm, "--index", str(idx), "--n", str(n)],
-                          out / f"{nm}.log")
-    try:
+    kids: dict[str, subprocess.Popen] = {}
+    try:  # a failed spawn too ends the children already started
+        kids["world"] = _spawn(base + ["world", *common, "--names", ",".join(names), "--ticks", str(ticks),
+                                       "--deadline", str(max(60.0, 3.0 * n))], out / "world.log")
+        for i, nm in enumerate(names, start=1):
+            idx = i if nm.startswith("r") else 0
+            kids[nm] = _spawn(base + ["node", *common, "--name", nm, "--index", str(idx), "--n", str(n)],
+                              out / f"{nm}.log")
         end = time.monotonic() + timeout
         for nm, p in kids.items():
             p.wait(timeout=max(1.0, end - time.monotonic()))
@@ -83,14 +84,14 @@ def _figures(n: int, ticks: int, out: Path, cpu_launcher: float) -> dict[str, An
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m launch_scripts.floor", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.bench.floor", description=__doc__.split("\n\n")[0])
     ap.add_argument("n", type=int)
     ap.add_argument("ticks", type=int)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--lease", type=float, default=1.0, help="s, the sessions' lease (the scenario's runtime.lease)")
     a = ap.parse_args(argv)
     print(json.dumps(run(a.n, a.ticks, a.out, a.lease)))
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

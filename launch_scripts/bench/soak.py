@@ -25,7 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.outdir import help_text, out_file
+from launch_scripts import exits
+from launch_scripts.run.outdir import help_text, out_file
 
 #: the file ``--out DIR`` writes: DIR/soak.json
 OUT_NAME = "soak.json"
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'all':10s} {r['total_start_kib'] / 1024 if r['total_start_kib'] else 0:12.1f} "
           f"{(r['total_end_kib'] or 0) / 1024:12.1f} {'':9s} {tg:>8s}")
     print(f"target (every process and the sum < +5 %): {'met' if r['target_met'] else 'NOT met'}")
-    return 0 if r["status"] == "finished" else 1
+    return exits.OK if r["status"] == "finished" else exits.FAILED
 
 
 if __name__ == "__main__":

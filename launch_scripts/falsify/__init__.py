@@ -11,7 +11,7 @@ unit box. Each evaluation is one run of the in-process engine (the nodes, frames
 ``picket run``). The search is deterministic for a seed (CMA-ES's own seed, evaluations in a
 fixed order whatever the number of jobs).
 
-Robustness, by kind (its ``robustness`` in launch_scripts/kinds/<kind>.py):
+Robustness, by kind (its ``robustness`` in launch_scripts/outcomes/<kind>.py):
 - intercept (Ch. 3–6): the smallest interception margin ε − d over the run's crossings (Def. 3.1/
   4.1; no crossing: ε, nothing got through);
 - nav (Ch. 8–11): the smallest clearance of a planning robot at its switching steps less ε − μ0
@@ -30,15 +30,20 @@ dt/25 and as real processes, to say whether the violation survives.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from launch_scripts import exits
 from launch_scripts.falsify.problem import evaluate, free_params, objective
 from launch_scripts.falsify.search import Search, confirm, search, worst, write_worst
+from launch_scripts.sweep import table as T
+from launch_scripts.sweep.cluster import connected
 from picket.config import ConfigError
+from picket.runinfo import write_json_atomic
 
 __all__ = ["Search", "confirm", "evaluate", "falsify", "free_params", "main",
            "objective", "search", "worst", "write_worst"]
@@ -51,9 +56,6 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
     """The whole command: search (on the Dask cluster at ``cluster``, if given), write
     history.csv, worst.toml and result.json under ``<out>/<scenario name>/``, and re-run the
     worst case (here)."""
-    from launch_scripts.sweep import table as T
-    from picket.runinfo import write_json_atomic
-
     s = Search.of(path, over, bounds or {}, premise, seed, dt_factor)
     od = Path(out) / Path(path).stem
     od.mkdir(parents=True, exist_ok=True)
@@ -62,8 +64,6 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
 
     def save(h: list[dict[str, Any]]) -> None:
         T.write_csv(od / "history.csv", [{**e, "values": json.dumps(e["values"])} for e in h], cols)
-
-    from launch_scripts.sweep.cluster import connected
 
     with connected(cluster, quiet) as cl:
         history = search(s, budget, jobs, quiet, on_generation=save, cluster=cl)
@@ -89,12 +89,11 @@ def falsify(path: str | Path, over: list[str], budget: int, premise: bool = Fals
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
-
     ap = argparse.ArgumentParser(prog="picket falsify", description="search a scenario's free parameters "
                                  "for the run of least robustness (CMA-ES)")
     ap.add_argument("scenario")
-    ap.add_argument("--over", required=True, help="fields to search, comma-separated, e.g. robots.start,intruders[0].start")
+    ap.add_argument("--over", required=True,
+                    help="fields to search, comma-separated, e.g. robots.start,intruders[0].start")
     ap.add_argument("--budget", type=int, default=300, help="evaluations (runs of the in-process engine)")
     ap.add_argument("--premise", action="store_true", help="only points where the theorem's premise holds at t0")
     ap.add_argument("--bounds", action="append", default=[], metavar="FIELD=LO:HI[,LO:HI]")
@@ -103,9 +102,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cluster", default=None, metavar="ADDRESS",
                     help="evaluate each generation on a Dask cluster: tcp://HOST:8786 or local:N (docs/cluster.md)")
     ap.add_argument("--out", default="falsify", help="parent directory of the outputs")
-    ap.add_argument("--no-confirm", action="store_true", help="do not re-run the worst case at dt/5, dt/25, as processes")
+    ap.add_argument("--no-confirm", action="store_true",
+                    help="do not re-run the worst case at dt/5, dt/25, as processes")
     ap.add_argument("--dt-factor", type=int, default=1, metavar="F",
-                    help="search at the scenario's dt / F (a worst case found at a coarse dt may be a time-step artefact)")
+                    help="search at the scenario's dt / F (a worst case found at a coarse dt may be a time-step "
+                    "artefact)")
     a = ap.parse_args(argv)
     try:
         if a.budget < 1:
@@ -120,14 +121,14 @@ def main(argv: list[str] | None = None) -> int:
                       a.out, bounds, a.jobs, do_confirm=not a.no_confirm, dt_factor=a.dt_factor, cluster=a.cluster)
     except ConfigError as e:
         print(f"picket: error: {a.scenario}: {e}", file=sys.stderr)
-        return 2
+        return exits.BAD_INPUT
     except KeyboardInterrupt:
-        return 130
+        return exits.INTERRUPTED
     b = res["best"]
     if b is None:
         print(f"picket: falsify: no valid point{' where the premise holds' if a.premise else ''} in {res['evals']} "
               f"evaluations", file=sys.stderr)
-        return 1
+        return exits.FAILED
     print(f"picket: falsify: {res['evals']} evaluations in {res['wall_s']} s; {res['violations']} violate the claim"
           f"{' with the premise holding' if a.premise else ''}; worst robustness {b['robustness']:+.6f} "
           f"({b['equation']} margin {b['premise']:+.6f}); {res.get('worst_toml')}", file=sys.stderr)
@@ -139,4 +140,4 @@ def main(argv: list[str] | None = None) -> int:
               f"{'' if p.get('robustness') is None else format(p['robustness'], '+.6f')}"
               f"{' (same digest)' if p.get('same_digest') else ' (DIGEST DIFFERS)'}; the violation "
               f"{'survives' if c['survives'] else 'does not survive'}", file=sys.stderr)
-    return 0
+    return exits.OK

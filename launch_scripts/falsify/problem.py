@@ -1,48 +1,30 @@
 """The falsification problem: free parameters mapped to the unit box (a kind maps its own, e.g.
-starts on S: launch_scripts/kinds/<kind>.py), and one evaluation (a run of the in-process
+starts on S: launch_scripts/outcomes/<kind>.py), and one evaluation (a run of the in-process
 engine). See launch_scripts/falsify/__init__.py."""
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+import dataclasses
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from launch_scripts.kinds import of as outcomes
-from launch_scripts.sweep.experiment import get_path, set_path
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.outcomes.free import Free, box
+from launch_scripts.run.engine import run_inprocess
+from launch_scripts.run.launcher import validate_table
+from launch_scripts.sweep.experiment import get_path, scenario_for, set_path
 from picket import kinds
-from picket.config import ConfigError
+from picket.config import ConfigError, to_dict
+from picket.scenarios.load import resolve
 
 #: Penalties: a point whose premise fails (plus how far), a point that is not a valid scenario.
 PENALTY, INVALID = 1e3, 1e4
 
 
 # --------------------------------------------------------------------------- free parameters
-
-
-@dataclass(frozen=True)
-class Free:
-    """One field searched over: ``dim`` unit-box coordinates decoded into its value."""
-
-    path: str
-    dim: int
-    decode: Callable[[np.ndarray], Any]
-    encode: Callable[[Any], np.ndarray]
-
-
-def box(lo: np.ndarray, hi: np.ndarray) -> tuple[Callable, Callable]:
-    def dec(u: np.ndarray) -> Any:
-        v = lo + np.clip(u, 0, 1) * (hi - lo)
-        return float(v[0]) if len(v) == 1 else [float(x) for x in v]
-
-    def enc(v: Any) -> np.ndarray:
-        a = np.atleast_1d(np.asarray(v, float))
-        return np.clip((a - lo) / np.where(hi > lo, hi - lo, 1.0), 0, 1)
-
-    return dec, enc
 
 
 def _bounds_of(text: str, dim: int, path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +34,8 @@ def _bounds_of(text: str, dim: int, path: str) -> tuple[np.ndarray, np.ndarray]:
         if any(len(p) != 2 or not p[0] < p[1] for p in pairs):
             raise ValueError
     except ValueError:
-        raise ConfigError(f"--bounds {path}", f"wants LO:HI with LO < HI (one pair per coordinate), not {text!r}") from None
+        raise ConfigError(f"--bounds {path}",
+                          f"wants LO:HI with LO < HI (one pair per coordinate), not {text!r}") from None
     if len(pairs) == 1:
         pairs *= dim
     if len(pairs) != dim:
@@ -65,8 +48,6 @@ def free_params(data: dict[str, Any], sc: Any, over: list[str], bounds: dict[str
     onto S and R; any other numeric field (a number or a list of numbers, e.g. ``robots.v_max``,
     ``faults[0].start``, ``obstacles[0].centre``) within ``--bounds``, by default ±50 % of its
     value in the resolved scenario (a fault time: [0, duration])."""
-    from picket.config import to_dict
-
     resolved = to_dict(sc)
     out = []
     own = outcomes(sc).free
@@ -117,10 +98,6 @@ def scenario_with(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any
 
 
 def _load(d: dict[str, Any], base_dir: Path, seed: int) -> Any:
-    from launch_scripts.launcher import validate_table
-    from launch_scripts.sweep.experiment import scenario_for
-    from picket.scenarios.load import resolve
-
     return resolve(validate_table(scenario_for(d, {}, base_dir)), seed, base_dir)
 
 
@@ -128,10 +105,6 @@ def evaluate(data: dict[str, Any], base_dir: Path, values: dict[str, Any], seed:
              dt_factor: int = 1) -> dict[str, Any]:
     """One point: {robustness, premise, equation, valid, error}. With ``premise`` a point whose
     premise fails at t0 is not run past t0 (its robustness is None)."""
-    import dataclasses
-
-    from launch_scripts.engine import run_inprocess
-
     d = scenario_with(data, values)
     try:
         sc = _load(d, base_dir, seed)

@@ -5,19 +5,33 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+import tomli_w
 
-from launch_scripts.falsify.problem import (PENALTY, Free, _eval_task, evaluate, free_params, objective,
-                                            scenario_with, searchable)
-from launch_scripts.sweep.experiment import get_path
-from launch_scripts.kinds import section
-from picket.config import ConfigError, read_toml
-
+from launch_scripts.falsify.problem import (
+    PENALTY,
+    Free,
+    _eval_task,
+    evaluate,
+    free_params,
+    objective,
+    scenario_with,
+    searchable,
+)
+from launch_scripts.outcomes import section
+from launch_scripts.run import launcher
+from launch_scripts.run.launcher import validate_file
+from launch_scripts.sweep.experiment import get_path, scenario_for
+from picket.config import ConfigError, read_toml, to_dict
+from picket.runinfo import write_text_atomic
+from picket.scenarios.load import resolve
 
 # --------------------------------------------------------------------------- the search
 
@@ -37,10 +51,7 @@ class Search:
 
     @staticmethod
     def of(path: str | Path, over: list[str], bounds: dict[str, str], premise: bool, seed: int,
-           dt_factor: int = 1) -> "Search":
-        from launch_scripts.launcher import validate_file
-        from picket.scenarios.load import resolve
-
+           dt_factor: int = 1) -> Search:
         p = Path(path)
         data = read_toml(p, "scenario") if p.suffix != ".json" else json.loads(p.read_text())
         sc = resolve(validate_file(p), seed, p.parent)
@@ -64,8 +75,6 @@ class Search:
 
     def x0(self) -> np.ndarray:
         """The resolved scenario's own values, in the unit box: where the search starts."""
-        from picket.config import to_dict
-
         resolved = to_dict(self.sc)
         parts = []
         for f in self.free:
@@ -81,18 +90,16 @@ def search(s: Search, budget: int, jobs: int = 1, quiet: bool = False, sigma0: f
     evaluations: every evaluation, in order, as {"eval", "generation", "x", "values", ...}.
     A generation's candidates run on ``jobs`` processes here, or on ``cluster``
     (launch_scripts/sweep/cluster.py: ``Cluster``); the history is the same either way."""
-    import cma
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    import cma  # noqa: PLC0415 - cma: only to search (~3 s of imports)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: PLC0415 - rich: only once a search runs (--help stays fast)
 
     history: list[dict[str, Any]] = []
     best = math.inf
     pool = None
     if jobs > 1 and cluster is None:
-        import multiprocessing as mp
-
         pool = mp.get_context("spawn").Pool(jobs)
-    prog = Progress(TextColumn("[bold]falsify"), BarColumn(), MofNCompleteColumn(), TextColumn("best {task.fields[best]}"),
-                    TimeElapsedColumn(), disable=quiet, transient=False)
+    prog = Progress(TextColumn("[bold]falsify"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), disable=quiet, transient=False)
     try:
         with prog:
             bar = prog.add_task("evals", total=budget, best="–")
@@ -118,7 +125,8 @@ def search(s: Search, budget: int, jobs: int = 1, quiet: bool = False, sigma0: f
                     if len(X) == es.popsize:
                         es.tell(X, fs)
                     gen += 1
-                    prog.update(bar, completed=len(history), best=f"{best:+.4f}" if best < PENALTY else "(premise fails)")
+                    prog.update(bar, completed=len(history),
+                                best=f"{best:+.4f}" if best < PENALTY else "(premise fails)")
                     if on_generation is not None:
                         on_generation(history)
                 restart += 1
@@ -143,10 +151,6 @@ def worst(history: list[dict[str, Any]], premise: bool) -> dict[str, Any] | None
 def write_worst(s: Search, best: dict[str, Any], out: Path) -> Path:
     """The worst case as a scenario TOML ``picket run`` accepts (its seed pinned, plug-in paths
     absolute), with what was found in its header."""
-    import tomli_w
-
-    from launch_scripts.sweep.experiment import scenario_for
-
     d = scenario_for(scenario_with(s.data, best["values"]), {}, s.base_dir)
     d["seed"] = int(s.sc.seed)
     d["name"] = f"{str(d.get('name', 'scenario'))[:30]}_worst"
@@ -155,8 +159,6 @@ def write_worst(s: Search, best: dict[str, Any], out: Path) -> Path:
             f"{'holds' if best['premise'] is not None and best['premise'] >= 0 else 'fails'} "
             f"(margin {best['premise']:+.6f})\n" if best["premise"] is not None else "")
     p = out / "worst.toml"
-    from picket.runinfo import write_text_atomic
-
     write_text_atomic(p, head + tomli_w.dumps(d))
     return p
 
@@ -171,8 +173,6 @@ def confirm(path: Path, premise: bool, factors: tuple[int, ...] = (1, 5, 25), pr
         ev = evaluate(data, path.parent, {}, int(data.get("seed", 0)), False, f)
         out["dt"][str(f)] = {"robustness": ev["robustness"], "premise": ev["premise"], "digest": ev.get("digest")}
     if processes:
-        from launch_scripts import launcher
-
         with tempfile.TemporaryDirectory(prefix="picket-falsify-") as td:
             res = launcher.run(path, out=td, telemetry=False, quiet=True, timeout=600)
             s = res.summary

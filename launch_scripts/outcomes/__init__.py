@@ -6,10 +6,11 @@ picket/kinds.py; the sweep, the report, the CLI and falsify ask :func:`of` and n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
-from launch_scripts.kinds.metric import Metric
+from launch_scripts.outcomes.metric import Metric
 from picket import kinds
 
 #: (metric, file, y label, title); a second metric after "+" is drawn dashed with open markers
@@ -22,10 +23,11 @@ class Outcomes:
     ``brief(summary)``: the end of ``picket run``'s last line; ``extra_figures(sd, series, plt,
     tag)``: figures beyond ``figures`` (paths written); ``exact(cfg, cfg_dir)``: the headline's
     exact expectation where the seed drives only ``exact_drive`` ({"exact": bool, "p_detect", ...};
-    raises the module's NotExact), described in the report by ``exact_words`` (the variable, how, its column). For ``picket
-    falsify``: ``robustness(section, sc)`` (< 0: a counter-example), ``premise(section, sc)`` ->
-    (margin >= 0 when the theorem's premise holds, its equation), ``premise_at_t0(sc)`` (the premise
-    is known after one tick) and ``free(path, sc)`` (a field searched over its own domain, or None).
+    raises the module's NotExact), described in the report by ``exact_words`` (the variable, how,
+    its column). For ``picket falsify``: ``robustness(section, sc)`` (< 0: a counter-example),
+    ``premise(section, sc)`` -> (margin >= 0 when the theorem's premise holds, its equation),
+    ``premise_at_t0(sc)`` (the premise is known after one tick) and ``free(path, sc)`` (a field
+    searched over its own domain, or None: launch_scripts/outcomes/free.py).
     ``section`` is the kind's part of summary.json (:func:`section`), or the world's result.
     ``aliases``: names for ``--record-when`` that are not columns (each row -> value; a row's
     cells are strings as in results.csv)."""

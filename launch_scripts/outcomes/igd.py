@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.kinds import Outcomes
-from launch_scripts.sweep.figures import MARKERS, Series, axis_words, err_bars, ntxt, tex
-from launch_scripts.kinds.metric import Metric, num, when
+from launch_scripts.outcomes import Outcomes, igd_exact
+from launch_scripts.outcomes.metric import Metric, num, when
+from launch_scripts.outcomes.plot import MARKERS, Series, axis_words, err_bars, ntxt, tex
 
 COLUMNS = ("appeared", "detected", "missed", "epochs_per_full_scan", "coop_share", "noncoop_share",
            "absent_share", "appear_time", "epochs_ended", "co_locations")
@@ -31,7 +31,8 @@ def row(s: dict[str, Any]) -> dict[str, Any]:
     tot = sum(modes.values()) or 1
     return {"appeared": appeared, "detected": det, "missed": appeared - det,
             "epochs_per_full_scan": g.get("mean_epochs_per_period") or "",
-            "coop_share": round(modes.get("coop", 0) / tot, 6), "noncoop_share": round(modes.get("noncoop", 0) / tot, 6),
+            "coop_share": round(modes.get("coop", 0) / tot, 6),
+            "noncoop_share": round(modes.get("noncoop", 0) / tot, 6),
             "absent_share": round(modes.get("absent", 0) / tot, 6),
             "appear_time": ";".join(f"{x['appear']:.6f}" for x in g["intruders"]),
             "epochs_ended": g.get("epochs_ended", ""), "co_locations": g.get("co_locations", "")}
@@ -59,9 +60,7 @@ def brief(s: dict[str, Any]) -> str:
 
 
 def exact(cfg: dict[str, Any], cfg_dir: Any) -> dict[str, Any]:
-    """The exact detection probability over the appearance time (launch_scripts/kinds/igd_exact.py)."""
-    from launch_scripts.kinds import igd_exact
-
+    """The exact detection probability over the appearance time (launch_scripts/outcomes/igd_exact.py)."""
     try:
         return igd_exact.exact_detection(cfg, cfg_dir)
     except igd_exact.NotExact as e:
@@ -102,12 +101,13 @@ def modes_figure(sd: Path, sr: Series, plt: Any, tag: str) -> list[Path]:
 
 OUTCOMES = Outcomes(
     COLUMNS, row, METRICS,
-    shown=("detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share", "co_location_share"),
+    shown=("detection_rate", "epochs_per_full_scan", "coop_share", "noncoop_share", "absent_share",
+           "co_location_share"),
     figures=(("detection_rate", "detection_rate.png", "detection rate (fraction of runs)", "detection rate"),),
     brief=brief, extra_figures=modes_figure, exact=exact, exact_drive="igd.appear",
     exact_words=("the appearance time",
                  "Where the seed drives only the intruder's appearance time (no fault draws, fixed deployment), "
                  "the robots follow one fixed path and the outcome is a function of that time alone. Its "
                  "expectation is computed exactly, over every tick the intruder can appear at, weighted by the "
-                 "uniform distribution of the time (launch_scripts/kinds/igd_exact.py)", "appearance ticks"),
+                 "uniform distribution of the time (launch_scripts/outcomes/igd_exact.py)", "appearance ticks"),
     aliases={"escaped": lambda r: (num(r.get("missed")) or 0) > 0})

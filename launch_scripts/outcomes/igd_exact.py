@@ -9,9 +9,10 @@ at: the first tick a with a·dt + 1e-9 >= U (agents/igd/intruder.py, world/igd/s
 
 which this module computes exactly (up to the microsecond rounding of the observation time,
 a set of measure below 1e-6 s): one in-process run records the robots' positions at every tick,
-then for every a the world core (world/igd/sim.py: intruders_step) moves the intruder against them from tick a with the intruder
-placed where its policy puts it (picket/corridor.py: least_risk_entry / least_risk_cell, as the
-intruder node does) and moving as it would (its velocity quantised to float32, as the wire does).
+then for every a the world core (world/igd/sim.py: intruders_step) moves the intruder against them
+from tick a with the intruder placed where its policy puts it (picket/corridor.py: least_risk_entry /
+least_risk_cell, as the intruder node does) and moving as it would (its velocity quantised to
+float32, as the wire does).
 """
 
 from __future__ import annotations
@@ -23,7 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from launch_scripts.run.engine import run_inprocess
+from launch_scripts.run.launcher import validate_table
 from picket import rng
+from picket.corridor import least_risk_cell, least_risk_entry
+from picket.scenarios.igd import appear_window
+from picket.scenarios.load import resolve
+from world.igd.sim import IgdWorldCore
 
 
 class NotExact(Exception):
@@ -32,9 +39,6 @@ class NotExact(Exception):
 
 
 def _resolved(cfg: dict[str, Any], base_dir: Path | None) -> Any:
-    from launch_scripts.launcher import validate_table
-    from picket.scenarios.load import resolve
-
     return resolve(validate_table(cfg), None, base_dir)
 
 
@@ -43,8 +47,6 @@ def robot_path(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str], 
     detect) at the start of every tick of the whole mission and at its end (the intruder kept out
     of it: the robots never sense it), the draws the run made, and the path's epochs: how many
     ended, and how many with two or more live robots on one cell (world/igd/sim.py)."""
-    from launch_scripts.engine import run_inprocess
-
     it = dataclasses.replace(sc.intruders[0], appear=math.inf)
     sc_r = dataclasses.replace(sc, intruders=(it,), runtime=dataclasses.replace(sc.runtime, stop_when_done=False))
     xs: list[np.ndarray] = []
@@ -67,9 +69,6 @@ def robot_path(sc: Any) -> tuple[list[np.ndarray], list[np.ndarray], list[str], 
 def _outcome(sc: Any, a: int, xs: list[np.ndarray], fails: list[np.ndarray]) -> bool:
     """Whether the intruder appearing at tick ``a`` is detected: the world core from tick a on, the
     robots as they moved and failed (a killed robot detects nothing)."""
-    from picket.corridor import least_risk_cell, least_risk_entry
-    from world.igd.sim import IgdWorldCore
-
     spec = sc.intruders[0]
     core = IgdWorldCore(dataclasses.replace(sc, intruders=(dataclasses.replace(spec, appear=a * sc.dt),)))
     core.tick, core.xy = a, xs[a].copy()
@@ -93,8 +92,6 @@ def exact_detection(cfg: dict[str, Any], base_dir: Path | None = None) -> dict[s
     (one character per tick from a_lo: 1 detected, 0 not), "dt", "epochs_ended", "co_locations"
     (the robots' one path: epochs ended, and ended with two robots on one cell)} for a scenario table. Raises
     NotExact where the outcome is not a function of the appearance time alone."""
-    from picket.scenarios.igd import appear_window
-
     sc = _resolved(cfg, base_dir)
     if getattr(sc, "kind", "") != "igd":
         raise NotExact("not an IGD scenario")

@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from launch_scripts.kinds import Outcomes
-from launch_scripts.kinds.metric import Metric, flag, num, when
+from launch_scripts.outcomes import Outcomes
+from launch_scripts.outcomes.free import Free, box
+from launch_scripts.outcomes.metric import Metric, flag, num, when
 
 COLUMNS = ("crossings", "escapes", "intercepted", "min_margin", "condition_holds", "W_t0", "W_rose",
            "W_rises", "W_climb", "max_H", "max_H_holds", "C_holds", "C_worst")
@@ -55,7 +56,8 @@ METRICS = (
     Metric("escape_rate_when_max_H_holds", "escape rate when (5.22) holds", "rate",
            _escaped_when("max_H_holds"), -1, verdict=True),
     Metric("C_share", "runs where (C) holds at t0", "rate", when(_crossed, lambda r: flag(r["C_holds"]))),
-    Metric("escape_rate_when_C_holds", "escape rate when (C) holds", "rate", _escaped_when("C_holds"), -1, verdict=True),
+    Metric("escape_rate_when_C_holds", "escape rate when (C) holds", "rate", _escaped_when("C_holds"), -1,
+           verdict=True),
     Metric("W_rose_rate", "runs where W rose", "rate", lambda r: flag(r["W_rose"])),
 )
 
@@ -92,8 +94,6 @@ def free(path: str, sc: Any) -> Any:
 
 def _robot_starts(sc: Any) -> Any:
     """robots.start on S (Ch. 3–6): n arc lengths, sorted; on the siege ring each group on its half."""
-    from launch_scripts.falsify.problem import Free
-
     L = sc.build_curve().length
     n = sc.robots.n
     halves = [(0.0, L / 2, sc.m1), (L / 2, L, n - sc.m1)] if sc.siege else [(0.0, L, n)]
@@ -118,8 +118,6 @@ def _robot_starts(sc: Any) -> Any:
 def _intruder_start(path: str, sc: Any) -> Any:
     """intruders[j].start in R (Ch. 3–6): the disk by polar coordinates, a polygon by its bounding
     box (points outside R are not valid scenarios: penalised)."""
-    from launch_scripts.falsify.problem import Free, box
-
     rg = sc.region
     if rg.kind == "disk":
         c, r = np.asarray(rg.center, float), rg.radius * (1 - 1e-9)

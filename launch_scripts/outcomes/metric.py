@@ -1,10 +1,11 @@
 """A sweep's metric: one outcome of a kind over the rows of a results table, and the helpers the
-kinds' metrics are written with (launch_scripts/kinds/<kind>.py)."""
+kinds' metrics are written with (launch_scripts/outcomes/<kind>.py)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 
 def num(v: Any) -> float | None:

@@ -7,8 +7,8 @@ import math
 from typing import Any
 
 from agents.nav.laws import RULES
-from launch_scripts.kinds import Outcomes
-from launch_scripts.kinds.metric import Metric, flag, num, when
+from launch_scripts.outcomes import Outcomes
+from launch_scripts.outcomes.metric import Metric, flag, num, when
 from picket import nodes
 
 COLUMNS = ("collisions", "reached_goal", "min_clearance", "claim_holds", "gap_condition", "switching_steps",

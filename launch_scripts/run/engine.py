@@ -9,30 +9,37 @@ OS process per node.
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
 from typing import Any
 
 from agents.dispatch import dispatch
 from comms import keys
+from comms.faults import FaultTimeline
 from comms.link import FaultModel, Link, MemoryBus, MemoryTransport
-from picket import nodes
+from launch_scripts import exits
+from launch_scripts.run.launcher import validate_file
+from launch_scripts.run.summary import build, link_counts, policy_verdict
+from picket import kinds, nodes, rng, runinfo
+from picket.config import ConfigError
 from picket.contracts import ScenarioSpec
+from picket.scenarios.load import resolve
 
 
 class _Bus:
     """One run's nodes on an in-memory bus: the world's link, every node's, and their names."""
 
     def __init__(self, sc: ScenarioSpec, run_id: str, fault_model: FaultModel | None):
-        from comms.faults import FaultTimeline
-
-        from picket import kinds
-
         bus = MemoryBus()
         n = sc.n_robots
         table = nodes.sysid_table(n, len(sc.intruders))
         self.events: list[dict[str, Any]] = []
-        self.world: Any = kinds.node_class(sc, "world")(sc, run_id, self.events.append)
-        robot_cls = kinds.node_class(sc, "robot")
-        intruder_cls = kinds.node_class(sc, "intruder") if sc.intruders else None
+        self.world: Any = kinds.world_class(kinds.of(sc))(sc, run_id, self.events.append)
+        robot_cls = kinds.robot_class(kinds.of(sc))
+        intruder_cls = kinds.intruder_class(kinds.of(sc)) if sc.intruders else None
         base_faults = kinds.base_faults(sc)
         # every batch on the bus is unpacked once for all its receivers (each still counts it, and the
         # fault models judge it per link as in processes); emptied every tick
@@ -99,7 +106,7 @@ def run_inprocess(sc: ScenarioSpec, run_id: str = "inproc", fault_model: FaultMo
     Robots' links get the scenario's fault timeline (one instance each, as in separate processes)
     unless ``fault_model`` is given. Kills are applied by the world (no process to end here).
     ``before_integrate(world)``: called every tick once the world holds the tick's commands (a study
-    that reads them: launch_scripts/kinds/igd_exact.py)."""
+    that reads them: launch_scripts/outcomes/igd_exact.py)."""
     b = _Bus(sc, run_id, fault_model)
     ticks = 0
     while not b.world.done() and (max_ticks is None or ticks < max_ticks):
@@ -118,17 +125,6 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     (the launcher's fields that do not depend on processes, ``"engine": "inprocess"``) and
     ``events.jsonl``. For experiment sweeps too large for real processes; the sweep's rows are
     the same for either engine (same trajectory digest, tests/test_sweep.py)."""
-    import json
-    import time
-    from pathlib import Path
-
-    from launch_scripts.launcher import validate_file
-    from launch_scripts.summary import build, link_counts, policy_verdict
-    from picket import runinfo
-    from picket.scenarios.load import resolve
-
-    from picket import rng
-
     t0 = time.monotonic()
     rng.reset_drawn()
     sc = resolve(validate_file(scenario_path), seed, Path(scenario_path).parent)
@@ -136,7 +132,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     rd.mkdir(parents=True, exist_ok=True)
     r = run_inprocess(sc, run_id)
     links, decode = link_counts({}, {name: {"link": rep} for name, rep in r["links"].items()})
-    verdict = policy_verdict(r["agents"]) or ("finished", 0, "")
+    verdict = policy_verdict(r["agents"]) or ("finished", exits.OK, "")
     summary = {**build(sc, run_id, rng.drawn(), verdict, time.monotonic() - t0, {**r, "trajectory_digest": r["digest"]},
                        links, decode, r["agents"]),
                "engine": "inprocess", "recording": None}
@@ -146,12 +142,8 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m launch_scripts.engine SCENARIO --seed S --out DIR --run-id ID``"""
-    import argparse
-
-    from picket.config import ConfigError
-
-    ap = argparse.ArgumentParser(prog="python -m launch_scripts.engine")
+    """``python -m launch_scripts.run.engine SCENARIO --seed S --out DIR --run-id ID``"""
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.run.engine")
     ap.add_argument("scenario")
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--out", default="runs")
@@ -160,10 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(run_to_dir(a.scenario, a.seed, a.out, a.run_id)["exit_code"])
     except ConfigError as e:
-        import sys
-
         print(f"picket: {e}", file=sys.stderr)
-        return 2
+        return exits.BAD_INPUT
 
 
 if __name__ == "__main__":

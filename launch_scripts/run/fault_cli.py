@@ -14,16 +14,21 @@ import time
 from pathlib import Path
 from typing import Any, get_args
 
+from comms import access, keys
+from comms.session import ZenohEndpoints, open_session
+from launch_scripts import exits
+from launch_scripts.run import runref
+from picket import nodes, runinfo
 from picket.config import ConfigError, read_text
+from picket.config import load as _load
 from picket.faultspec import FaultKind, FaultSpec
+from picket.scenarios.load import loads
+
 
 def replayed_faults(events: str | Path) -> tuple:
     """The runtime fault injections recorded in an events.jsonl, as timeline entries, and the
     batches lost on a real radio plane (``radio_lost``), each a drop (p = 1) of its one directed
     link for its one tick."""
-    from picket.config import load as _load
-    from picket.faultspec import FaultSpec
-
     out = []
     for n, line in enumerate(read_text(events, "--replay-faults").splitlines(), 1):
         try:
@@ -121,10 +126,6 @@ def spec_of(a: argparse.Namespace, n_robots: int) -> FaultSpec:
 
 def cmd_fault(a: argparse.Namespace) -> int:
     """Exit 0: applied (the tick is printed); 1: rejected, or no answer within --wait; 2: bad input."""
-    from launch_scripts import runref
-    from picket import nodes, runinfo
-    from picket.scenarios.load import loads
-
     run_dir = runref.resolve(a.run, a.out, wait=a.wait)
     if (run_dir / runinfo.SUMMARY).exists():
         raise ConfigError("run", f"{run_dir.name} has already ended")
@@ -139,30 +140,26 @@ def cmd_fault(a: argparse.Namespace) -> int:
     ack, why = _inject(info, spec, sc.dt, table, key, a.wait, run_dir)
     if ack is None:
         print(f"picket: {a.kind} not acknowledged by run {info.run_id}: {why}", file=sys.stderr)
-        return 1
+        return exits.FAILED
     if not ack.applied:
         reason = ack.reason.decode() if isinstance(ack.reason, bytes) else ack.reason
         print(f"picket: run {info.run_id} rejected the {a.kind}: {reason}", file=sys.stderr)
-        return 1
+        return exits.FAILED
     print(f"picket: {a.kind} applied to run {info.run_id} from tick {ack.tick} (t = {ack.tick * sc.dt:.3f} s)",
           file=sys.stderr)
-    return 0
+    return exits.OK
 
 
 def _inject(info: Any, spec: FaultSpec, dt: float, table: dict, key: bytes | None, wait: float,
             run_dir: Any) -> tuple[Any, str]:
     """Send the request until its FAULT_ACK comes: (ack, "") or (None, why not)."""
-    from comms import keys
-    from comms.faults import event_from_spec
-    from comms.link import Link, ZenohTransport
-    from comms.session import ZenohEndpoints, open_session
-    from picket import nodes, runinfo
-
+    from comms.faults import event_from_spec  # noqa: PLC0415 - pymavlink: only to send a fault (--help stays fast)
+    from comms.link import Link, ZenohTransport  # noqa: PLC0415 - pymavlink: only to send a fault (--help stays fast)
     req = secrets.randbits(31) | 1  # not a random choice of the simulation: only names the request
     sysid_of = {v: k for k, v in table.items()}
     frame = event_from_spec(spec, 0, dt, sysid_of, request=req)
     ep = ZenohEndpoints(connect=tuple(info.endpoints["connect"]), mode="client")
-    with open_session(ep, **info.credentials(run_dir, nodes.OPERATOR)) as session:
+    with open_session(ep, **access.credentials(info, run_dir, nodes.OPERATOR)) as session:
         tr = ZenohTransport(session)
         link = Link(tr, nodes.OPERATOR, nodes.OPERATOR_SYSID, table, signing_key=key)
         link.subscribe(keys.fault_ack(info.run_id))

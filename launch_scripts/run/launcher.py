@@ -1,4 +1,4 @@
-"""The launcher and supervisor of one run.
+"""The launcher and supervisor of one run (its processes: launch_scripts/run/supervise.py).
 
 It validates the scenario (a bad one is one line and exit 2, before any process starts), resolves
 it, hosts the run's Zenoh router (one session in ``router`` mode on a free loopback port; every
@@ -18,8 +18,8 @@ import os
 import secrets
 import shlex
 import signal
-import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,15 +27,16 @@ from typing import Any
 
 from comms import access, keys
 from comms.session import reaches_router
-from launch_scripts import fault_cli, radio_plane, router
-from launch_scripts.outdir import writable_dir
-from launch_scripts.progress import RunProgress
-from launch_scripts.summary import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, summarise
-from launch_scripts.viewer import Live
-from picket import kinds, nodes, runinfo
+from launch_scripts import exits
+from launch_scripts.run import fault_cli, radio_plane, router
+from launch_scripts.run.outdir import writable_dir
+from launch_scripts.run.summary import summarise
+from launch_scripts.run.supervise import Child, Interrupted, Signals, Spawner, start_all, stop_all, supervise
+from launch_scripts.run.viewer import Live, open_live
+from picket import kinds, nodes, rng, runinfo
 from picket.config import ConfigError
 from picket.contracts import ScenarioSpec
-from picket.proc import PARENT_ENV, usage
+from picket.proc import usage
 from picket.runinfo import RunInfo
 from picket.scenarios.common import check_seed
 from picket.scenarios.load import dumps, read, resolve
@@ -64,7 +65,7 @@ def _probe_plugins(sc: Any, base: Path) -> None:
     plug = [j for j, it in enumerate(sc.intruders) if getattr(it, "policy", "") == "plugin"]
     if not plug:
         return
-    from agents.process import make_node
+    from agents.process import make_node  # noqa: PLC0415 - agents and pymavlink: only for a plug-in (--help stays fast)
 
     rsc = resolve(sc, None, base)
     for j in plug:
@@ -79,8 +80,6 @@ def _probe_plugins(sc: Any, base: Path) -> None:
 def validate_table(data: dict[str, Any]) -> ScenarioSpec:
     """:func:`validate_file` for a scenario table (a dict as read from TOML) whose plug-in paths are
     absolute (launch_scripts.sweep.experiment.scenario_for makes them so). Raises ConfigError."""
-    import tempfile
-
     fd, tmp = tempfile.mkstemp(prefix="picket-scenario-", suffix=".json")
     try:
         with os.fdopen(fd, "w") as f:
@@ -90,7 +89,7 @@ def validate_table(data: dict[str, Any]) -> ScenarioSpec:
         os.unlink(tmp)
 
 
-def parse_place(items: "list[str] | tuple[str, ...]") -> dict[str, list[str]]:
+def parse_place(items: list[str] | tuple[str, ...]) -> dict[str, list[str]]:
     """``--place`` values, each ``NODE[,NODE...]=PREFIX``, as node -> the prefix's argv (shlex).
 
     A placed node's process is started as ``PREFIX python -m agents|world ...``, e.g.
@@ -139,82 +138,12 @@ def make_run_id(sc: ScenarioSpec) -> str:
 
 
 @dataclass
-class Child:
-    node: str
-    argv: list[str]
-    proc: subprocess.Popen
-    log: Path
-    exit_code: int | None = None
-    t_exit: float | None = None
-    killed: bool = False  # ended on purpose by a kill fault
-    crashes: list[int] = field(default_factory=list)  # exit codes of processes of this node that died
-    restarts: int = 0
-    handled: bool = False  # its death was dealt with by the crash policy
-    prefix: list[str] = field(default_factory=list)  # --place: the command put before python
-
-
-@dataclass
 class RunOutcome:
     code: int
     run_dir: Path
     reason: str
     summary: dict[str, Any] = field(default_factory=dict)
     live: Live = field(default_factory=Live)  # the live viewer / web server of the run, if any
-
-
-class _Interrupted(Exception):
-    def __init__(self, signum: int):
-        self.signum = signum
-
-
-class _Signals:
-    """SIGINT and SIGTERM during a run: the first stops it (raises _Interrupted); one during the
-    shutdown (``shutdown`` set: stopping the processes, the summary, the merge of the recording)
-    is noted and lets it finish — the outputs are what it is for."""
-
-    def __init__(self) -> None:
-        self.shutdown = self._told = False
-        self._old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-        for s in self._old:
-            signal.signal(s, self._on)
-
-    def _on(self, signum: int, _f: Any) -> None:
-        if not self.shutdown:
-            self.shutdown = True
-            raise _Interrupted(signum)
-        if not self._told:
-            self._told = True
-            print(f"\npicket: {signal.Signals(signum).name} while writing the run's outputs: finishing "
-                  "them first (kill -9 to abandon; `picket repair` then completes them)", file=sys.stderr)
-
-    def restore(self, ignore: bool = False) -> None:
-        """The old handlers back, or (``ignore``) both signals ignored from now on."""
-        for s, h in self._old.items():
-            signal.signal(s, signal.SIG_IGN if ignore else h)
-
-
-class _Spawner:
-    """Starts the run's processes, all in one process group (the first one's), each with its log
-    as stdout and stderr. ``widened``: the launcher widened its own Zenoh runtime for placed nodes,
-    a setting the children must not inherit."""
-
-    def __init__(self, widened: bool) -> None:
-        env = dict(os.environ)
-        if widened:
-            from comms.session import RUNTIME_ENV
-
-            env.pop(RUNTIME_ENV, None)  # the router's setting, not the children's
-        env[PARENT_ENV] = str(os.getpid())
-        env.setdefault("PYTHONUNBUFFERED", "1")
-        self.env, self.pgid = env, 0
-
-    def __call__(self, argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
-        with open(log, mode) as lf:
-            p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
-                                 env=self.env, process_group=self.pgid, close_fds=True)
-        if self.pgid == 0:
-            self.pgid = p.pid
-        return p
 
 
 def _make_run_dir(out: str | Path, rid: str, sc: Any) -> Path:
@@ -276,35 +205,36 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     rsession, endpoints, widened = router.open_router(
         connect, listen, place, lease_ms, run_dir,
         (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
-    radio_session, radio = radio_plane.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir, run_key if auth else None, rsession)
+    radio_session, radio = radio_plane.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir,
+                                                        run_key if auth else None, rsession)
     RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth, radio).write(run_dir)
     # the world asks for kills (fault timeline, `picket fault ... kill`) on the ctl key
     kills, ctl_sub = router.watch_kills(rsession, rid, run_key if signed else None)
 
     children: list[Child] = []
-    status, code, reason = "finished", EXIT_OK, "finished"
+    status, code, reason = "finished", exits.OK, "finished"
     t0 = time.monotonic()
-    signals = _Signals()
-    spawn = _Spawner(widened)
+    signals = Signals()
+    spawn = Spawner(widened)
     cpu_spawned: float | None = None
     try:
-        _start(children, sc, run_dir, place, spawn)
+        start_all(children, sc, run_dir, place, spawn)
         cpu_spawned = usage()["cpu_s"]  # the launcher's CPU from here on is mostly the router's
         if not quiet:
             print(f"picket: run {rid}: {len(children)} processes "
                   f"(world + {sc.n_robots} robots + {len(sc.intruders)} intruders)", file=sys.stderr)
-        status, code, reason = _supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
+        status, code, reason = supervise(children, kills, table, sc, spawn, run_dir, quiet, timeout, t0)
         signals.shutdown = True
-        if code != EXIT_OK and connect and not reaches_router(rsession):
+        if code != exits.OK and connect and not reaches_router(rsession):
             reason = f"the external router {', '.join(connect)} went away; then {reason}"
         # after a normal end the agents get STOP; after the world's death they stop on their own
         # (its liveliness token goes): WORLD_LOST_GRACE s before the SIGTERM
         world_died = children[0].exit_code not in (None, 0)
-        _stop_all(children, spawn.pgid, graceful=10.0 if code == EXIT_OK else WORLD_LOST_GRACE if world_died else 0.0)
-    except _Interrupted as e:
-        status, code = "interrupted", EXIT_INTERRUPTED
+        stop_all(children, spawn.pgid, graceful=10.0 if code == exits.OK else WORLD_LOST_GRACE if world_died else 0.0)
+    except Interrupted as e:
+        status, code = "interrupted", exits.INTERRUPTED
         reason = f"interrupted by {signal.Signals(e.signum).name}"
-        _stop_all(children, spawn.pgid, graceful=0.0)
+        stop_all(children, spawn.pgid, graceful=0.0)
     finally:
         signals.shutdown = True
         router.close(rsession, ctl_sub, radio_session)
@@ -324,8 +254,6 @@ def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ..
              replay_faults: str | Path | None) -> tuple[Any, list[str]]:
     """The checked and resolved scenario (with replayed injections) and what the seed drew to
     resolve it; ConfigError on bad input, before anything is made."""
-    from picket import rng
-
     sc0 = validate_file(scenario_path)
     if seed is not None:
         check_seed(seed, "--seed")
@@ -344,102 +272,10 @@ def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ..
     return sc, rng.drawn()  # what the seed drew for the starts (the nodes report theirs)
 
 
-def _start(children: list[Child], sc: Any, run_dir: Path, place: dict[str, list[str]], spawn: "_Spawner") -> None:
-    """Every node's process, the world first, each logging to logs/<node>.log."""
-    for name, argv in _specs(sc, run_dir, place):
-        log = run_dir / runinfo.LOGS / f"{name}.log"
-        children.append(Child(name, argv, spawn(argv, log), log, prefix=place.get(name, [])))
-
-
-def _supervise(children: list[Child], kills: Any, table: dict[int, str], sc: ScenarioSpec, spawn: Any,
-               run_dir: Path, quiet: bool, timeout: float | None, t0: float) -> tuple[str, int, str]:
-    """Watch the run's processes every 20 ms until the world ends, a death fails the run or
-    ``timeout`` passes: end the ones the world asks to kill, apply the crash policy, print the
-    progress. Returns (status, exit code, reason)."""
-    world = children[0]
-    by_node = {ch.node: ch for ch in children}
-    progress = RunProgress(run_dir, quiet)
-    status, code, reason = "finished", EXIT_OK, "finished"
-    while True:
-        progress.poll()
-        while not kills.empty():
-            ch = by_node.get(table.get(kills.get(), ""))
-            if ch is not None and ch.proc.poll() is None:
-                ch.killed = True
-                ch.proc.kill()
-        for ch in children:
-            if ch.exit_code is None and ch.proc.poll() is not None:
-                ch.exit_code = ch.proc.returncode
-                ch.t_exit = time.monotonic()
-        if world.exit_code is not None:
-            if world.exit_code != 0:
-                status, code = "failed", EXIT_FAILED
-                reason = f"world exited with code {world.exit_code} (see {world.log})"
-            break
-        died = any(c.exit_code not in (None, 0) and not c.handled for c in children[1:])
-        started = not died or runinfo.read_progress(run_dir) is not None  # the world writes it at tick 0
-        bad = _crashed(children[1:], sc.runtime.on_robot_crash, sc.runtime.max_restarts, spawn, quiet, started)
-        if bad is not None:
-            status, code = "failed", EXIT_FAILED
-            reason = f"{bad.node} exited with code {bad.exit_code}{'' if started else ' before the run started'} " \
-                     f"(see {bad.log})"
-            break
-        if timeout is not None and time.monotonic() - t0 > timeout:
-            status, code, reason = "timeout", EXIT_FAILED, f"run exceeded --timeout {timeout} s"
-            break
-        time.sleep(0.02)
-    progress.end()
-    return status, code, reason
-
-
-def _specs(sc: ScenarioSpec, run_dir: Path, place: dict[str, list[str]]) -> list[tuple[str, list[str]]]:
-    """(node, argv) of every process of the run, world first, each under its --place prefix."""
-    specs = [("world", [sys.executable, "-m", "world", "--run-dir", str(run_dir)])]
-    for i in range(1, sc.n_robots + 1):
-        specs.append((nodes.robot(i), [sys.executable, "-m", "agents", "robot", "--run-dir",
-                                       str(run_dir), "--node", nodes.robot(i)]))
-    for j in range(1, len(sc.intruders) + 1):
-        specs.append((nodes.intruder(j), [sys.executable, "-m", "agents", "intruder", "--run-dir",
-                                          str(run_dir), "--node", nodes.intruder(j)]))
-    return [(name, place.get(name, []) + argv) for name, argv in specs]
-
-
-def _crashed(agents: list[Child], policy: str, max_restarts: int, spawn: Any, quiet: bool,
-             started: bool = True) -> Child | None:
-    """Apply ``runtime.on_robot_crash`` to the agents that died since the last look (not killed by
-    a fault, not handled yet): a robot is restarted (``restart``, up to ``max_restarts``) or left
-    out (``continue``, once the run has ``started``: before, the world would wait for it until its
-    start-up timeout); returns the first death that fails the run (an intruder's, a robot's before
-    the start unless it is restarted, or any under ``fail``), or None."""
-    bad = None
-    for c in agents:
-        if c.exit_code in (None, 0) or c.killed or c.handled:
-            continue
-        restart = policy == "restart" and c.restarts < max_restarts
-        if not c.node.startswith("r") or policy == "fail" or not (started or restart):
-            bad = bad or c
-            continue
-        c.crashes.append(c.exit_code)
-        c.handled = True
-        if restart:
-            c.restarts += 1
-            if not quiet:
-                print(f"picket: {c.node} died (exit {c.exit_code}); restarting it "
-                      f"({c.restarts}/{max_restarts})", file=sys.stderr)
-            with open(c.log, "ab") as lf:
-                lf.write(f"\n--- picket: restart {c.restarts} after exit {c.exit_code} ---\n".encode())
-            c.proc = spawn(c.argv, c.log, "ab")
-            c.exit_code, c.t_exit, c.handled = None, None, False
-        elif not quiet:
-            print(f"picket: {c.node} died (exit {c.exit_code}); the run goes on without it", file=sys.stderr)
-    return bad
-
-
 def _live(run_dir: Path, telemetry: bool, viewer: bool, serve: bool, viewer_url: str | None, quiet: bool) -> Live:
-    """The run's live sink (launch_scripts/viewer.py), and one line when it cannot be had."""
+    """The run's live sink (launch_scripts/run/viewer.py), and one line when it cannot be had."""
     if not telemetry or not (viewer or serve or viewer_url):
         return Live()
-    from launch_scripts.viewer import open_live
 
     live = open_live(viewer, serve, viewer_url, run_dir / runinfo.LOGS / "viewer.log")
     if live.note and not quiet:
@@ -448,40 +284,3 @@ def _live(run_dir: Path, telemetry: bool, viewer: bool, serve: bool, viewer_url:
         print(f"picket: web viewer at {live.web_url}", file=sys.stderr)
     return live
 
-
-def _stop_all(children: list[Child], pgid: int, graceful: float) -> None:
-    """Wait up to ``graceful`` s for every child to end, then SIGTERM the group, then SIGKILL."""
-    deadline = time.monotonic() + graceful
-    while True:  # poll every 10 ms so each child's exit time is known to that
-        now = time.monotonic()
-        for ch in children:
-            if ch.t_exit is None and ch.proc.poll() is not None:
-                ch.exit_code, ch.t_exit = ch.proc.returncode, now
-        if all(ch.t_exit is not None for ch in children) or now >= deadline:
-            break  # (on t_exit, not poll(): a child that ends between the two checks keeps its time)
-        time.sleep(0.01)
-    if any(ch.proc.poll() is None for ch in children) and pgid:
-        try:
-            os.killpg(pgid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        deadline = time.monotonic() + 5.0
-        for ch in children:
-            try:
-                ch.proc.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                continue
-            if ch.t_exit is None:
-                ch.exit_code, ch.t_exit = ch.proc.returncode, time.monotonic()
-    if pgid:
-        try:
-            os.killpg(pgid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    for ch in children:
-        try:
-            ch.proc.wait(2.0)
-        except subprocess.TimeoutExpired:
-            pass
-        if ch.exit_code is None:
-            ch.exit_code = ch.proc.returncode

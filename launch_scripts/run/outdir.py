@@ -9,8 +9,13 @@ the end.
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 from pathlib import Path
+
+from launch_scripts import exits
+from picket.config import ConfigError
 
 #: a ``--out`` ending in one of these is taken for a file name, not a directory
 FILE_SUFFIXES = frozenset({".json", ".jsonl", ".md", ".txt", ".csv", ".tsv", ".parquet", ".html", ".toml",
@@ -28,7 +33,7 @@ def out_file(out: str | Path | None, name: str) -> Path | None:
     if d.suffix.lower() in FILE_SUFFIXES or (d.exists() and not d.is_dir()):
         print(f"picket: error: --out is the parent directory for outputs (got {out}); "
               f"the file is written as DIR/{name}", file=sys.stderr)
-        raise SystemExit(2)
+        raise SystemExit(exits.BAD_INPUT)
     d.mkdir(parents=True, exist_ok=True)
     return d / name
 
@@ -43,11 +48,6 @@ def writable_dir(out: str | Path, field: str = "--out") -> Path:
     file made and removed. Anything else — a file there, a parent that is a file, no permission, a
     read-only or full file system, a name too long, a dangling link — is a ConfigError naming
     ``field`` (one line, exit 2), raised before anything of a run is written."""
-    import os
-    import tempfile
-
-    from picket.config import ConfigError
-
     d = Path(out)
     try:
         d.mkdir(parents=True, exist_ok=True)

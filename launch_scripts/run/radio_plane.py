@@ -16,11 +16,14 @@ Either way ``runtime.json`` → ``radio`` holds what a robot needs to open its r
 
 from __future__ import annotations
 
+import shutil
 import socket
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.router import free_port
+from comms import access
+from comms.session import ZenohEndpoints, open_router, open_session
+from launch_scripts.run.router import free_port
 from picket import nodes
 from picket.config import ConfigError
 
@@ -66,8 +69,6 @@ def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
                auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any]]:
     """The radio router: on ``listen``, else on a free loopback port of ``link``. Returns (session,
     the endpoints the robots connect to). ``auth`` as router.open_router's."""
-    from comms.session import ZenohEndpoints, open_router, open_session
-
     lease = lease_ms * RADIO_LEASE_FACTOR
     for _attempt in range(5):
         here = listen or (_free(link),)
@@ -76,8 +77,6 @@ def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
             s = open_router(ep, *auth) if auth is not None else open_session(ep)
         except Exception as e:
             if listen:
-                import shutil
-
                 shutil.rmtree(run_dir, ignore_errors=True)
                 raise ConfigError("--radio-listen", f"cannot listen on {', '.join(listen)}: "
                                   f"{str(e).split(' at /')[0]}") from None
@@ -104,7 +103,6 @@ def open_radio_plane(sc: Any, rid: str, listen: tuple[str, ...], lease_ms: int, 
         return None, None
     if rt.radio == "mesh":
         return None, mesh(listen, rt.radio_link, sc.n_robots, lease_ms)
-    from comms import access
 
     robots = [nodes.robot(i) for i in range(1, sc.n_robots + 1)]
     auth = (access.dictionary(run_key, robots), access.acl(rid, robots)) if run_key is not None else None

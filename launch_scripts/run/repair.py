@@ -10,13 +10,19 @@ changes nothing but the summary's ``repaired`` flag. Nothing here starts a run p
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 import types
 from pathlib import Path
 from typing import Any
 
+from launch_scripts import exits
+from launch_scripts.run.summary import summarise
+from launch_scripts.run.supervise import Child
 from picket import nodes, runinfo
-from picket.proc import procs_mentioning
 from picket.config import ConfigError
+from picket.proc import procs_mentioning
+from picket.scenarios.load import loads
 
 
 def add_parser(sub: Any) -> None:
@@ -34,10 +40,6 @@ def _leftovers(run_dir: Path) -> list[Path]:
 def repair(run_dir: Path) -> dict[str, Any]:
     """Complete ``run_dir``'s outputs; returns the new summary. ConfigError when it is not a run
     directory or its processes still run."""
-    from launch_scripts import launcher
-    from launch_scripts.summary import EXIT_FAILED, EXIT_OK, summarise
-    from picket.scenarios.load import loads
-
     if not (run_dir / runinfo.RUNTIME).is_file() or not (run_dir / runinfo.SCENARIO).is_file():
         raise ConfigError("RUN_DIR", f"{run_dir} is not a run directory (no {runinfo.RUNTIME} or {runinfo.SCENARIO})")
     if pids := procs_mentioning(str(run_dir.resolve())):
@@ -50,12 +52,12 @@ def repair(run_dir: Path) -> dict[str, Any]:
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     names = [n for n in table.values() if n != nodes.OPERATOR]
     results = {n: _load(run_dir / runinfo.RESULTS / f"{n}.json") for n in names}
-    children = [launcher.Child(n, [], types.SimpleNamespace(pid=None),  # type: ignore[arg-type]
-                               run_dir / runinfo.LOGS / f"{n}.log", exit_code=(r or {}).get("exit_code"))
+    children = [Child(n, [], types.SimpleNamespace(pid=None),  # type: ignore[arg-type]
+                      run_dir / runinfo.LOGS / f"{n}.log", exit_code=(r or {}).get("exit_code"))
                 for n, r in results.items()]
     world = results.get(nodes.WORLD) or {}
     status = world.get("status") or "incomplete"
-    code = EXIT_OK if status == "finished" else EXIT_FAILED
+    code = exits.OK if status == "finished" else exits.FAILED
     missing = sorted(n for n, r in results.items() if r is None)
     reason = "the launcher died; outputs completed by picket repair" + \
         (f" (no results from {', '.join(missing)})" if missing else "")
@@ -69,8 +71,6 @@ def repair(run_dir: Path) -> dict[str, Any]:
 
 
 def _load(p: Path) -> dict[str, Any] | None:
-    import json
-
     try:
         return json.loads(p.read_text())
     except (OSError, ValueError):
@@ -78,11 +78,9 @@ def _load(p: Path) -> dict[str, Any] | None:
 
 
 def cmd_repair(a: argparse.Namespace) -> int:
-    import sys
-
     rd = Path(a.run_dir)
     s = repair(rd)
     rec = "recording merged" if s.get("recording") else f"no recording ({s.get('recording_error') or 'none made'})"
     print(f"picket: repaired {rd}: summary.json (status {s['status']}), {rec}; removed "
           f"{len(s['repaired']['removed'])} leftover file(s)", file=sys.stderr)
-    return 0
+    return exits.OK

@@ -1,22 +1,28 @@
 """``picket review RUN [RUN ...]`` and ``picket review SWEEP_DIR --run RUN_ID``: open recordings in
 the Rerun viewer, each as its own recording (its run id) under the one application id, so they
 share the kind's blueprint and a faulted run sits next to its clean twin. A sweep row that kept
-no recording is first re-run with recording on (its scenario file and seed; the digest is checked)."""
+no recording is first re-run with recording on (its scenario file and seed; the digest is checked):
+the sweep's side, which the sweep's commands hand in (launch_scripts/sweep/rerun.py: row_recording)."""
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from comms.telemetry import recording_ids, rerun_exe
+from launch_scripts import exits
+from launch_scripts.run import runref
+from launch_scripts.run.viewer import display
 from picket.config import ConfigError
 
 REC = "recording.rrd"
 
 
-def add_parser(sub: Any) -> None:
+def add_parser(sub: Any, row_recording: Callable[[Path, str], Path]) -> None:
+    """``picket review``; ``row_recording(sweep_dir, run_id)``: the recording of a sweep's row (``--run``)."""
     rv = sub.add_parser("review", help="open runs' recordings in the Rerun viewer, side by side")
     rv.add_argument("runs", nargs="+", metavar="RUN", help="run directories or run ids under --out; "
                     "with --run: one sweep directory")
@@ -25,38 +31,14 @@ def add_parser(sub: Any) -> None:
     rv.add_argument("--out", default="runs", help="parent directory of the runs (default runs)")
     rv.add_argument("--web", action="store_true", help="use the web viewer")
     rv.add_argument("--print", dest="print_only", action="store_true", help="print the command only")
-    rv.set_defaults(fn=cmd_review)
-
-
-def sweep_recording(sd: Path, run_id: str) -> Path:
-    """The recording of a sweep row: the one the row names, one recorded earlier, or a new one."""
-    from launch_scripts.sweep.rerun import find_row, rerun
-
-    if not (sd / "manifest.json").is_file():
-        raise ConfigError("SWEEP_DIR", f"{sd} is not a sweep directory (no manifest.json)")
-    row = find_row(sd, run_id)
-    for p in ([sd / row["recording"]] if row.get("recording") else []) + \
-            [sd / "recorded" / run_id / REC, *sorted((sd / "reruns").glob(f"{run_id}-processes-rec/{run_id}/{REC}"))]:
-        if p.is_file():
-            return p
-    print(f"picket: row {run_id} kept no recording; re-running it with recording on", file=sys.stderr)
-    r = rerun(sd, run_id, "processes", record=True)
-    if not (r.run_dir / REC).is_file():
-        raise ConfigError("--run", f"the recorded re-run of {run_id} failed (see {r.run_dir})")
-    if not r.same:
-        print(f"picket: warning: the re-run's digest {r.digest} differs from the row's {r.row_digest}",
-              file=sys.stderr)
-    return r.run_dir / REC
+    rv.set_defaults(fn=cmd_review, row_recording=row_recording)
 
 
 def recordings(a: argparse.Namespace) -> list[Path]:
-    from comms.telemetry import recording_ids
-    from launch_scripts import runref
-
     if a.run is not None:
         if len(a.runs) != 1:
             raise ConfigError("--run", "takes one sweep directory: picket review SWEEP_DIR --run RUN_ID")
-        return [sweep_recording(Path(a.runs[0]), a.run)]
+        return [a.row_recording(Path(a.runs[0]), a.run)]
     for r in a.runs:
         if Path(r).is_dir() and not (Path(r) / REC).is_file():
             raise ConfigError("run", f"no recording in {r} (was it run with --no-telemetry?)")
@@ -71,15 +53,12 @@ def recordings(a: argparse.Namespace) -> list[Path]:
 
 
 def cmd_review(a: argparse.Namespace) -> int:
-    from comms.telemetry import rerun_exe
-    from launch_scripts.viewer import display
-
     recs = recordings(a)
     argv = [rerun_exe(), *(["--web-viewer", "--bind", "127.0.0.1"] if a.web else []), *map(str, recs)]
     if a.print_only:
         print(" ".join(argv))
-        return 0
+        return exits.OK
     if not a.web and (why := display()):
         raise ConfigError("review", f"{why}: use --web (a browser), or --print for the command")
     os.execv(argv[0], argv)
-    return 0  # pragma: no cover
+    return exits.OK  # pragma: no cover

@@ -4,11 +4,15 @@ requests it hears on the ctl key. Zenoh itself is behind comms/session.py."""
 
 from __future__ import annotations
 
+import queue as _queue
+import shutil
 import socket
 from pathlib import Path
 from typing import Any
 
 from comms import keys
+from comms.session import ZenohEndpoints, open_session, subscribe, widen_runtime
+from comms.session import open_router as zenoh_router
 from picket import nodes
 from picket.config import ConfigError
 
@@ -46,17 +50,13 @@ def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[s
     address this host cannot bind is bad input: ConfigError, and the run directory is removed.
     ``auth``: (usrpwd dictionary, access control) of the run's own router (comms/access.py);
     ``tls``: (certificate, key, CA) of a router on ``tls/`` endpoints."""
-    from comms.session import ZenohEndpoints, open_router, open_session
-
     def _router(ep: ZenohEndpoints) -> Any:
-        return open_router(ep, *auth) if auth is not None else open_session(ep)
+        return zenoh_router(ep, *auth) if auth is not None else open_session(ep)
 
     if connect:
         router = open_session(ZenohEndpoints(connect=tuple(connect), mode="client", lease_ms=lease_ms))
         return router, {"connect": list(connect), "listen": [], "mode": "client", "lease_ms": lease_ms}, False
     if listen:
-        from comms.session import widen_runtime
-
         # placed nodes reach the router over a network that can be cut: see widen_runtime
         widened = widen_runtime(len(place)) if place else False
         try:
@@ -65,8 +65,6 @@ def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[s
                                             tls_cert=str(Path(cert).resolve()) if cert else "",
                                             tls_key=str(Path(key).resolve()) if key else ""))
         except Exception as e:  # e.g. an address not on this host: bad input, nothing started
-            import shutil
-
             shutil.rmtree(run_dir, ignore_errors=True)
             raise ConfigError("--listen", f"cannot listen on {', '.join(listen)}: "
                               f"{str(e).split(' at /')[0]}") from None
@@ -87,11 +85,9 @@ def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[s
 def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]:
     """A queue of the node numbers the world asks the launcher to end (NODE_STATUS KILLED on the
     ctl key, from the world's system id only), and its subscriber."""
-    import queue as _queue
+    from comms.mavlink import Decoder, mav  # noqa: PLC0415 - pymavlink: when a run starts (--help stays fast)
 
-    from comms.mavlink import Decoder, mav
-
-    kills: "_queue.SimpleQueue[int]" = _queue.SimpleQueue()
+    kills: _queue.SimpleQueue[int] = _queue.SimpleQueue()
     dec = Decoder(run_key, bound=True)
 
     def _on_ctl(payload: bytes, key: str) -> None:
@@ -102,8 +98,6 @@ def watch_kills(router: Any, rid: str, run_key: bytes | None) -> tuple[Any, Any]
                     kills.put(int(m.node))
         except Exception:
             pass
-
-    from comms.session import subscribe
 
     return kills, subscribe(router, keys.ctl(rid), _on_ctl)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from picket import runinfo
@@ -12,8 +13,6 @@ def resolve(arg: str, out: str | Path = "runs", need: str = runinfo.RUNTIME, wai
     """The run directory ``arg`` names: ``arg`` itself when it is a directory holding ``need``,
     else ``out/arg``; ``wait``: s to wait for it (a run that is starting). ConfigError (one line,
     exit 2) naming both places when neither is one."""
-    import time
-
     deadline = time.monotonic() + wait
     while True:
         for d in (Path(arg), Path(out) / arg):

@@ -9,11 +9,12 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from comms import telemetry
+from launch_scripts import exits
 from picket import kinds, runinfo
 from picket.proc import usage
 from picket.runinfo import write_json_atomic
-
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from picket.versions import stack as versions
 
 
 def _load_json(p: Path) -> Any:
@@ -41,7 +42,7 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
     if status == "finished" and (pv := policy_verdict(agents)):
         status, code, reason = pv
     if world.get("status") == "disk_full":
-        status, code = "disk_full", EXIT_FAILED
+        status, code = "disk_full", exits.FAILED
         reason = (f"the disk is full: the run stopped at tick {world.get('ticks')}; {runinfo.EVENTS} and "
                   f"results are whole up to there (free space in {run_dir.parent})")
     radio = radio_trace(run_dir, sc, agents)
@@ -64,7 +65,7 @@ def summarise(run_dir: Path, sc: Any, rid: str, children: list[Any], status: str
     try:
         write_json_atomic(run_dir / runinfo.SUMMARY, summary)
     except OSError as e:
-        summary["status"], summary["exit_code"] = "disk_full", EXIT_FAILED
+        summary["status"], summary["exit_code"] = "disk_full", exits.FAILED
         summary["reason"] = f"the disk is full: cannot write {run_dir / runinfo.SUMMARY} ({e.strerror})"
     return summary
 
@@ -90,7 +91,8 @@ def radio_trace(run_dir: Path, sc: Any, agents: dict[str, Any]) -> dict[str, Any
     late = Counter(f"{j}->{r}" for r, res in agents.items() for j, _t in (res or {}).get("radio_late") or [])
     return {"plane": rt.radio, "link": rt.radio_link, "lost": len(lost), "lost_per_link": dict(sorted(per.items())),
             "late": sum(late.values()), "late_per_link": dict(sorted(late.items())),
-            "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items()) if "radio_lost" in (res or {})},
+            "ticks_traced": {r: (res or {}).get("ticks") for r, res in sorted(agents.items())
+                             if "radio_lost" in (res or {})},
             "deterministic": False,
             "note": "real losses depend on timing: this run is replayed exactly by "
                     "`picket run SCENARIO --replay-faults events.jsonl` on the shared plane"}
@@ -127,18 +129,19 @@ def build(sc: Any, rid: str, draws: list[str], verdict: tuple[str, int, str], wa
         "links": dict(sorted(links.items())),
         "decode": decode,
         "agents": agents,
+        "versions": versions(),  # the software stack (picket/versions.py)
     }
 
 
 def policy_verdict(agents: dict[str, Any]) -> tuple[str, int, str] | None:
     """A finished run whose intruder policies failed (raised, or answered a non-finite velocity)
-    at least once: (status "policy_errors", EXIT_FAILED, the reason naming each node and its error
+    at least once: (status "policy_errors", exits.FAILED, the reason naming each node and its error
     rate); None when no policy failed. ``agents``: node -> its results."""
     errs = {n: (int(r["policy_errors"]), int(r.get("policy_calls") or 0)) for n, r in sorted(agents.items())
             if (r or {}).get("policy_errors")}
     if not errs:
         return None
-    return "policy_errors", EXIT_FAILED, "policy errors: " + ", ".join(
+    return "policy_errors", exits.FAILED, "policy errors: " + ", ".join(
         f"{n}'s policy failed on {e} of {c} calls ({100 * e / max(c, 1):.3g} %; it stood still)"
         for n, (e, c) in errs.items()) + f"; the first traceback is in {runinfo.LOGS}/<node>.log"
 
@@ -162,8 +165,6 @@ def link_counts(world: dict[str, Any], agents: dict[str, Any]) -> tuple[dict[str
 def _merge_recording(run_dir: Path, rec: Path) -> str | None:
     """Merge the nodes' .rrd parts into the run's one recording; on failure keep the parts (nothing
     is lost) and return the error."""
-    from comms import telemetry
-
     parts = sorted((run_dir / runinfo.PARTS).glob("*.rrd"))
     if not parts:
         return None

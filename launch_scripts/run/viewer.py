@@ -14,6 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlparse
 
+from comms.telemetry import rerun_exe
+from launch_scripts.run.router import free_port
+
 #: s a started viewer or server gets to accept connections
 START_TIMEOUT = 8.0
 #: s a connection attempt to --viewer-url may take
@@ -91,8 +94,6 @@ def _wait_port(proc: subprocess.Popen, port: int, timeout: float) -> str | None:
 
 
 def _start(args: list[str], port: int, log: Path | None) -> tuple[subprocess.Popen | None, str | None]:
-    from comms.telemetry import rerun_exe
-
     out = open(log, "ab") if log is not None else subprocess.DEVNULL
     try:
         p = subprocess.Popen([rerun_exe(), "--bind", "127.0.0.1", "--port", str(port), *args],
@@ -114,7 +115,6 @@ def open_live(viewer: bool, serve: bool, viewer_url: str | None, log: Path | Non
     if viewer_url:
         why = probe(viewer_url)
         return Live(note=why) if why else Live(grpc_url=viewer_url)
-    from launch_scripts.router import free_port  # launcher imports this module at its top
 
     if serve:
         port, web = free_port(), free_port()

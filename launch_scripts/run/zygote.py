@@ -8,33 +8,36 @@ it does a spawned run), its stderr in a file, and dies with the zygote, which di
 (``PR_SET_PDEATHSIG``), even on ``kill -9``.
 
 Protocol, one JSON object a line. The sweep writes ``{"argv": [...], "stderr": PATH}`` (argv of
-``python -m launch_scripts.engine``); the zygote answers ``{"pid": N}`` when the child is
+``python -m launch_scripts.run.engine``); the zygote answers ``{"pid": N}`` when the child is
 running, then ``{"exit": CODE}`` (``os.waitstatus_to_exitcode``: negative for a signal) when it
 has ended. One run at a time per zygote; the sweep starts one per job.
 
-    python -m launch_scripts.zygote --sweep DIR     (DIR only names the processes, for ps and tests)
+    python -m launch_scripts.run.zygote --sweep DIR     (DIR only names the processes, for ps and tests)
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
 import sys
+import traceback
+
+from launch_scripts import exits
+from picket.proc import PARENT_ENV, die_with_parent, die_with_parent_pid
 
 
 def _child(req: dict, zygote: int, ready: int) -> int:
     """In the forked child: a new session and the Ctrl-C handler, then ``ready`` is written (the
     zygote names the pid only after, so a SIGINT to the pid's group is never lost), stdio
-    redirected, and the engine's main; returns its code (130 for a SIGINT at any point)."""
+    redirected, and the engine's main; returns its code (exits.INTERRUPTED for a SIGINT at any point)."""
     os.setsid()
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         os.write(ready, b"1")
         os.close(ready)
-        from picket.proc import PARENT_ENV, die_with_parent_pid
-
         die_with_parent_pid(zygote)
         os.environ[PARENT_ENV] = str(zygote)  # for anything that watches its parent
         fd = os.open(req["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -44,29 +47,25 @@ def _child(req: dict, zygote: int, ready: int) -> int:
         os.dup2(fd, 2)
         os.close(fd)
         os.close(null)
-        from launch_scripts import engine
+        from launch_scripts.run import engine  # noqa: PLC0415 - loaded by serve() (after die_with_parent); binds it here
 
         return int(engine.main(list(req["argv"])))
     except KeyboardInterrupt:
-        return 130
+        return exits.INTERRUPTED
     except SystemExit as e:  # argparse
-        return int(e.code) if isinstance(e.code, int) else 2
+        return int(e.code) if isinstance(e.code, int) else exits.BAD_INPUT
     except BaseException:
-        import traceback
-
         traceback.print_exc()
-        return 1
+        return exits.FAILED
 
 
 def serve() -> int:
-    from picket.proc import die_with_parent
-
     die_with_parent()  # $PICKET_PARENT_PID: the sweep
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the sweep decides what a Ctrl-C stops
     # what every run imports, once: the engine, every kind's nodes, the launcher's validation
-    import launch_scripts.engine  # noqa: F401
-    import launch_scripts.launcher  # noqa: F401
-    from picket import kinds
+    import launch_scripts.run.engine  # noqa: F401, PLC0415 - once this dies with the sweep and ignores SIGINT
+    import launch_scripts.run.launcher  # noqa: F401, PLC0415 - as the engine
+    from picket import kinds  # noqa: PLC0415 - as the engine
 
     kinds.preload()
     me = os.getpid()
@@ -80,7 +79,7 @@ def serve() -> int:
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:
-            code = 1
+            code = exits.FAILED
             try:
                 os.close(r)
                 code = _child(req, me, w)
@@ -98,13 +97,11 @@ def serve() -> int:
         _, status = os.waitpid(pid, 0)
         out.write(json.dumps({"exit": os.waitstatus_to_exitcode(status)}) + "\n")
         out.flush()
-    return 0
+    return exits.OK
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m launch_scripts.zygote")
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.run.zygote")
     ap.add_argument("--sweep", default="")
     ap.parse_args(argv)
     return serve()

@@ -20,8 +20,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.outdir import help_text, out_file
+from launch_scripts import exits
+from launch_scripts.run.engine import run_inprocess
+from launch_scripts.run.launcher import validate_file
+from launch_scripts.run.outdir import help_text, out_file
 from picket.runinfo import write_text_atomic
+from picket.scenarios.load import resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the file ``--out DIR`` writes: DIR/obstacles_tables.md (the name docs/results/obstacles.md links)
@@ -40,10 +44,6 @@ SETUPS = (("Table 8.1, PESA", "pesa_one.toml", {}),
 def _run(name: str, safety: str = "off", dt_factor: int = 1, **readings: str) -> tuple[Any, dict[str, Any]]:
     """One set-up as the thesis has it (or with ``safety``), at dt / ``dt_factor``, with ``readings``
     (robots fields) changed."""
-    from launch_scripts.engine import run_inprocess
-    from launch_scripts.launcher import validate_file
-    from picket.scenarios.load import resolve
-
     path = ROOT / "scenarios" / name
     sc = resolve(validate_file(path), None, path.parent)
     sc = dataclasses.replace(sc, dt=sc.dt / dt_factor, robots=dataclasses.replace(sc.robots, safety=safety, **readings))
@@ -84,7 +84,9 @@ def _f(x: float | None, nd: int = 3) -> str:
 
 def _reading(sc: Any) -> str:
     r = sc.robots
-    return f"pesa_points = \"{r.pesa_points}\"" if r.law == "pesa" else f"trap_I = \"{r.trap_I}\"" if r.law == "trap" else ""
+    if r.law == "pesa":
+        return f"pesa_points = \"{r.pesa_points}\""
+    return f"trap_I = \"{r.trap_I}\"" if r.law == "trap" else ""
 
 
 def table_81(sc: Any, r: dict[str, Any]) -> list[str]:
@@ -95,7 +97,8 @@ def table_81(sc: Any, r: dict[str, Any]) -> list[str]:
     lines = [f"### Table 8.1 — PESA, the leader's clearance per switching step ({_reading(sc)})", "",
              f"`scenarios/pesa_one.toml`: ε = {eps} m, μ0 = {sc.robots.mu0:.0%} of ε = {mu0:.3f} m, "
              f"R = {sc.sensor.R} m, {sc.sensor.n_rays} rays, 1 leader + {sc.n_robots - 1} followers.", "",
-             "| step | rule | min distance to the obstacle (m) | error (d − ε)/ε | within ε ± μ0 |", "|---|---|---|---|---|"]
+             "| step | rule | min distance to the obstacle (m) | error (d − ε)/ε | within ε ± μ0 |",
+             "|---|---|---|---|---|"]
     for s in segs:
         e = (s["min_clearance"] - eps) / eps
         lines.append(f"| {s['step']} | {rules.get(s['step'], '?')} | {_f(s['min_clearance'])} | {e:+.1%} | "
@@ -143,7 +146,8 @@ def table_101(sc: Any, r: dict[str, Any]) -> list[str]:
     lines = [f"### Table 10.1 — decentralised trapping, each robot's distance to its nearest obstacle per switching "
              f"step (dm; {_reading(sc)})", "",
              f"`scenarios/trap_table101.toml`: ε = {eps * dm:.1f} dm, μ0 = {sc.robots.mu0:.1f} ε, "
-             f"{r['n_obstacles']} obstacles, {sc.n_robots} robots planning alone, v = {sc.robots.v * 1000:.0f} mm/s.", "",
+             f"{r['n_obstacles']} obstacles, {sc.n_robots} robots planning alone, "
+             f"v = {sc.robots.v * 1000:.0f} mm/s.", "",
              "| robot (nearest obstacle) | " + " | ".join(f"SW{k + 1}" for k in range(n_sw)) + " |",
              "|---|" + "---|" * n_sw]
     for rb in r["robots"]:
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         write_text_atomic(out, md)
     else:
         sys.stdout.write(md)
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The tables of ``picket radio-study`` (launch_scripts/radio_study.py): per loss p, the injected
+"""The tables of ``picket radio-study`` (launch_scripts/studies/radio_study.py): per loss p, the injected
 and the real arm side by side, with intervals (picket/stats.py), and the real links' statistics."""
 
 from __future__ import annotations
@@ -6,9 +6,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from launch_scripts.radio_study import MARK, MODES
 from picket import stats
 
+#: the game modes a robot's epoch is counted in (its ``modes`` in summary.json: agents/igd/robot.py)
+MODES = ("coop", "noncoop", "absent")
 METRICS = [*(f"{m}_share" for m in MODES), "epochs_per_period", "wall_s"]
 
 
@@ -35,8 +36,9 @@ def _links(traces: dict[str, list[int]], p: float) -> dict[str, Any]:
 
 
 def summarise(rows: list[dict], traces: dict, transport: dict, params: dict) -> dict[str, Any]:
-    """Everything radio.md shows, as data (radio.json)."""
-    out = {"params": {**params, "mark": MARK}, "rows": rows, "transport": transport, "by_p": {}}
+    """Everything radio.md shows, as data (radio.json); ``params``: the study's, with ``mark`` (the
+    tick the loss starts from)."""
+    out = {"params": dict(params), "rows": rows, "transport": transport, "by_p": {}}
     for p in sorted({r["p"] for r in rows}):
         arm = {a: sorted((r for r in rows if r["p"] == p and r["arm"] == a), key=lambda r: r["seed"])
                for a in ("injected", "real")}
@@ -70,7 +72,7 @@ def markdown(data: dict[str, Any]) -> str:
     pr = data["params"]
     lines = ["# Injected against real radio loss, IGD (issue #23)", "",
              f"`sudo picket radio-study --p {pr['p']} --seeds {pr['seeds']} --duration {pr['duration']} "
-             f"--deadline {pr['deadline']} --out docs/results` (the radio lab: launch_scripts/radiolab.py).",
+             f"--deadline {pr['deadline']} --out docs/results` (the radio lab: launch_scripts/studies/radiolab.py).",
              "",
              f"IGD, k = 1 (6 robots, 30 directed radio links), {pr['duration']} s per run, the whole mission; "
              f"loss from tick {pr['mark']} on. The seed varies the intruder's appearance time; in the real arm, "
@@ -91,8 +93,9 @@ def markdown(data: dict[str, Any]) -> str:
         lines.append(f"| {p} | {e['n']} | real − injected | {_f(dd['detected'][0], 2)} [{_f(dd['detected'][1], 2)}, "
                      f"{_f(dd['detected'][2], 2)}] | {ms} |")
     lines += ["", "## The real links", "",
-              "Each directed link's delivery trace from two ticks after the run's first lost batch on, a batch per tick "
-              "(1 = lost: it did not come before the robot decided), pooled over the links and seeds of each p. "
+              "Each directed link's delivery trace from two ticks after the run's first lost batch on, "
+              "a batch per tick (1 = lost: it did not come before the robot decided), pooled over the links and "
+              "seeds of each p. "
               "The pooled rate's Clopper–Pearson interval assumes independent batches; the per-link mean's "
               "t interval is over links × seeds.", "",
               "| p | batches | pooled loss | per-link mean | per-link min–max | late share of lost | mean burst "
@@ -112,5 +115,6 @@ def markdown(data: dict[str, Any]) -> str:
                   "| link | p | pooled loss | late share | wall s | detected |", "|---|---|---|---|---|---|"]
         for link, t in data["transport"].items():
             late = (t["radio_late"] or 0) / t["radio_lost"] if t.get("radio_lost") else math.nan
-            lines.append(f"| {link} | {t['p']} | {_f(t['loss'])} | {_f(late)} | {_f(t['wall_s'], 1)} | {t['detected']} |")
+            lines.append(f"| {link} | {t['p']} | {_f(t['loss'])} | {_f(late)} | {_f(t['wall_s'], 1)} | "
+                         f"{t['detected']} |")
     return "\n".join(lines) + "\n"

@@ -1,5 +1,5 @@
 """``picket radio-study``: does picket's injected loss predict what a real lossy radio does to IGD?
-(docs/results/radio.md; needs root: the radio lab, launch_scripts/radiolab.py)
+(docs/results/radio.md; needs root: the radio lab, launch_scripts/studies/radiolab.py)
 
 For each loss p and seed, the same scenario (IGD, k = 1: 6 robots, 30 directed radio links) runs
 twice from tick MARK on:
@@ -21,15 +21,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
+from launch_scripts import exits
+from launch_scripts.studies import radio_report
+from launch_scripts.studies.radio_report import MODES
+from launch_scripts.studies.radiolab import Lab, reason_unavailable
+
+ROOT = Path(__file__).resolve().parents[2]
 MARK = 20  # loss from tick MARK (the marker fault's) on; link statistics from loss_start
-MODES = ("coop", "noncoop", "absent")
 
 
 def scenario(p: float, real: bool, duration: float, deadline: float, link: str = "udp") -> str:
@@ -93,7 +99,7 @@ def _run(text: str, seed: int, out: Path) -> Path:
     r = subprocess.run([sys.executable, "-m", "launch_scripts.cli", "run", str(sc), "--seed", str(seed),
                         "--out", str(out), "--no-telemetry", "--run-id", "run"], cwd=ROOT,
                        capture_output=True, text=True, timeout=3600)
-    if r.returncode != 0:
+    if r.returncode != exits.OK:
         raise RuntimeError(f"{out.name}: {r.stderr.strip()[-400:]}")
     return out / "run"
 
@@ -114,7 +120,7 @@ def _real(lab: Any, text: str, p: float, seed: int, out: Path, link: str = "udp"
     lab.loss(p)
     _, err = proc.communicate(timeout=3600)
     lab.clear()
-    if proc.returncode != 0:
+    if proc.returncode != exits.OK:
         raise RuntimeError(f"{out.name}: {err.strip()[-400:]}")
     return out / "run"
 
@@ -140,15 +146,11 @@ class _Runs:
         if _done(d):
             return d
         if d.parent.exists():
-            import shutil
-
             shutil.rmtree(d.parent)
         text = scenario(p, real, self.duration, self.deadline, link)
         if not real:
             return _run(text, seed, self.work / tag)
         if self.lab is None:
-            from launch_scripts.radiolab import Lab
-
             self.lab = Lab(6).up()
         return _real(self.lab, text, p, seed, self.work / tag, link)
 
@@ -186,24 +188,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the runs go; the finished ones there are reused (a study resumes)")
     ap.add_argument("--out", default=None, metavar="DIR", help="writes DIR/radio.md and DIR/radio.json")
     a = ap.parse_args(argv)
-    from launch_scripts.radiolab import reason_unavailable
-
     why = reason_unavailable()
     if why:
         print(f"picket: radio-study: {why}", file=sys.stderr)
-        return 2
-    import signal
-
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that the lab is taken down
+        return exits.BAD_INPUT
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(exits.TERMINATED))  # so that the lab is taken down
     runs = _Runs(Path(a.work), a.duration, a.deadline)
     runs.work.mkdir(parents=True, exist_ok=True)
     try:
         rows, traces, transport = study([float(x) for x in a.p.split(",")], a.seeds, runs)
     finally:
         runs.close()
-    from launch_scripts import radio_report
-
-    data = radio_report.summarise(rows, traces, transport, vars(a))
+    data = radio_report.summarise(rows, traces, transport, {**vars(a), "mark": MARK})
     text = radio_report.markdown(data)
     if a.out:
         out = Path(a.out)
@@ -211,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / "radio.json").write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         (out / "radio.md").write_text(text)
     print(text)
-    return 0
+    return exits.OK
 
 
 def _pooled(tr: dict[str, list[int]]) -> float:

@@ -27,13 +27,19 @@ netem is probed (``has_netem``) and not needed: this kernel has no netem qdisc.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import itertools
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
+from collections import OrderedDict
 from pathlib import Path
+
+from launch_scripts import exits
 
 IP = shutil.which("ip") or "/usr/sbin/ip"
 CONTROL_NET, RADIO_NET = "10.215.0", "10.216.0"
@@ -60,8 +66,6 @@ def netns_reason() -> str | None:
 
 def reason_unavailable() -> str | None:
     """Why a lab cannot be built here (None: it can): network namespaces, and pyroute2."""
-    import importlib.util
-
     if importlib.util.find_spec("pyroute2") is None:
         return "pyroute2 is not installed"
     return netns_reason()
@@ -92,14 +96,15 @@ class Lab:
     def _mac(self, ns: str, dev: str) -> str:
         return json.loads(self.ip(ns, "-j", "link", "show", "dev", dev))[0]["address"]
 
-    def up(self) -> "Lab":
+    def up(self) -> Lab:
         for ns in [self.hub, *self.robots.values()]:
             subprocess.run([IP, "netns", "add", ns], check=True, capture_output=True, timeout=10)
             self.ip(ns, "link", "set", "lo", "up")
         self._bridges()
         group_of = {i: g for g, members in enumerate(self.groups, 1) for i in members}
         for i, ns in self.robots.items():
-            for br, net, pre, dev in (("br0", CONTROL_NET, "c", "eth0"), (f"br{group_of[i]}", RADIO_NET, "q", RADIO_IF)):
+            for br, net, pre, dev in (("br0", CONTROL_NET, "c", "eth0"),
+                                      (f"br{group_of[i]}", RADIO_NET, "q", RADIO_IF)):
                 self.ip(self.hub, "link", "add", f"{pre}{i}", "type", "veth", "peer", "name", dev, "netns", ns)
                 self.ip(self.hub, "link", "set", f"{pre}{i}", "master", br)
                 self.ip(self.hub, "link", "set", f"{pre}{i}", "up")
@@ -114,7 +119,8 @@ class Lab:
         trunk veths (t<g>a on br<g-1>, t<g>b on br<g>); the hub's radio address is on br1. Fixed
         addresses: a bridge would otherwise take its ports' lowest as each is added, and a change
         of address flushes the neighbour entries on it, permanent ones too."""
-        nets = [("br0", CONTROL_NET)] + [(f"br{g}", RADIO_NET if g == 1 else "") for g in range(1, len(self.groups) + 1)]
+        nets = [("br0", CONTROL_NET)] + [(f"br{g}", RADIO_NET if g == 1 else "")
+                                          for g in range(1, len(self.groups) + 1)]
         for k, (br, net) in enumerate(nets):
             self.ip(self.hub, "link", "add", br, "address", f"02:00:00:00:00:{k + 1:02x}", "type", "bridge",
                     "forward_delay", "0")
@@ -185,7 +191,7 @@ class Lab:
 
     def _nft(self, action: str, threshold: int, robots: list[int] | None) -> None:
         if self._helper is None or self._helper.poll() is not None:
-            self._helper = subprocess.Popen([sys.executable, "-m", "launch_scripts.radiolab", "serve"],
+            self._helper = subprocess.Popen([sys.executable, "-m", "launch_scripts.studies.radiolab", "serve"],
                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         h = self._helper
         assert h.stdin is not None and h.stdout is not None
@@ -235,10 +241,7 @@ def loss_rule(ifname: str, threshold: int) -> list:
     """The nftables expressions of ``iifname IFNAME numgen random mod LOSS_MOD < THRESHOLD drop``
     (with a counter), as pyroute2 encodes them: the number drawn is in host order, so it is
     turned to network order before the comparison, which the kernel makes byte by byte."""
-    import struct
-    from collections import OrderedDict
-
-    from pyroute2.nftables.expressions import genex, verdict
+    from pyroute2.nftables.expressions import genex, verdict  # noqa: PLC0415 - pyroute2: optional, Linux only (reason_unavailable says so)
 
     def expr(name: str, attrs: list) -> list:
         return [{"attrs": [("NFTA_EXPR_NAME", name), ("NFTA_EXPR_DATA", {"attrs": attrs})]}]
@@ -260,8 +263,8 @@ def _set_rule(ns: str, threshold: int | None) -> None:
     """The radio's loss rule on ``RADIO_IF`` in namespace ``ns`` with ``threshold`` (of LOSS_MOD),
     replacing any earlier one; None: no rule. This process enters ``ns`` (by name: from any
     namespace) and opens its netlink socket there."""
-    from pyroute2.netns import setns
-    from pyroute2.nftables.main import NFTables
+    from pyroute2.netns import setns  # noqa: PLC0415 - pyroute2: optional, Linux only
+    from pyroute2.nftables.main import NFTables  # noqa: PLC0415 - pyroute2: optional, Linux only
 
     setns(ns)
     nft = NFTables(nfgen_family=2)  # ip
@@ -277,11 +280,9 @@ def _set_rule(ns: str, threshold: int | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m launch_scripts.radiolab serve`` (root): one request a line on stdin, ``loss
+    """``python -m launch_scripts.studies.radiolab serve`` (root): one request a line on stdin, ``loss
     THRESHOLD NS...`` (THRESHOLD of LOSS_MOD) or ``clear 0 NS...``, each answered ``ok`` (or the
     error) on stdout once every namespace has its rule."""
-    import importlib
-
     importlib.import_module("pyroute2.nftables.main")  # before the first request, not during it
 
     for line in sys.stdin:
@@ -292,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
             print("ok", flush=True)
         except Exception as e:
             print(f"{type(e).__name__}: {e}", flush=True)
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

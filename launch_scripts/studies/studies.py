@@ -1,7 +1,7 @@
 """Seeded studies of Theorems 3.1/4.1 with the in-process engine (same nodes, frames and laws as
-a multi-process run; see launch_scripts/engine.py).
+a multi-process run; see launch_scripts/run/engine.py).
 
-    python -m launch_scripts.studies intercept [--seeds N] [--out DIR] [--markdown FILE]
+    python -m launch_scripts.studies.studies intercept [--seeds N] [--out DIR] [--markdown FILE]
 
 ``--out DIR`` (default docs/results, created if missing) is the parent directory of the JSON: the
 study writes ``DIR/intercept.json``, ``DIR/dropout_inprocess.json`` or ``DIR/igd_inprocess.json``
@@ -18,20 +18,26 @@ import argparse
 import dataclasses
 import json
 import math
+import multiprocessing as mp
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from launch_scripts.outdir import out_file
+from launch_scripts import exits
+from launch_scripts.run.engine import run_inprocess
+from launch_scripts.run.outdir import out_file
 from picket import rng
-from picket.runinfo import write_text_atomic
-from picket.stats import CONF, wilson
+from picket.faultspec import FaultSpec
 from picket.geometry import cell_condition, threat
+from picket.runinfo import write_text_atomic
+from picket.scenarios import load as S
 from picket.scenarios.intercept import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario
 from picket.scenarios.load import resolve
+from picket.stats import CONF, rate_diff_paired, wilson
 
 #: the file each study writes under ``--out DIR``
 OUT_NAMES = {"intercept": "intercept.json", "dropout": "dropout_inprocess.json", "igd": "igd_inprocess.json"}
@@ -103,8 +109,6 @@ def escape_study(scs: list[Scenario], dt_factors: tuple[int, ...] = (), dt_seeds
     """Escape rate (95 % Wilson interval, n) over the configurations, and — for each factor f of
     ``dt_factors`` — the verdict of each of the first ``dt_seeds`` configurations again at dt/f:
     escapes at every dt and the seeds whose verdict flips."""
-    from launch_scripts.engine import run_inprocess
-
     esc, margins, rose, seeds_esc, not_crossed, c_holds = 0, [], 0, [], 0, 0
     verdicts: dict[int, dict[int, bool]] = {1: {}}
     for sc in scs:
@@ -206,16 +210,12 @@ def intercept_study(n_seeds: int, jobs: int = 1, dt_factors: tuple[int, ...] = (
     """Thm 3.1/4.1 measured: necessity (condition fails), sufficiency (it holds) per law and policy,
     and picket's condition (C) with the cell-guard law; each verdict again at dt/f on the first
     ``dt_seeds`` configurations of each cell."""
-    from concurrent.futures import ProcessPoolExecutor
-
     tasks = [t for t in intercept_tasks(n_seeds, dt_factors, dt_seeds, plugins) if not only or t["tag"] in only]
     out: dict[str, Any] = {"setting": {"n": 5, "v_i": 4.2, "v_r": 3.0, "eps": 0.5, "dt": 0.05,
                                        "seeds_per_cell": n_seeds, "dt_factors": list(dt_factors),
                                        "dt_seeds": dt_seeds}, "cells": []}
     t0 = time.monotonic()
     if jobs > 1:
-        import multiprocessing as mp
-
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
             results = list(ex.map(_cell, tasks))
     else:
@@ -234,8 +234,6 @@ def dropout_study(n_seeds: int, ps: tuple[float, ...] = (0.0, 0.5, 0.8, 0.9, 0.9
                   ) -> dict[str, Any]:
     """ε-intercepting under Bernoulli dropout on every neighbour link, on the reference setting's
     first ``n_seeds`` starts where (3.7) holds: the same starts at every p."""
-    from picket.faultspec import FaultSpec
-
     out: dict[str, Any] = {"seeds": n_seeds, "cells": []}
     for policy in ("dash", "prober"):
         base = configs(n_seeds, "holds", policy=policy, duration=20.0)
@@ -254,9 +252,6 @@ def igd_table(n_seeds: int, k: int, kind: str = "crosser", v_i: float = 2.0) -> 
     """Table 7.1 measured (in-process engine): detection rate of IGD and of sweeping, and the mean
     T-steps (epochs) to a full scan, over ``n_seeds`` seeds (the intruder's appearance time and the
     seed's draws), for corridor k, with the intruder kind and speed given."""
-    from launch_scripts.engine import run_inprocess
-    from picket.scenarios import load as S
-
     out: dict[str, Any] = {"k": k, "kind": kind, "v_i": v_i, "seeds": n_seeds, "arms": {}}
     for policy in ("igd", "sweep"):
         det, eps, t0 = 0, [], time.monotonic()
@@ -293,8 +288,6 @@ def paired_escapes(a: dict[str, Any], b: dict[str, Any]) -> Any:
     McNemar's exact test). The two cells must be of the same (tag, curve, k, intruder): then they ran
     on the same seeds (the first ``runs`` starts of :func:`configs`, which the law does not change),
     so the pairs are rebuilt from the escaped seeds and ``runs``."""
-    from picket.stats import rate_diff_paired
-
     if a["runs"] != b["runs"]:
         raise ValueError("paired cells must have the same runs")
     ea, eb = set(a["escaped_seeds"]), set(b["escaped_seeds"])
@@ -352,26 +345,27 @@ def render_tables(res: dict[str, Any]) -> dict[str, str]:
     if fs:
         t_dt = ("The same verdicts (escaped or not) at dt, " + ", ".join(f"dt/{f}" for f in fs) +
                 f" on the first {res['setting'].get('dt_seeds')} configurations of each cell:\n\n"
-                "| tag | curve | k | law | intruder | dt (s) | n | " + " | ".join(["escapes at dt"] + [f"at dt/{f}" for f in fs]) +
+                "| tag | curve | k | law | intruder | dt (s) | n | "
+                + " | ".join(["escapes at dt"] + [f"at dt/{f}" for f in fs]) +
                 " | runs that flip |\n|" + "---|" * (9 + len(fs)) + "\n")
         for c in cells:
             d = c.get("dt_check")
             if not d:
                 continue
             e = d["escapes"]
-            t_dt += (f"| {c['tag']} | {c['curve']} | {c['k']} | {c.get('law', 'thesis')} | {_intruder(c)} | {d['dt']} | "
-                     f"{d['n']} | " + " | ".join(str(e[str(f)]) for f in [1, *fs]) + f" | {d['flips']}"
+            t_dt += (f"| {c['tag']} | {c['curve']} | {c['k']} | {c.get('law', 'thesis')} | {_intruder(c)} | "
+                     f"{d['dt']} | {d['n']} | " + " | ".join(str(e[str(f)]) for f in [1, *fs]) + f" | {d['flips']}"
                      + (f" (seeds {', '.join(map(str, d['flipped_seeds']))})" if d["flips"] else "") + " |\n")
     meta = (f"{sum(c['runs'] for c in cells)} runs at dt in {res.get('wall_s', '?')} s of wall time (the dt/f runs "
             f"included); seeds per cell: {res['setting']['seeds_per_cell']}; raw figures in "
             f"`docs/results/intercept.json` (escaped seeds included, to replay any of them with "
-            f"`launch_scripts.studies.random_config(seed, ...)`).")
+            f"`launch_scripts.studies.studies.random_config(seed, ...)`).")
     return {"SUFFICIENCY_TABLE": t_nec + "\n" + t_suf, "CELL_GUARD_TABLE": t_cg, "COMPARE_TABLE": compare_table(cells),
             "DT_TABLE": t_dt, "STUDY_META": meta}
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m launch_scripts.studies")
+    ap = argparse.ArgumentParser(prog="python -m launch_scripts.studies.studies")
     ap.add_argument("study", choices=["intercept", "dropout", "igd"])
     ap.add_argument("--k", type=int, default=0)
     ap.add_argument("--intruder", default="crosser")
@@ -399,11 +393,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.study == "igd":
         res = igd_table(a.seeds, a.k, a.intruder)
         write_text_atomic(out, json.dumps(res, indent=1))
-        return 0
+        return exits.OK
     if a.study == "dropout":
         res = dropout_study(a.seeds)
         write_text_atomic(out, json.dumps(res, indent=1))
-        return 0
+        return exits.OK
     if a.from_json:
         res = json.loads(out.read_text())
     else:
@@ -412,9 +406,9 @@ def main(argv: list[str] | None = None) -> int:
         write_text_atomic(out, json.dumps(res, indent=1))
     if a.markdown is not None:
         t = render_tables(res)
-        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "COMPARE_TABLE",
-                                                                  "DT_TABLE", "STUDY_META") if t[k]) + "\n")
-    return 0
+        names = ("SUFFICIENCY_TABLE", "CELL_GUARD_TABLE", "COMPARE_TABLE", "DT_TABLE", "STUDY_META")
+        write_text_atomic(a.markdown, "\n\n".join(t[k] for k in names if t[k]) + "\n")
+    return exits.OK
 
 
 if __name__ == "__main__":

@@ -10,12 +10,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from launch_scripts.outcomes import of as outcomes
 from launch_scripts.sweep import table as T
-from launch_scripts.sweep.experiment import Experiment, cfg_key, points
+from launch_scripts.sweep.experiment import Experiment, _with_sets, cfg_key, points
 from picket import rng
 from picket.config import load
-from picket.stats import CONF
-from picket.stats import mean_diff, rate_diff, rate_diff_paired
+from picket.runinfo import write_json_atomic
+from picket.stats import CONF, mean_diff, rate_diff, rate_diff_paired
 
 
 @dataclass
@@ -28,7 +29,7 @@ class SweepData:
     dt_rows: list[dict[str, str]]
 
     @staticmethod
-    def read(sd: Path) -> "SweepData":
+    def read(sd: Path) -> SweepData:
         sd = Path(sd)
         man = json.loads((sd / "manifest.json").read_text())
         ex = load(Experiment, man["effective"])
@@ -97,8 +98,8 @@ def comparisons(data: SweepData) -> list[dict[str, Any]]:
                             "at": json.dumps({k: pa[k] for k in others}, sort_keys=True), "metric": m.name,
                             "label": m.label, "kind": m.kind, "better": m.better, "a_value": sa["value"],
                             "a_n": sa["n"], "b_value": sb["value"], "b_n": sb["n"], "diff": d.est, "lo": d.lo,
-                            "hi": d.hi, "p": d.p, "test": d.test, "paired": d.paired, "pairs": d.n[0] if d.paired else "",
-                            "shown": d.shown})
+                            "hi": d.hi, "p": d.p, "test": d.test, "paired": d.paired,
+                            "pairs": d.n[0] if d.paired else "", "shown": d.shown})
     return out
 
 
@@ -199,9 +200,6 @@ def seed_words(tags: list[str]) -> str:
 def _exact_cases(data: SweepData, sets: dict[str, Any] | None) -> list[tuple[str, dict[str, Any], Path]]:
     """(point, its scenario table with ``sets`` applied, its cache file) of every point whose
     outcome is a function of the kind's ``exact_drive`` alone."""
-    from launch_scripts.kinds import of as outcomes
-    from launch_scripts.sweep.experiment import _with_sets
-
     oc = outcomes(data.kind)
     if oc.exact is None:
         return []
@@ -232,14 +230,10 @@ def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[st
 
 
 def _exact_one(kind: str, cfg: dict[str, Any], cfg_dir: str) -> dict[str, Any]:
-    from launch_scripts.kinds import of as outcomes
-
     return outcomes(kind).exact(cfg, Path(cfg_dir))
 
 
 def _keep_exact(cache: Path, res: dict[str, Any]) -> None:
-    from picket.runinfo import write_json_atomic
-
     cache.parent.mkdir(exist_ok=True)
     write_json_atomic(cache, res)
 
@@ -258,8 +252,8 @@ def precompute_exact(data: SweepData, jobs: int) -> int:
                 todo[cache] = cfg
     if jobs < 2 or len(todo) < 2:
         return 0
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing  # noqa: PLC0415 - only for --jobs > 1 (--help stays fast)
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415 - as multiprocessing
 
     caches = list(todo)
     with ProcessPoolExecutor(min(jobs, len(caches)), mp_context=multiprocessing.get_context("forkserver")) as ex:

@@ -12,11 +12,40 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any
 
+from launch_scripts import exits, sweep
+from launch_scripts.run import repair, review
+from launch_scripts.sweep import cluster
+from launch_scripts.sweep.rerun import row_recording
+from launch_scripts.sweep.select import Selector
 from picket.config import ConfigError
+from picket.versions import differences, stack
+
+
+def recorded_versions(sd: Path, run_id: str | None = None) -> dict[str, str] | None:
+    """The software stack a sweep's row ran on (picket/versions.py): its run's summary.json, else
+    the sweep's manifest.json. None when neither records one (a sweep made before they did)."""
+    for f in ([sd / "runs" / run_id / "summary.json"] if run_id else []) + [sd / "manifest.json"]:
+        try:
+            v = json.loads(f.read_text()).get("versions")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(v, dict):
+            return v
+    return None
+
+
+def warn_versions(recorded: dict[str, str] | None, current: dict[str, str] | None, what: str,
+                  labels: tuple[str, str] = ("row", "here")) -> None:
+    """One warning line on stderr when two recorded stacks differ; nothing when either is None (an
+    older sweep records none: there is nothing to compare, and a line on every old row is noise)."""
+    diff = differences(recorded, current, labels) if recorded and current else []
+    if diff:
+        print(f"picket: warning: versions differ {what}: {'; '.join(diff)}", file=sys.stderr)
 
 
 def _sets(items: list[str] | None) -> dict:
@@ -34,10 +63,6 @@ def _sets(items: list[str] | None) -> dict:
 
 
 def cmd_sweep(a: argparse.Namespace) -> int:
-    from launch_scripts import sweep
-    from launch_scripts.sweep import cluster
-    from launch_scripts.sweep.select import Selector
-
     formats = tuple(f.strip() for f in a.format.split(",") if f.strip())
     bad = [f for f in formats if f not in ("csv", "parquet")]
     if bad or "csv" not in formats:
@@ -51,8 +76,6 @@ def cmd_sweep(a: argparse.Namespace) -> int:
             cluster.parse(a.cluster)
     except ConfigError as e:
         raise ConfigError(a.experiment, str(e)) from None
-    import signal
-
     def _term(_s: int, _f: object) -> None:
         raise KeyboardInterrupt
 
@@ -63,7 +86,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
                          argv=["picket", *sys.argv[1:]], cluster=a.cluster)
     except KeyboardInterrupt:
         print("picket: sweep interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+        return exits.INTERRUPTED
     rep = sweep.report(sd)
     print(f"picket: sweep done: {sd / 'results.csv'}, {sd / 'stats.csv'}, {rep}", file=sys.stderr)
     rec = sd / "recordings.csv"
@@ -72,57 +95,54 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         if bad_rec:
             print(f"picket: {len(bad_rec)} recorded re-run(s) gave another digest than their row: "
                   f"{', '.join(bad_rec)}", file=sys.stderr)
-            return 1
-    return 0
+            return exits.FAILED
+    return exits.OK
 
 
 def cmd_rerun(a: argparse.Namespace) -> int:
     """Run one row of a sweep again and check its trajectory digest against the row's."""
-    from launch_scripts import sweep
-
     r = sweep.rerun(Path(a.sweep_dir), a.run_id, a.engine, a.record, a.viewer)
+    warn_versions(recorded_versions(Path(a.sweep_dir), a.run_id), stack(), "from the row's")
     print(f"row    {r.run_id}: digest {r.row_digest or '(none)'}")
     print(f"re-run ({r.engine}): digest {r.digest or '(the run did not finish: see ' + str(r.run_dir) + ')'}")
     print(f"{'same digest' if r.same else 'DIGESTS DIFFER'}; outputs in {r.run_dir}")
-    return 0 if r.same else 1
+    return exits.OK if r.same else exits.FAILED
 
 
 def cmd_report(a: argparse.Namespace) -> int:
-    from launch_scripts import sweep
-
     sd = Path(a.sweep_dir)
     if not (sd / "results.csv").is_file() or not (sd / "manifest.json").is_file():
         raise ConfigError("", f"{sd} is not a sweep directory (no results.csv / manifest.json)")
     print(sweep.report(sd))
-    return 0
+    return exits.OK
 
 
 def cmd_compare(a: argparse.Namespace) -> int:
     """Two sweeps' rows for the runs both have (e.g. real processes against the in-process engine)."""
-    from launch_scripts import sweep
-
     if a.metrics:  # the metrics point by point (launch_scripts/sweep/report.py: compare_metrics)
         try:
             print(sweep.compare_metrics(Path(a.a), Path(a.b)))
         except ValueError as e:
             raise ConfigError("", str(e)) from None
-        return 0
+        return exits.OK
     for d in (a.a, a.b):
         if not (Path(d) / "results.csv").is_file():
             raise ConfigError("", f"{d} is not a sweep directory (no results.csv)")
     res = sweep.compare(Path(a.a), Path(a.b))
+    warn_versions(recorded_versions(Path(a.a)), recorded_versions(Path(a.b)), "between the sweeps", ("A", "B"))
     for rid, d in res["differ"]:
         print(f"{rid}: " + ", ".join(f"{k} {x!r} != {y!r}" for k, (x, y) in sorted(d.items())))
     print(f"{res['common']} runs in both; {res['identical']} identical rows (trajectory digests included); "
           f"{len(res['differ'])} differ")
-    return 0 if res["common"] and not res["differ"] else 1
+    return exits.OK if res["common"] and not res["differ"] else exits.FAILED
 
 
 def add_parsers(sub: Any) -> None:
     """sweep, rerun, report, compare, review."""
     sw = sub.add_parser("sweep", help="run an experiment: a parameter grid x seeds, resumable")
     sw.add_argument("experiment")
-    sw.add_argument("--jobs", type=int, default=1, help="runs at once on this machine (with --cluster: the re-runs with recording)")
+    sw.add_argument("--jobs", type=int, default=1,
+                    help="runs at once on this machine (with --cluster: the re-runs with recording)")
     sw.add_argument("--out", default="sweeps")
     sw.add_argument("--seeds", type=int, default=None, help="override the number of seeds (reduced runs)")
     sw.add_argument("--engine", choices=["processes", "inprocess"], default=None,
@@ -161,9 +181,7 @@ def add_parsers(sub: Any) -> None:
                     help="the metrics point by point, A − B paired by seed (A, B: sweep dirs or results CSVs)")
     cp.set_defaults(fn=cmd_compare)
 
-    from launch_scripts import repair, review
-
-    review.add_parser(sub)
+    review.add_parser(sub, row_recording)
     repair.add_parser(sub)
 
 

@@ -32,16 +32,18 @@ import socket
 import sys
 import uuid
 from collections import Counter
+from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
+from launch_scripts.run.launcher import validate_file
 from launch_scripts.sweep import remote
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import Task, build_id, dialect_id
-from launch_scripts.sweep.runner import Done, RowSpec, reused
+from launch_scripts.sweep.rows import Done, RowSpec, reused
 from launch_scripts.sweep.workers import Stop
 from picket.config import ConfigError
 
@@ -89,8 +91,8 @@ def _probe(host: str, port: int) -> None:
 
 
 def _local(n: int) -> Any:
-    import dask
-    from distributed import LocalCluster
+    import dask  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
+    from distributed import LocalCluster  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
     dask.config.set({"distributed.scheduler.allowed-failures": 0})  # the driver retries (ClusterRows)
     offer = max(1, math.floor((os.cpu_count() or 1) * PROCS_PER_CORE / n))
@@ -105,7 +107,7 @@ def _checked(fn: Callable[..., Any], expect: tuple[str, str], *args: Any) -> Any
 
 
 def _row(job: remote.RowJob) -> dict[str, Any]:
-    from distributed import get_worker
+    from distributed import get_worker  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
     out = remote.run_row(job)
     out["worker"] = str(get_worker().name)
@@ -116,7 +118,7 @@ class Cluster:
     """A connection to a cluster (and the cluster itself for ``local:N``), its workers checked."""
 
     def __init__(self, address: str):
-        from distributed import Client
+        from distributed import Client  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
         self.address = address
         form, arg = parse(address)
@@ -172,7 +174,7 @@ class Cluster:
                 f"(picket {self.expect[0]})")
 
         def allowed_failures(dask_scheduler: Any = None) -> int:  # by value: the scheduler needs no picket
-            import dask
+            import dask  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
             return int(dask.config.get("distributed.scheduler.allowed-failures"))
 
@@ -188,7 +190,7 @@ class Cluster:
 
     def map(self, fn: Callable[..., Any], args: list[Any]) -> list[Any]:
         """``[fn(a) for a in args]`` on the workers, in order (falsify: one generation)."""
-        from distributed import KilledWorker
+        from distributed import KilledWorker  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
         def submit(a: Any) -> Any:
             return self.client.submit(_checked, fn, self.expect, a, pure=False, retries=1)
@@ -205,7 +207,7 @@ class Cluster:
             raise ConfigError("--cluster", str(e)) from None
         return out
 
-    def rows(self, spec: RowSpec, sd: Path) -> "ClusterRows":
+    def rows(self, spec: RowSpec, sd: Path) -> ClusterRows:
         return ClusterRows(self, spec, sd)
 
     def close(self) -> None:
@@ -247,8 +249,6 @@ class ClusterRows:
 
     def _prepare(self, todo: list[Task]) -> None:
         """Each row's job and ``procs``; ``self.want``, the most any row asks for."""
-        from launch_scripts.launcher import validate_file
-
         most = max(self.cl.offers().values(), default=0.0)
         nodes: dict[str, int] = {}
         self.jobs: dict[int, tuple[remote.RowJob, dict[str, float] | None]] = {}
@@ -277,7 +277,7 @@ class ClusterRows:
         return self.cl.client.submit(_row, job, key=key, resources=res, retries=1, pure=False)
 
     def run(self, tasks: list[Task]) -> Iterator[Done]:
-        from distributed import as_completed
+        from distributed import as_completed  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
         todo = []
         for t in tasks:
@@ -299,7 +299,7 @@ class ClusterRows:
             yield from self._done(self.futs.pop(f), f)
 
     def _done(self, t: Task, f: Any) -> Iterator[Done]:
-        from distributed import KilledWorker
+        from distributed import KilledWorker  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
         try:
             res = f.result()
@@ -333,7 +333,7 @@ class ClusterRows:
             self.cl.client.run(remote.stop_rows, self.cl.token, wait=True)
         except Exception:  # a worker that is gone has nothing left to stop
             pass
-        from distributed import wait
+        from distributed import wait  # noqa: PLC0415 - Dask: only with --cluster (~1 s of imports)
 
         try:
             wait(futs, timeout=30)  # the running rows end as interrupted ones (Stop) do

@@ -7,7 +7,8 @@ import os
 import sys
 import threading
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 
 def _per_worker(counts: Mapping[str, int]) -> str:
@@ -43,7 +44,7 @@ class _Lines:
         while not self.stop.wait(LINE_EVERY):
             print(self.line(), file=sys.stderr, flush=True)
 
-    def __enter__(self) -> "_Lines":
+    def __enter__(self) -> _Lines:
         self.thread.start()
         return self
 
@@ -57,8 +58,14 @@ class _Bar:
     """A sweep's progress on a terminal: rich's bar (done of total, failed, elapsed, ETA)."""
 
     def __init__(self, name: str, total: int):
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
+        from rich.progress import (  # noqa: PLC0415 - rich: only when a bar is drawn (--help stays fast)
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.p = Progress(TextColumn(f"[bold]{name}"), BarColumn(), MofNCompleteColumn(),
                           TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
@@ -68,7 +75,7 @@ class _Bar:
     def update(self, done: int, failed: int, per_worker: Mapping[str, int] | None = None) -> None:
         self.p.update(self.task, completed=done, info=f"{failed} failed{_per_worker(per_worker or {})}")
 
-    def __enter__(self) -> "_Bar":
+    def __enter__(self) -> _Bar:
         self.p.__enter__()
         return self
 
@@ -80,7 +87,7 @@ class _Silent:
     def update(self, done: int, failed: int, per_worker: Mapping[str, int] | None = None) -> None:
         pass
 
-    def __enter__(self) -> "_Silent":
+    def __enter__(self) -> _Silent:
         return self
 
     def __exit__(self, *exc: Any) -> None:

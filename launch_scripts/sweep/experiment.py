@@ -39,18 +39,24 @@ import hashlib
 import itertools
 import json
 import re
+import subprocess
+import sys
 from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Literal
 
-from picket.config import ConfigError, load, read_toml
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.run.launcher import validate_table
+from picket import kinds
+from picket.config import ConfigError, load, read_text, read_toml
 
 #: The code that decides a run's outcome enters the build id: every file of the packages of the
 #: nodes (decisions, dynamics, comms), and every project module a run loads (the scenario core and
 #: the two engines among them). The sweep, its statistics and report, the CLI and the benchmarks
 #: are not loaded by a run: editing them keeps every finished row.
 CODE_PACKAGES = ("agents", "world", "comms")
-RUN_MODULES = ("launch_scripts.engine", "launch_scripts.launcher", "launch_scripts.zygote")
+RUN_MODULES = ("launch_scripts.run.engine", "launch_scripts.run.launcher", "launch_scripts.run.zygote")
 
 
 @dataclass(frozen=True)
@@ -195,9 +201,6 @@ def scenario_for(base: dict[str, Any], point: dict[str, Any], base_dir: Path) ->
 def _check_robustness_kind(ex: Any, sc: Any) -> None:
     """``[robustness]`` is computed on exact expectations: an experiment of another kind is refused,
     not silently left without its rows."""
-    from launch_scripts.kinds import of as outcomes
-    from picket import kinds
-
     exact = [k for k in kinds.KINDS.names() if outcomes(k).exact is not None]
     if ex.robustness and kinds.name_of(sc) not in exact:
         raise ConfigError("robustness", f"only for the kinds with an exact expectation ({', '.join(exact)}); "
@@ -229,9 +232,6 @@ print("\\n".join(sorted({getattr(m, "__file__", None) or "" for m in list(sys.mo
 def _run_code(root: Path) -> list[Path]:
     """The project files a run can execute (see CODE_PACKAGES), sorted: what a fresh interpreter
     loads to run any kind, and every file of the node packages."""
-    import subprocess
-    import sys
-
     out = subprocess.run([sys.executable, "-c", _LOADED, *RUN_MODULES], cwd=root, capture_output=True, text=True,
                          check=True, timeout=120).stdout.split("\n")
     files = {p.resolve() for pkg in CODE_PACKAGES for p in (root / pkg).rglob("*.py")}
@@ -243,8 +243,6 @@ def _run_code(root: Path) -> list[Path]:
 @functools.lru_cache(maxsize=1)
 def build_id() -> str:
     """picket's version and a hash of the code a run executes (every file :func:`_run_code` lists)."""
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         ver = version("picket")
     except PackageNotFoundError:
@@ -259,7 +257,7 @@ def build_id() -> str:
 
 @functools.lru_cache(maxsize=1)
 def dialect_id() -> str:
-    from comms.mavlink import _dialect_hash
+    from comms.mavlink import _dialect_hash  # noqa: PLC0415 - pymavlink and the dialect: only for a sweep's identity (--help stays fast)
 
     return _dialect_hash()
 
@@ -314,8 +312,6 @@ class Loaded:
 
     @property
     def kind(self) -> str:
-        from picket import kinds
-
         return kinds.name_of(self.base)
 
 
@@ -324,8 +320,6 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
     """Read and check an experiment and every point's scenario (ConfigError on bad input, before
     anything runs). ``seeds``, ``sets`` (path -> value) and ``engine`` override the file."""
     p = Path(path)
-    from picket.config import read_text
-
     text = read_text(p, "experiment")
     data = read_toml(p, "experiment")
     if seeds is not None:
@@ -343,8 +337,6 @@ def read_experiment(path: str | Path, seeds: int | None = None, sets: dict[str, 
     base = merge(read_toml(sp, "scenario"), ex.base)
     for k, v in (sets or {}).items():
         set_path(base, k, v)
-    from launch_scripts.launcher import validate_table
-
     cfgs: dict[str, dict[str, Any]] = {}
     point_cfg = []
     variants = [(label, sets_) for label, sets_ in ex.robustness.items()]
@@ -388,7 +380,7 @@ class Task:
     dt_factor: int = 1
     point_key: str = ""  # of its point's scenario at the scenario's dt
 
-    def cfg(self, ld: "Loaded") -> dict[str, Any]:
+    def cfg(self, ld: Loaded) -> dict[str, Any]:
         """The scenario table this run runs."""
         return with_dt_factor(ld.cfgs[self.point_key], self.dt_factor)
 

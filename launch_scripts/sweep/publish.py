@@ -16,6 +16,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from launch_scripts import exits
+
 TABLES = ("results.csv", "stats.csv", "compare.csv", "dt_convergence.csv", "robustness.csv", "manifest.json")
 
 
@@ -48,10 +50,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if not (Path(a.sweep_dir) / "report.md").is_file():
         print(f"picket: error: {a.sweep_dir} has no report.md (run picket report first)", file=sys.stderr)
-        return 2
+        return exits.BAD_INPUT
     for p in publish(Path(a.sweep_dir), Path(a.dest), a.prefix):
         print(p)
-    return 0
+    return exits.OK
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """A sweep row run on a cluster worker (the worker's side; no Dask here: launch_scripts/sweep/cluster.py).
 
-A worker runs a row as the local pool does (launch_scripts/sweep/runner.py: ``run_task``): an
+A worker runs a row as the local pool does (launch_scripts/sweep/rows.py: ``run_task``): an
 in-process row is forked by a warm worker that imported the engine once per worker thread
-(launch_scripts/zygote.py), a processes row is ``picket run`` on the worker's host. It runs in a
+(launch_scripts/run/zygote.py), a processes row is ``picket run`` on the worker's host. It runs in a
 scratch directory of its own on the worker's disk, and what it returns is the row, its wall time and
 the run's directory packed as a gzipped tar; the driver writes both (the driver's disk is the only
 store, so workers need no shared file system). The scratch directory is removed whatever happens.
@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from launch_scripts.sweep.experiment import Task, build_id, dialect_id
-from launch_scripts.sweep.runner import RowSpec, run_task
+from launch_scripts.sweep.rows import RowSpec, run_task
 from launch_scripts.sweep.workers import Zygotes
 
 #: Pretend this worker runs another build of picket (to test the refusal): the value replaces

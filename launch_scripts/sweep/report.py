@@ -13,12 +13,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.kinds import of as outcomes
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.outcomes.plot import axis_words, short
 from launch_scripts.sweep import analysis as A
 from launch_scripts.sweep import table as T
-from launch_scripts.sweep.figures import axis_words, short, write_figures
 from launch_scripts.sweep.experiment import points
+from launch_scripts.sweep.figures import write_figures
 from picket.runinfo import write_text_atomic
+
 
 def pct(x: float) -> str:
     return "–" if x != x else f"{100 * x:.1f} %"
@@ -72,7 +74,8 @@ def write_stats(sd: Path, jobs: int = 1) -> list[dict[str, Any]]:
                                                             "per_tick_draws"])
     rob = A.robustness(data)
     if data.ex.robustness:
-        T.write_csv(sd / "robustness.csv", rob, ["point", "perturbation", "sets", "base", "value", "change", "relative"])
+        T.write_csv(sd / "robustness.csv", rob,
+                    ["point", "perturbation", "sets", "base", "value", "change", "relative"])
     exact = {pj: e["p_detect"] for pj, e in A.exact_points(data).items() if e.get("exact")}
     write_figures(sd, data.ex, data.kind, stats, exact)
     return stats
@@ -85,7 +88,8 @@ def _results_table(data: A.SweepData, stats: list[dict[str, Any]]) -> list[str]:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for st in stats:
         pt = json.loads(st["point"])
-        cells = [short(pt[k]) for k in data.ex.grid] + [f"{st['runs']}" + (f" ({st['failed']} failed)" if st["failed"] else "")]
+        runs = f"{st['runs']}" + (f" ({st['failed']} failed)" if st["failed"] else "")
+        cells = [short(pt[k]) for k in data.ex.grid] + [runs]
         for m in ms:
             s = _stat(st, m)
             cells.append(fmt_rate(s) if m.kind == "rate" else fmt_mean(s, m.unit))
@@ -131,7 +135,8 @@ def _exact_section(data: A.SweepData) -> list[str]:
         else:
             val, ticks = pct(e["p_detect"]), str(e["ticks_evaluated"])
             inside = "yes" if st["n"] and st["lo"] - 1e-9 <= e["p_detect"] <= st["hi"] + 1e-9 else "no"
-        lines.append("| " + " | ".join([short(point[k]) for k in data.ex.grid] + [fmt_rate(st), val, ticks, inside]) + " |")
+        cells = [short(point[k]) for k in data.ex.grid] + [fmt_rate(st), val, ticks, inside]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -143,7 +148,8 @@ def _compare_section(data: A.SweepData) -> list[str]:
              "A − B per metric at each value of the other grid keys. The arms share seeds, so the test is paired: "
              "McNemar's exact test and Newcombe's paired interval for rates, the paired t interval for means. "
              "A beats B only where the interval of the difference excludes 0.", "",
-             "| comparison | at | metric | A | B | A − B (95 % CI) | p | verdict |", "|---|---|---|---|---|---|---|---|"]
+             "| comparison | at | metric | A | B | A − B (95 % CI) | p | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
     for c in cmp:
         if c["metric"] not in outcomes(data.kind).shown or not c["better"]:
             continue
@@ -164,8 +170,8 @@ def _dt_section(data: A.SweepData) -> list[str]:
     lines = ["## Verdicts against dt", "",
              f"Every theorem-check rate at the scenario's dt and at dt/{', dt/'.join(map(str, data.ex.dt_factors))}, "
              "on the same seeds (the first "
-             f"{min(data.ex.dt_seeds or data.ex.seeds, data.ex.seeds)} of each point). A run *flips* when its verdict is not the same at "
-             "every dt.", "",
+             f"{min(data.ex.dt_seeds or data.ex.seeds, data.ex.seeds)} of each point). A run *flips* when its "
+             "verdict is not the same at every dt.", "",
              "| " + " | ".join([axis_words(k) for k in data.ex.grid] + ["verdict", "n"] +
                                [f"dt/{f}" if f > 1 else "dt" for f in fs] + ["runs that flip"]) + " |",
              "|" + "---|" * (len(data.ex.grid) + 3 + len(fs))]
@@ -173,8 +179,8 @@ def _dt_section(data: A.SweepData) -> list[str]:
         pt = json.loads(line["point"])
         cells = [short(pt[k]) for k in data.ex.grid] + [line["label"], str(line["n"])]
         cells += [f"{line[f'k@{f}']} ({pct(line[f'rate@{f}'])})" for f in fs]
-        cells.append(str(line["flips"]) + (f" (seeds {line['flipped_seeds'].replace(';', ', ')})" if line["flips"] else "")
-                     + (" †" if line["per_tick_draws"] else ""))
+        seeds = f" (seeds {line['flipped_seeds'].replace(';', ', ')})" if line["flips"] else ""
+        cells.append(str(line["flips"]) + seeds + (" †" if line["per_tick_draws"] else ""))
         lines.append("| " + " | ".join(cells) + " |")
     return lines + ["", f"dt = {dtc[0]['dt']} s at the first point. † The seed drives draws made every tick "
                     "there (fault draws, a random walk): at another dt they are other draws, so a flip there is "
@@ -223,7 +229,8 @@ def _manifest_section(data: A.SweepData) -> list[str]:
     if man.get("command"):
         lines.append(f"- command: `{' '.join(man['command'])}`")
     if man.get("record") or man.get("record_when"):
-        lines.append(f"- recordings: {'every row' if man.get('record') else '`--record-when ' + man['record_when'] + '`'}")
+        which = "every row" if man.get("record") else "`--record-when " + man["record_when"] + "`"
+        lines.append(f"- recordings: {which}")
     return lines + [""]
 
 
@@ -246,9 +253,11 @@ def report(sd: Path) -> Path:
     if rec.is_file():
         bad = [r for r in T.read_rows(rec) if r["same_digest"] != "True"]
         lines += ["## Recordings", "", f"{len(T.read_rows(rec))} rows re-run with a recording; "
-                  f"{len(bad)} gave another digest than their row" + (": " + ", ".join(r["run_id"] for r in bad) if bad else "."), ""]
+                  f"{len(bad)} gave another digest than their row"
+                  + (": " + ", ".join(r["run_id"] for r in bad) if bad else "."), ""]
     if failed:
-        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"] + [f"| {r['run_id']} | {r['reason']} |" for r in failed]
+        lines += ["## Failed runs", "", "| run | reason |", "|---|---|"]
+        lines += [f"| {r['run_id']} | {r['reason']} |" for r in failed]
     out = sd / "report.md"
     write_text_atomic(out, "\n".join(lines) + "\n")
     return out

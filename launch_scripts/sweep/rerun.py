@@ -17,10 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from launch_scripts import exits
 from launch_scripts.sweep import table as T
 from launch_scripts.sweep.experiment import tasks_of as ld_tasks
 from launch_scripts.sweep.workers import run_spawned
 from picket.config import ConfigError
+from picket.runinfo import RECORDING
 
 RECORDED = "recorded"
 
@@ -37,7 +39,7 @@ def _cfg_of(sd: Path, run_id: str) -> tuple[Path, int]:
 
 def _argv(cfg: Path, seed: int, out: Path, run_id: str, engine: str, record: bool, viewer: bool) -> list[str]:
     if engine == "inprocess":
-        return [sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", str(seed), "--out", str(out),
+        return [sys.executable, "-m", "launch_scripts.run.engine", str(cfg), "--seed", str(seed), "--out", str(out),
                 "--run-id", run_id]
     argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(seed), "--out", str(out),
             "--run-id", run_id]
@@ -141,6 +143,27 @@ def rerun(sd: Path, run_id: str, engine: str | None = None, record: bool = False
     argv = _argv(cfg, seed, out, run_id, engine, record, viewer)
     p = subprocess.run(argv, stdout=None if viewer else subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                        start_new_session=True)
-    if p.returncode not in (0, 1) and p.stderr:
+    if p.returncode not in (exits.OK, exits.FAILED) and p.stderr:
         sys.stderr.write(p.stderr)
     return Rerun(run_id, engine, out / run_id, row.get("digest", ""), _digest_of(out / run_id), p.returncode)
+
+
+def row_recording(sd: Path, run_id: str) -> Path:
+    """The recording of a sweep row (``picket review SWEEP_DIR --run RUN_ID``): the one the row
+    names, one recorded earlier, or a new one (a recorded re-run; its digest is checked)."""
+    if not (sd / "manifest.json").is_file():
+        raise ConfigError("SWEEP_DIR", f"{sd} is not a sweep directory (no manifest.json)")
+    row = find_row(sd, run_id)
+    for p in ([sd / row["recording"]] if row.get("recording") else []) + \
+            [sd / RECORDED / run_id / RECORDING,
+             *sorted((sd / "reruns").glob(f"{run_id}-processes-rec/{run_id}/{RECORDING}"))]:
+        if p.is_file():
+            return p
+    print(f"picket: row {run_id} kept no recording; re-running it with recording on", file=sys.stderr)
+    r = rerun(sd, run_id, "processes", record=True)
+    if not (r.run_dir / RECORDING).is_file():
+        raise ConfigError("--run", f"the recorded re-run of {run_id} failed (see {r.run_dir})")
+    if not r.same:
+        print(f"picket: warning: the re-run's digest {r.digest} differs from the row's {r.row_digest}",
+              file=sys.stderr)
+    return r.run_dir / RECORDING

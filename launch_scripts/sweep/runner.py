@@ -21,24 +21,27 @@ import json
 import os
 import shutil
 import signal
-import sys
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, NamedTuple
+from typing import Any
 
 from launch_scripts.sweep import table as T
-from launch_scripts.sweep.experiment import Loaded, Task, build_id, dialect_id, read_experiment, tasks_of
+from launch_scripts.sweep.cluster import connected
 from launch_scripts.sweep.display import progress
+from launch_scripts.sweep.experiment import Loaded, Task, build_id, dialect_id, read_experiment, tasks_of
+from launch_scripts.sweep.report import write_stats
+from launch_scripts.sweep.rerun import record_rows
+from launch_scripts.sweep.rows import Done, RowSpec, run_task
 from launch_scripts.sweep.select import Selector
-from launch_scripts.sweep.workers import Stop, Zygotes, run_forked, run_spawned
+from launch_scripts.sweep.workers import Stop, Zygotes
 from picket.config import to_dict
 from picket.runinfo import write_json_atomic, write_text_atomic
+from picket.versions import stack as versions
 
-IDENTITY = "identity.json"
 #: timings.csv: each run this invocation made, its wall time (s), the worker that ran it ("" here)
 #: and when (epoch s)
 TIMINGS = ["run_id", "wall_s", "worker", "started", "ended"]
@@ -60,99 +63,11 @@ def prepare(ld: Loaded, out: str | Path, record: bool, record_when: str | None, 
     write_json_atomic(sd / "manifest.json", {
         "experiment": str(ld.path.resolve()), "experiment_text": ld.text, "effective": to_dict(ld.ex),
         "sets": ld.sets, "seeds": ld.seeds_override, "engine": ld.ex.engine, "engine_override": ld.engine_override,
-        "kind": ld.kind, "picket": build_id(), "dialect": dialect_id(),
+        "kind": ld.kind, "picket": build_id(), "dialect": dialect_id(), "versions": versions(),
         "command": list(argv) if argv is not None else None, "cwd": os.getcwd(),
         "record": record, "record_when": record_when, "formats": list(formats),
         "points": [{"point": p, "cfg": f"cfg/{k}.json", "cfg_key": k} for p, k in ld.point_cfg]})
     return sd
-
-
-def _finished(rd: Path, identity: str) -> dict[str, Any] | None:
-    """The summary of a finished run of this identity in ``rd``, or None."""
-    try:
-        if json.loads((rd / IDENTITY).read_text()).get("identity") != identity:
-            return None
-        s = json.loads((rd / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return s if s.get("status") == "finished" else None
-
-
-@dataclass(frozen=True)
-class RowSpec:
-    """What running a row needs of its experiment: the kind (its row's columns), the engine
-    (``inprocess`` or ``processes``), the timeout (s) and whether processes rows record."""
-
-    kind: str
-    engine: str
-    timeout: float
-    record: bool = False
-
-    @staticmethod
-    def of(ld: Loaded, record: bool) -> "RowSpec":
-        return RowSpec(ld.kind, ld.ex.engine, float(ld.ex.timeout), record and ld.ex.engine == "processes")
-
-
-def _argv(spec: RowSpec, task: Task, cfg: Path, runs: Path) -> list[str]:
-    if spec.engine == "inprocess":
-        return [sys.executable, "-m", "launch_scripts.engine", str(cfg), "--seed", str(task.seed),
-                "--out", str(runs), "--run-id", task.run_id]
-    argv = [sys.executable, "-m", "launch_scripts.cli", "run", str(cfg), "--seed", str(task.seed),
-            "--out", str(runs), "--run-id", task.run_id]
-    return argv if spec.record else argv + ["--no-telemetry"]
-
-
-def reused(task: Task, spec: RowSpec, sd: Path) -> dict[str, Any] | None:
-    """The row of a finished run of this task's identity already in ``sd``, or None."""
-    s = _finished(sd / "runs" / task.run_id, task.identity)
-    return None if s is None else T.row_from_summary(task, spec.kind, s, "finished", "")
-
-
-def run_task(task: Task, spec: RowSpec, sd: Path, procs: dict[int, Any], stopping: Any = None,
-             zygotes: Zygotes | None = None) -> tuple[dict[str, Any], float]:
-    """One task: its row, and its wall time (−1 when an identical finished run was reused).
-    Runs into ``sd/runs/<run_id>`` from the scenario ``sd/cfg/<cfg_key>.json``."""
-    rd = sd / "runs" / task.run_id
-    row = reused(task, spec, sd)
-    if row is not None:
-        return row, -1.0
-    if stopping is not None and stopping.is_set():
-        raise Stop()
-    if rd.exists():
-        shutil.rmtree(rd)  # interrupted, failed, or another configuration's: run it again
-    t0 = time.monotonic()
-    argv = _argv(spec, task, sd / "cfg" / f"{task.cfg_key}.json", sd / "runs")
-    if spec.engine == "inprocess" and zygotes is not None:  # forked by a warm worker (same run)
-        code, err = run_forked(zygotes.get(), argv[3:], rd, spec.timeout, procs, task.index, stopping)
-    else:
-        code, err = run_spawned(argv, spec.timeout, procs, task.index, stopping)
-    wall = time.monotonic() - t0
-    try:
-        s = json.loads((rd / "summary.json").read_text())
-    except (OSError, ValueError):
-        s = None
-    if code == 0 and s and s.get("status") == "finished":
-        write_json_atomic(rd / IDENTITY, {"identity": task.identity, "engine": spec.engine, "seed": task.seed,
-                                          "point": task.point, "dt_factor": task.dt_factor, "picket": build_id()})
-        return T.row_from_summary(task, spec.kind, s, "finished", ""), wall
-    reason = (s or {}).get("reason") or (err or "").strip().splitlines()[-1:] or ["failed"]
-    if isinstance(reason, list):
-        reason = reason[0] if reason else "failed"
-    if code in (-signal.SIGINT, 130) or (s or {}).get("status") == "interrupted":
-        raise Stop()
-    return T.row_from_summary(task, spec.kind, s, "failed", str(reason)), wall
-
-
-class Done(NamedTuple):
-    """A row as an executor gives it: its task and row, its wall time (s; −1: not run now), the
-    worker that ran it ("" here) and when (epoch s; 0 when not run now)."""
-
-    task: Task
-    row: dict[str, Any]
-    wall: float
-    worker: str
-    started: float
-    ended: float
 
 
 class LocalPool:
@@ -270,8 +185,6 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
     selector = Selector(record_when, ld.kind) if record_when else None
     if record is None:
         record = _record_asked(ld.ex, sets)
-    from launch_scripts.sweep.cluster import connected
-
     with connected(cluster, quiet) as cl:
         sd = prepare(ld, out, record, record_when, formats, argv)
         tasks = tasks_of(ld)
@@ -286,11 +199,7 @@ def sweep(path: str | Path, out: str | Path = "sweeps", jobs: int = 1, quiet: bo
                                      for d in sorted(made, key=lambda d: d.task.index)], TIMINGS)
     main = [(t, rows[t.index]) for t in tasks if t.dt_factor == 1 and t.index in rows]
     want = [(t, r) for t, r in main if r["status"] == "finished" and (record or (selector and selector(r)))]
-    from launch_scripts.sweep.rerun import record_rows
-
     record_rows(sd, ld, want, rows, jobs, quiet)
     write_tables(sd, ld, tasks, rows, formats)
-    from launch_scripts.sweep.report import write_stats
-
     write_stats(sd, jobs)
     return sd

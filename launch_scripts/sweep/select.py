@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import ast
 import operator
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
-from launch_scripts.kinds import of as outcomes
+from launch_scripts.outcomes import of as outcomes
 from launch_scripts.sweep.table import columns
 from picket.config import ConfigError
 

@@ -1,7 +1,7 @@
 """A sweep's tables: one row per run with the columns of its kind, and the statistics per point.
 
 Every kind has its own columns after the common ones, and its own metrics: rates (a per-run
-verdict, with Wilson intervals) and means (Student t), in its launch_scripts/kinds/<kind>.py.
+verdict, with Wilson intervals) and means (Student t), in its launch_scripts/outcomes/<kind>.py.
 """
 
 from __future__ import annotations
@@ -10,11 +10,13 @@ import csv
 import io
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.kinds import of as outcomes
-from launch_scripts.kinds.metric import Metric
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.outcomes.metric import Metric
 from picket.runinfo import FILE_MODE, write_text_atomic
 from picket.stats import mean_ci, rate_ci
 
@@ -101,7 +103,8 @@ def point_stats(kind: str, grid: list[str], point: dict[str, Any], rows: list[di
 def stats_columns(kind: str, grid: list[str]) -> list[str]:
     cols = list(grid) + ["point", "runs", "failed"]
     for m in metrics(kind):
-        cols += [f"{m.name}_n"] + ([f"{m.name}_k"] if m.kind == "rate" else []) + [m.name, f"{m.name}_lo", f"{m.name}_hi"]
+        cols += [f"{m.name}_n"] + ([f"{m.name}_k"] if m.kind == "rate" else [])
+        cols += [m.name, f"{m.name}_lo", f"{m.name}_hi"]
     return cols
 
 
@@ -119,10 +122,7 @@ def write_csv(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None:
 
 def write_parquet(path: Path, rows: list[dict[str, Any]], cols: list[str]) -> None:
     """The same table as Parquet (pandas + pyarrow): numbers and booleans typed, atomically."""
-    import os
-    import tempfile
-
-    import pandas as pd
+    import pandas as pd  # noqa: PLC0415 - pandas and pyarrow: only for --format parquet (~1 s)
 
     df = pd.DataFrame([{c: r.get(c, "") for c in cols} for r in rows], columns=cols)
     for c in df.columns:

@@ -1,14 +1,16 @@
 """How a sweep starts its runs: forked from a warm worker per job (in-process runs,
-launch_scripts/zygote.py), or spawned as a new process (``picket run``), each in its own session
+launch_scripts/run/zygote.py), or spawned as a new process (``picket run``), each in its own session
 (process group) with the sweep's timeout, and ended as a group."""
 
 from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -19,19 +21,17 @@ class Stop(Exception):
 
 
 class Zygote:
-    """A warm worker (launch_scripts/zygote.py) that forks each in-process run: one per sweep
+    """A warm worker (launch_scripts/run/zygote.py) that forks each in-process run: one per sweep
     thread, started on its first run, replaced if it dies."""
 
     def __init__(self, sd: Path):
         env = dict(os.environ, PICKET_PARENT_PID=str(os.getpid()))  # it dies with the sweep
-        self.p = subprocess.Popen([sys.executable, "-m", "launch_scripts.zygote", "--sweep", str(sd)],
+        self.p = subprocess.Popen([sys.executable, "-m", "launch_scripts.run.zygote", "--sweep", str(sd)],
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True, env=env)
         self._buf = b""
 
     def _line(self, deadline: float | None) -> dict[str, Any] | None:
         """The next reply, or None at the deadline. EOFError when the zygote is gone."""
-        import select
-
         assert self.p.stdout is not None
         fd = self.p.stdout.fileno()
         while b"\n" not in self._buf:
@@ -47,7 +47,7 @@ class Zygote:
         return json.loads(line)
 
     def start(self, argv: list[str], stderr: Path) -> int:
-        """Fork a run of ``python -m launch_scripts.engine ARGV``; its pid (a session leader)."""
+        """Fork a run of ``python -m launch_scripts.run.engine ARGV``; its pid (a session leader)."""
         assert self.p.stdin is not None
         self.p.stdin.write((json.dumps({"argv": argv, "stderr": str(stderr)}) + "\n").encode())
         self.p.stdin.flush()
@@ -75,8 +75,6 @@ class Zygotes:
     """This sweep's warm workers, one per thread."""
 
     def __init__(self, sd: Path):
-        import threading
-
         self.sd, self._local, self._all = sd, threading.local(), []
         self._lock = threading.Lock()
 

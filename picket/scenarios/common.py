@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from picket.config import ConfigError
 from picket import nodes
+from picket.config import ConfigError
 
 
 def positive(path: str, v: float, what: str = "must be > 0", finite: bool = False) -> None:
@@ -64,7 +64,8 @@ class RuntimeSpec:
         if not 0.1 <= self.lease <= 600:
             raise ConfigError("lease", f"must be in [0.1, 600] s, not {self.lease}")
         if self.radio not in RADIO_PLANES:
-            raise ConfigError("radio", f"must be {', '.join(RADIO_PLANES[:-1])} or {RADIO_PLANES[-1]}, not {self.radio!r}")
+            raise ConfigError("radio",
+                              f"must be {', '.join(RADIO_PLANES[:-1])} or {RADIO_PLANES[-1]}, not {self.radio!r}")
         if self.radio_link not in RADIO_LINKS:
             raise ConfigError("radio_link", f"must be {' or '.join(RADIO_LINKS)}, not {self.radio_link!r}")
         if self.max_restarts < 0:

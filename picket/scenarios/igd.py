@@ -31,7 +31,8 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 from picket import rng
 from picket.config import ConfigError, load
@@ -243,14 +244,14 @@ def parse(data: dict[str, Any]) -> IgdScenario:
     return load(IgdScenario, data)
 
 
-def check(sc: IgdScenario, base_dir: Any = None) -> None:
+def check(sc: IgdScenario, base_dir: Path | None = None) -> None:
     check_fault_nodes(sc, sc.n_robots)
     for j, it in enumerate(sc.intruders):
         if it.policy == "plugin":
             check_plugin_file(f"intruders[{j}].plugin", it.plugin, base_dir)
 
 
-def resolve(sc: IgdScenario, seed: int | None = None, base_dir: Any = None) -> IgdScenario:
+def resolve(sc: IgdScenario, seed: int | None = None, base_dir: Path | None = None) -> IgdScenario:
     """Draw the intruders' appearance times and (poisson deployment) the start cells; plug-in
     paths made absolute (relative to ``base_dir``, the scenario's directory)."""
     if seed is not None:
@@ -291,3 +292,14 @@ def comm_range(sc: IgdScenario) -> FaultSpec:
     """The communication model of igd.md: robots talk only when their sensing disks intersect
     (distance <= 2R; diagonal neighbours, exactly 2R apart, can)."""
     return FaultSpec("range", radius=2.0 * sc.corridor.R * (1 + 1e-9))
+
+
+def base_faults(sc: IgdScenario) -> tuple[FaultSpec, ...]:
+    """The fault models every robot's link starts with (picket/kinds.py): the comms range."""
+    return (comm_range(sc),)
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.ScenarioSpec] = IgdScenario

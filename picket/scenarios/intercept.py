@@ -12,17 +12,18 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from picket import rng
 from picket.config import ConfigError, load
 from picket.faultspec import FaultSpec
-from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline
+from picket.geometry import Arc, Circle, ConvexPolygon, Curve, Disk, Polyline, pair
 from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, check_plugin_file, positive
+from picket.siege import LAW_NAMES as SIEGE_LAWS
 from picket.siege import Mode as EtaMode
-
+from picket.siege import Ring
 
 #: Laws defined for k = 1 only (robots.k must be 1).
 K1_LAWS = frozenset({"eps_general", "eps_simplified", "cell_guard", "balanced"})
@@ -57,13 +58,13 @@ class CurveSpec:
 
     def build(self) -> Curve:
         if self.kind in ("segment", "polyline"):
-            return Polyline(tuple(tuple(p) for p in self.points))
+            return Polyline(tuple(pair(p) for p in self.points))
         if self.kind == "arc":
-            return Arc(tuple(self.center), self.radius, math.radians(self.theta0_deg),
+            return Arc(pair(self.center), self.radius, math.radians(self.theta0_deg),
                        math.radians(self.theta1_deg))
-        return Circle(tuple(self.center), self.radius, math.radians(self.theta0_deg))
+        return Circle(pair(self.center), self.radius, math.radians(self.theta0_deg))
 
-    def scaled(self, f: float) -> "CurveSpec":
+    def scaled(self, f: float) -> CurveSpec:
         return dataclasses.replace(self, points=tuple((a * f, b * f) for a, b in self.points),
                                    center=(self.center[0] * f, self.center[1] * f),
                                    radius=self.radius * f)
@@ -88,10 +89,10 @@ class RegionSpec:
 
     def build(self) -> ConvexPolygon | Disk:
         if self.kind == "polygon":
-            return ConvexPolygon(tuple(tuple(p) for p in self.vertices))
-        return Disk(tuple(self.center), self.radius)
+            return ConvexPolygon(tuple(pair(p) for p in self.vertices))
+        return Disk(pair(self.center), self.radius)
 
-    def scaled(self, f: float) -> "RegionSpec":
+    def scaled(self, f: float) -> RegionSpec:
         return dataclasses.replace(self, vertices=tuple((a * f, b * f) for a, b in self.vertices),
                                    center=(self.center[0] * f, self.center[1] * f),
                                    radius=self.radius * f)
@@ -202,10 +203,8 @@ class Scenario:
         """The siege ring of Ch. 5-6 (S a full circle)."""
         return self.curve.kind == "circle"
 
-    def ring(self) -> Any:
-        from picket.siege import Ring
-
-        return Ring(tuple(self.curve.center), self.curve.radius, math.radians(self.curve.theta0_deg))
+    def ring(self) -> Ring:
+        return Ring(pair(self.curve.center), self.curve.radius, math.radians(self.curve.theta0_deg))
 
     @property
     def n_robots(self) -> int:
@@ -242,8 +241,6 @@ def check(sc: Scenario, base_dir: Path | None = None) -> None:
     curve = sc.build_curve()
     L = curve.length
     r = sc.robots
-    from picket.siege import LAW_NAMES as SIEGE_LAWS
-
     if curve.closed:
         _check_siege(sc)
     elif r.law in SIEGE_LAWS:
@@ -278,8 +275,6 @@ def _on_curve(curve: Curve, p: tuple[float, ...], tol: float = 1e-9) -> bool:
 
 def _check_siege(sc: Scenario) -> None:
     """The siege ring: a circle S around the disk R, two groups, a siege law (Ch. 5-6)."""
-    from picket.siege import LAW_NAMES as SIEGE_LAWS
-
     r, cv, rg = sc.robots, sc.curve, sc.region
     if r.law not in SIEGE_LAWS:
         raise ConfigError("robots.law", f"the siege ring needs one of {sorted(SIEGE_LAWS)}, not {r.law!r}")
@@ -300,7 +295,8 @@ def _check_siege(sc: Scenario) -> None:
                               f"[L, 2L={2 * L:.6g}] (S2)")
 
 
-def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearance: float) -> tuple[float, float]:
+def _random_in_region(region: ConvexPolygon | Disk, curve: Curve, g: np.random.Generator,
+                      clearance: float) -> tuple[float, float]:
     if isinstance(region, Disk):
         lo = np.asarray(region.center) - region.radius
         hi = np.asarray(region.center) + region.radius
@@ -316,7 +312,7 @@ def _random_in_region(region: Any, curve: Curve, g: np.random.Generator, clearan
     raise ConfigError("intruders.start", "no random start found with the given min_clearance")
 
 
-def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> Any:
+def resolve(sc: Scenario, seed: int | None = None, base_dir: Path | None = None) -> Scenario:
     """Concrete numbers only: metres, drawn starts, absolute plug-in paths, the run's seed."""
     if seed is not None:
         sc = dataclasses.replace(sc, seed=int(seed))
@@ -366,3 +362,9 @@ def resolve(sc: Any, seed: int | None = None, base_dir: Path | None = None) -> A
             plug = str((base_dir / plug).resolve())
         its.append(dataclasses.replace(it, start=st, plugin=plug))
     return dataclasses.replace(sc, robots=dataclasses.replace(r, start=start), intruders=tuple(its))
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.ScenarioSpec] = Scenario

@@ -31,13 +31,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from picket import rng
 from picket.config import ConfigError, load
 from picket.faultspec import FaultSpec
+from picket.geometry import pair
 from picket.obstacles import CircleObs, EllipseObs, Obstacle, PolygonObs, gap_between
 from picket.scenarios.common import RuntimeSpec, TelemetrySpec, check_fault_nodes, positive
 
@@ -119,7 +121,7 @@ class ObstacleSpec:
                               float(self.axes[1]), float(self.angle))
         return PolygonObs(tuple((float(x), float(y)) for x, y in self.vertices))
 
-    def scaled(self, f: float) -> "ObstacleSpec":
+    def scaled(self, f: float) -> ObstacleSpec:
         return dataclasses.replace(self, centre=(self.centre[0] * f, self.centre[1] * f), radius=self.radius * f,
                                    axes=(self.axes[0] * f, self.axes[1] * f),
                                    vertices=tuple((x * f, y * f) for x, y in self.vertices),
@@ -277,7 +279,7 @@ class NavScenario:
         return self.robots.n
 
     @property
-    def intruders(self) -> tuple:
+    def intruders(self) -> tuple[()]:
         return ()
 
     @property
@@ -298,13 +300,13 @@ class NavScenario:
         g = self.robots.goal
         n = self.n_robots
         if self.robots.goals:
-            return [tuple(x) for x in self.robots.goals]
+            return [pair(x) for x in self.robots.goals]
         if self.robots.law != "trap" or self.robots.trap_radius <= 0 or n == 1:
-            return [tuple(g)] * n
+            return [pair(g)] * n
         bear = [math.atan2(s[1] - g[1], s[0] - g[0]) for s in self.robots.start]
         order = sorted(range(n), key=lambda i: (bear[i], i))
         base = bear[order[0]]
-        out: list[tuple[float, float]] = [tuple(g)] * n
+        out: list[tuple[float, float]] = [pair(g)] * n
         for k, i in enumerate(order):
             a = base + 2 * math.pi * k / n
             out[i] = (g[0] + self.robots.trap_radius * math.cos(a), g[1] + self.robots.trap_radius * math.sin(a))
@@ -315,7 +317,7 @@ def parse(data: dict[str, Any]) -> NavScenario:
     return load(NavScenario, data)
 
 
-def check(sc: NavScenario, base_dir: Any = None) -> None:
+def check(sc: NavScenario, base_dir: Path | None = None) -> None:
     check_fault_nodes(sc, sc.n_robots)
 
 
@@ -369,16 +371,16 @@ def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], exis
         if any(gap_between(ob, o, 360) < fl.min_gap for o in built):
             continue
         if fl.speed_fraction > 0 or fl.omega_max > 0 or fl.deform > 0:
-            a = float(g.uniform(0, 2 * math.pi))
+            head = float(g.uniform(0, 2 * math.pi))
             sp = fl.speed_fraction * v_robot
             om = float(g.uniform(-fl.omega_max, fl.omega_max)) if kind != "circle" else 0.0
             de = fl.deform
             rho = ob.bounding_radius()
             extra = abs(om) * rho * (1 + de) + (rho * de * 2 * math.pi / fl.deform_period if de else 0.0)
             if fl.keep_11_2 and sp + extra > v_robot and extra > 0:  # (11.2) for every boundary point
-                k = max(0.0, v_robot - sp) / extra
-                om, de = om * k, de * k
-            spec = dataclasses.replace(spec, velocity=(sp * math.cos(a), sp * math.sin(a)), omega=om,
+                slow = max(0.0, v_robot - sp) / extra
+                om, de = om * slow, de * slow
+            spec = dataclasses.replace(spec, velocity=(sp * math.cos(head), sp * math.sin(head)), omega=om,
                                        deform=de, deform_period=fl.deform_period if de else 0.0,
                                        turn_every=fl.turn_every)
         out.append(spec)
@@ -386,7 +388,7 @@ def random_field(fl: FieldSpec, seed: int, keep: list[tuple[float, float]], exis
     return out
 
 
-def resolve(sc: NavScenario, seed: int | None = None, base_dir: Any = None) -> NavScenario:
+def resolve(sc: NavScenario, seed: int | None = None, base_dir: Path | None = None) -> NavScenario:
     """Metres, the start poses (a line behind the first robot, facing the goal, when not given),
     and the seeded random field appended to the obstacles."""
     if sc.resolved:
@@ -404,7 +406,7 @@ def resolve(sc: NavScenario, seed: int | None = None, base_dir: Any = None) -> N
         sc = dataclasses.replace(sc, robots=dataclasses.replace(r, start=start))
     obs = list(sc.obstacles)
     if sc.field.n:
-        keep = [(s[0], s[1]) for s in sc.robots.start] + [tuple(sc.robots.goal)] + [tuple(x) for x in sc.robots.goals]
+        keep = [(s[0], s[1]) for s in sc.robots.start] + [pair(sc.robots.goal)] + [pair(x) for x in sc.robots.goals]
         obs += random_field(sc.field, sc.seed, keep, [o.build() for o in obs], sc.robots.v)
     sc = dataclasses.replace(sc, obstacles=tuple(obs), resolved=True)
     built = sc.build_obstacles()
@@ -421,3 +423,9 @@ def field_gap_ok(sc: NavScenario) -> bool:
     obs = sc.build_obstacles()
     need = 2.0 * (sc.robots.r_body + sc.robots.eps)
     return all(gap_between(a, b, 360) >= need for k, a in enumerate(obs) for b in obs[k + 1:])
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.ScenarioSpec] = NavScenario

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import hashlib
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from collections.abc import Set as AbstractSet
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,14 +15,14 @@ from comms.mavlink import mav
 from picket import nodes
 from picket.scenarios.igd import IgdScenario
 from world.fault_apply import FaultApplier
-from world.kinematics import impossible
 from world.igd.sim import IgdWorldCore
+from world.kinematics import impossible
 
 
 class IgdWorldNode(FaultApplier):
     def __init__(self, sc: IgdScenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
-        self.core = IgdWorldCore(sc)
+        self.core: IgdWorldCore = IgdWorldCore(sc)
         self.n, self.m = self.core.n, self.core.m
         self._init_world(sc, run_id, emit, telemetry, self.n, self.m)  # faults: comm range + the timeline
         self.draw_out_of_range = False  # pairs out of the comm range are no link at all
@@ -94,13 +96,14 @@ class IgdWorldNode(FaultApplier):
                     self.emit({"type": "intruder_appears", "tick": t, "intruder": j + 1,
                                "x": round(float(st.xy[0]), 9), "y": round(float(st.xy[1]), 9)})
                     if st.status == "detected":
+                        assert st.entry is not None  # set by place
                         self.emit({"type": "detection", "intruder": j + 1, "tick": t, "time": st.detected_at,
                                    "robot": st.detected_by, "x": st.entry[0], "y": st.entry[1]})
         if took:
             self._got.add(sender)
         return took
 
-    def integrate(self, missing: set[str]) -> list[dict[str, Any]]:
+    def integrate(self, missing: AbstractSet[str]) -> list[dict[str, Any]]:
         t = self.core.tick
         events = [{"type": "command_missing", "tick": t, "node": n} for n in sorted(missing)]
         for n in missing:
@@ -144,3 +147,9 @@ class IgdWorldNode(FaultApplier):
 
     def log_link_table(self) -> None:
         pass
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.WorldNode] = IgdWorldNode

@@ -157,6 +157,7 @@ class IgdWorldCore:
             spec = self.sc.intruders[j]
             if st.status != "active":
                 continue
+            assert st.appeared is not None  # set with the status (place)
             p0 = st.xy.copy()
             p1 = p0 + clip_speed(iv[j], spec.v) * dt
             p1[0] = np.clip(p1[0], 0.0, self.c.width)
@@ -164,6 +165,7 @@ class IgdWorldCore:
             st.xy = p1
             self._detect(j, p0, p1, r0, r1)
             if st.status == "detected":
+                assert st.detected_at is not None  # set with the status (_detect)
                 events.append({"type": "detection", "intruder": j + 1, "tick": self.tick + 1,
                                "time": round(float(st.detected_at), 9), "robot": st.detected_by,
                                "x": round(float(st.xy[0]), 9), "y": round(float(st.xy[1]), 9)})

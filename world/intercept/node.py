@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,8 +27,8 @@ from comms.mavlink import mav
 from picket import nodes
 from picket.scenarios.intercept import Scenario
 from world.fault_apply import FaultApplier
-from world.kinematics import impossible
 from world.intercept.sim import WorldCore
+from world.kinematics import impossible
 
 STATUS_ALIVE = mav.PICKET_NODE_ALIVE
 STATUS_FAILED = mav.PICKET_NODE_FAILED
@@ -47,13 +49,17 @@ class TickRecord:
     c: list[float]
     xi: list[list[float]]
 
+    def row(self) -> dict[str, Any]:
+        """Its row of results/trajectory.json."""
+        return {"tick": self.tick, "c": self.c, "xi": self.xi}
+
 
 class WorldNode(FaultApplier):
     def __init__(self, sc: Scenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
         self.sc = sc
         self.run_id = run_id
-        self.core = WorldCore(sc)
+        self.core: WorldCore = WorldCore(sc)
         self.emit = emit
         self.tel = telemetry
         self.n, self.m = self.core.n, self.core.m
@@ -69,9 +75,9 @@ class WorldNode(FaultApplier):
         self.bad_commands = 0
         self.impossible_commands: dict[str, int] = {}
         self.stale_commands = 0
-        #: called with each tick's record (the process shell streams them to trajectory.json);
-        #: nothing per tick is kept in memory, so a run of any length has a flat footprint
-        self.on_record: Callable[[TickRecord], None] | None = None
+        #: called with each tick's row (TickRecord.row; the process shell streams them to
+        #: trajectory.json); nothing per tick is kept in memory, so a run of any length has a flat footprint
+        self.on_record: Callable[[dict[str, Any]], None] | None = None
         self._digest = hashlib.sha256()
         self._trails: list[list[list[float]]] = [[list(map(float, p))] for p in self.core.state.xi]
         # ---- comms faults: the same pure timeline the robots' links use
@@ -83,12 +89,14 @@ class WorldNode(FaultApplier):
         self.pairs = [(nodes.robot(a), nodes.robot(b)) for a in range(1, self.n + 1)
                       for b in range(1, self.n + 1) if a != b and abs(a - b) <= self.core.k]
         if self.tel is not None:
-            curve = self.core.curve
+            curve, ring = self.core.curve, self.core.ring
             self.tel.set_tick(0, sc.dt)
             self.tel.world_static(self.core.region.outline(),
                                   curve.point(np.linspace(0, curve.length, 400)), sc.robots.eps,
-                                  self.n, self.m, groups=[1 if i < sc.m1 else 2 for i in range(self.n)] if sc.siege else None,
-                                  marks=[("P1", self.core.ring.point(0.0)), ("P2", self.core.ring.point(self.core.ring.L))] if sc.siege else None)
+                                  self.n, self.m,
+                                  groups=[1 if i < sc.m1 else 2 for i in range(self.n)] if sc.siege else None,
+                                  marks=[("P1", ring.point(0.0)), ("P2", ring.point(ring.L))]
+                                  if ring is not None else None)
 
     # ---- 1. observations
     def observations(self) -> list[tuple[str, list[Any]]]:
@@ -132,7 +140,7 @@ class WorldNode(FaultApplier):
         self._got = set()
         return out
 
-    def expected(self) -> set[str]:
+    def expected(self) -> frozenset[str]:
         """The nodes whose command of this tick has not come yet: the robots not failed and the
         intruders still active. Asked after every arrival, so the set of who answers at all is
         rebuilt only when ``failed`` or ``active`` changed (it was O(N²) a tick at N = 100)."""
@@ -181,7 +189,7 @@ class WorldNode(FaultApplier):
         return took
 
     # ---- 3. integration
-    def integrate(self, missing: set[str]) -> list[dict[str, Any]]:
+    def integrate(self, missing: AbstractSet[str]) -> list[dict[str, Any]]:
         core = self.core
         t = core.state.tick
         events: list[dict[str, Any]] = []
@@ -202,7 +210,7 @@ class WorldNode(FaultApplier):
         rec = TickRecord(st.tick, [float(v) for v in st.c], [[float(a), float(b)] for a, b in st.xi])
         self._digest.update(repr((rec.tick, rec.c, rec.xi)).encode())
         if self.on_record is not None:
-            self.on_record(rec)
+            self.on_record(rec.row())
         w = core.track_w()
         for ev in events:
             self.emit(ev)
@@ -234,7 +242,8 @@ class WorldNode(FaultApplier):
         """At the end: the per-link counts of the link model, as one text entry of the recording."""
         if self.tel is None or not self.link_view:
             return
-        rows = [f"{k}: " + ", ".join(f"{s} {n}" for s, n in sorted(v.items())) for k, v in sorted(self.link_view.items())]
+        rows = [f"{k}: " + ", ".join(f"{s} {n}" for s, n in sorted(v.items()))
+                for k, v in sorted(self.link_view.items())]
         self.tel.text("events", "link model per link (ticks):\n" + "\n".join(rows), "INFO")
 
     # ---- results
@@ -265,3 +274,9 @@ class WorldNode(FaultApplier):
     def trajectory_digest(self) -> str:
         """SHA-256 over every tick's (tick, c, xi), updated as the run goes."""
         return self._digest.hexdigest()
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.WorldNode] = WorldNode

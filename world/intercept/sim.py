@@ -15,6 +15,7 @@ import numpy as np
 
 from picket.geometry import cell_condition, kth_margin, threat
 from picket.scenarios.intercept import Scenario
+from picket.siege import Ring, max_h
 from world.kinematics import curve_step, point_step
 
 
@@ -126,7 +127,7 @@ class WorldCore:
         ring: (5.10) over the whole ring (the closest robot of either half) per intruder, and for
         the team (5.22) max 𝓗 ≤ ε with the η of ``robots.eta`` over all intruders."""
         if self.ring is not None:
-            self.condition_t0 = self._siege_condition()
+            self.condition_t0 = self._siege_condition(self.ring)
             return
         out = []
         for j in range(self.m):
@@ -157,14 +158,12 @@ class WorldCore:
         cc = cell_condition(self.curve, cs, x, r.v_max / self.sc.intruders[j].v_max, self.eps, r.v_max, self.dt)
         return {"C_holds": cc["holds"], "C_worst": cc["worst"]}
 
-    def _siege_condition(self) -> list[dict[str, Any]]:
-        from picket.siege import max_h
-
+    def _siege_condition(self, ring: Ring) -> list[dict[str, Any]]:
         r = self.sc.robots
         x = self.state.xi[self.state.active]
         v_i = max(it.v_max for it in self.sc.intruders)
-        d_r = r.d_r or 2.0 * self.ring.radius
-        mh = max_h(self.ring, self.state.c, self.sc.m1, x, r.v_max / v_i, r.eta, d_r) if len(x) else math.nan
+        d_r = r.d_r or 2.0 * ring.radius
+        mh = max_h(ring, self.state.c, self.sc.m1, x, r.v_max / v_i, r.eta, d_r) if len(x) else math.nan
         out = []
         for j in range(self.m):
             w, s = self.w_of(j)

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from collections.abc import Set as AbstractSet
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,7 +30,7 @@ RAYS_PER_BLOCK = 32
 class NavWorldNode(FaultApplier):
     def __init__(self, sc: NavScenario, run_id: str, emit: Callable[[dict[str, Any]], None],
                  telemetry: Any = None):
-        self.core = NavWorldCore(sc)
+        self.core: NavWorldCore = NavWorldCore(sc)
         self.n = self.core.n
         self._init_world(sc, run_id, emit, telemetry, self.n, 0)
         self.draw_out_of_range = True
@@ -108,7 +110,7 @@ class NavWorldNode(FaultApplier):
             self._got.add(sender)
         return took
 
-    def integrate(self, missing: set[str]) -> list[dict[str, Any]]:
+    def integrate(self, missing: AbstractSet[str]) -> list[dict[str, Any]]:
         t = self.core.tick
         events: list[dict[str, Any]] = [{"type": "command_missing", "tick": t, "node": n} for n in sorted(missing)]
         for n in missing:
@@ -125,7 +127,8 @@ class NavWorldNode(FaultApplier):
             self.tel.set_tick(self.core.tick, self.sc.dt)
             self.tel.nav_world(self.core)
             for ev in events:
-                level = "WARN" if ev["type"] in ("collision", "robot_contact") else "DEBUG" if ev["type"] == "scan" else "INFO"
+                level = ("WARN" if ev["type"] in ("collision", "robot_contact")
+                         else "DEBUG" if ev["type"] == "scan" else "INFO")
                 self.tel.text("events", f"tick {ev['tick']}: {ev}", level)
         return events
 
@@ -197,3 +200,9 @@ def _ob_dict(o: Any) -> dict[str, Any]:
         d.update(velocity=list(o.velocity), omega=o.omega, deform=o.deform, deform_period=o.deform_period,
                  turn_every=o.turn_every)
     return d
+
+
+if TYPE_CHECKING:  # mypy checks it against what the shells use of it (picket/contracts.py)
+    from picket import contracts
+
+    _conforms: type[contracts.WorldNode] = NavWorldNode

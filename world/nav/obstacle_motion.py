@@ -51,11 +51,12 @@ def init_states(specs: list[Any]) -> list[ObsState]:
     out = []
     for j, s in enumerate(specs):
         c = np.asarray(s.centre if s.kind != "polygon" else PolygonObs(tuple(map(tuple, s.vertices))).centre, float)
-        v0 = None
+        v0: np.ndarray | None = None
         if s.kind == "polygon":
             v0 = np.asarray(PolygonObs(tuple(map(tuple, s.vertices))).vertices, float) - c
-        rho0 = float(s.radius if s.kind == "circle" else max(s.axes) if s.kind == "ellipse"
-                     else np.max(np.hypot(v0[:, 0], v0[:, 1])))
+            rho0 = float(np.max(np.hypot(v0[:, 0], v0[:, 1])))
+        else:
+            rho0 = float(s.radius if s.kind == "circle" else max(s.axes))
         out.append(ObsState(s, c, np.asarray(s.velocity, float), 0.0, float(s.omega), float(s.deform),
                             float(s.deform_period), None, j, v0, rho0))
     return out
@@ -73,6 +74,7 @@ def shape_at(st: ObsState, t: float, dt_ahead: float = 0.0) -> Obstacle:
     if s.kind == "ellipse":
         return EllipseObs(float(c[0]), float(c[1]), float(s.axes[0] * k), float(s.axes[1] * k), float(s.angle + ang))
     ca, sa = math.cos(ang), math.sin(ang)
+    assert st.v0 is not None  # a polygon's vertices about its centre (init_states)
     return PolygonObs.ccw((st.v0 * k) @ np.array([[ca, sa], [-sa, ca]]) + c)
 
 
@@ -124,7 +126,7 @@ class Field:
         # walls: reflect a group's velocity when its bounding box leaves the arena, heading out
         if self.arena is not None:
             (x0, y0), (x1, y1) = self.arena
-            for gid, mem in groups.items():
+            for mem in groups.values():
                 lo = np.min([self.states[j].centre - bounding_radius(self.states[j], t1) for j in mem], axis=0)
                 hi = np.max([self.states[j].centre + bounding_radius(self.states[j], t1) for j in mem], axis=0)
                 v = self.states[mem[0]].vel.copy()
@@ -155,15 +157,15 @@ class Field:
                 if changed:
                     break
         # seeded turns (same speed, new heading), per group, from its lowest index
-        for gid, mem in self.groups().items():
+        for mem in self.groups().values():
             te = min(self.turn_every[j] for j in mem) if self.turn_every else 0.0
             if te > 0 and tick + 1 > 0:
                 k_now, k_prev = int(math.floor(t1 / te + 1e-9)), int(math.floor(t / te + 1e-9))
                 if k_now != k_prev:
                     sp = float(np.hypot(*self.states[mem[0]].vel))
-                    a = 2 * math.pi * rng.uniform(self.seed, "nav.obstacle_turn", min(mem), k_now)
+                    head = 2 * math.pi * rng.uniform(self.seed, "nav.obstacle_turn", min(mem), k_now)
                     for j in mem:
-                        self.states[j].vel = sp * np.array([math.cos(a), math.sin(a)])
+                        self.states[j].vel = sp * np.array([math.cos(head), math.sin(head)])
         return events
 
     def _merge(self, ga: list[int], gb: list[int], t: float) -> None:

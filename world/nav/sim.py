@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from picket import rng
-from picket.scenarios.nav import NavScenario
 from picket.obstacles import CircleObs, Obstacle, clearances, scan
+from picket.scenarios.nav import LEADER_LAWS, NavScenario
 from world.kinematics import unicycle_step
 from world.nav.obstacle_motion import boundary_speed, make_field
 
@@ -84,8 +84,6 @@ class NavWorldCore:
         self.robot_contacts = 0  # bodies touching (radius r_body; a stopped robot max(r_body, 5 cm))
         self.touching: set[tuple[int, int]] = set()
         self.pending_scans: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (ranges, angle0)
-        from picket.scenarios.nav import LEADER_LAWS
-
         #: whose arrival ends the run: the leader (Ch. 8-9), every robot (Ch. 10)
         self.goal_robots = [0] if r.law in LEADER_LAWS else list(range(self.n))
         if r.law == "vff" and r.k_goal == 0:
