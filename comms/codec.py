@@ -8,7 +8,7 @@ signed stream, the MAVLink 2 signature (SHA-256 with ``hashlib``).
 
 What it must equal, and where that is checked: :func:`pack` gives pymavlink's bytes, and
 :func:`unpack` pymavlink's message object (same class, same fields, same header), for every
-message of the dialect, signed and unsigned (tests/test_codec.py, a property test). Decoded
+message of the dialect, signed and unsigned (tests/comms/test_codec.py, a property test). Decoded
 messages are pymavlink's own classes, so every reader of a message is unchanged.
 
 Why custom code and not pymavlink's ``pack``/``decode``: they build a header object, several

@@ -55,7 +55,7 @@ def widen_runtime(links: int) -> bool:
     at once cannot stall it. Call before the process's first ``open_session``; a ``ZENOH_RUNTIME``
     already in the environment wins. Returns True if it set the variable.
 
-    Why (measured with zenoh 1.10.2, tests/test_multihost.py, docs/multihost.md): zenoh sets
+    Why (measured with zenoh 1.10.2, tests/system/test_multihost.py, docs/multihost.md): zenoh sets
     SO_LINGER = 10 s on its TCP links, so closing a link whose peer became unreachable with data
     unacknowledged — a cut cable, once the lease expired — blocks the closing runtime thread in
     close(2) for up to 10 s. With the default thread counts (2 cores), a router that lost two

@@ -13,8 +13,8 @@ each re-run's digest with the one the table publishes.
 manifest gives) with the manifest's overrides, into a sweep directory of its own (the sweep's own
 ``prepare``); a row whose point no longer resolves to its scenario (its cfg key, in its run id) gives
 an error, not a digest. Each row runs with the in-process engine whatever its table's engine: both
-engines give the same digest (tests/test_e2e.py, every shipped scenario and a fixed seed; the IGD
-experiments' rows, tests/test_igd.py). The sample is a pure function of the table's name and the
+engines give the same digest (tests/system/test_e2e.py, every shipped scenario and a fixed seed; the IGD
+experiments' rows, tests/kinds/igd/test_igd.py). The sample is a pure function of the table's name and the
 rows' ids: the N rows whose sha256 of ``NAME/RUN_ID`` is smallest (``--rows``, default
 :data:`DEFAULT_ROWS`, 0 for none).
 

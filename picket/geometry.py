@@ -343,7 +343,7 @@ def beta(cs: np.ndarray, s: np.ndarray, k: int, length: float, closed: bool = Fa
     On an open S the k closest robots of a point are among the k on either side of it in arc
     length order, so each point looks at 2k robots: O(m (log n + k)) instead of the (m, n) table
     of :func:`beta_dense`. The same differences are taken and float subtraction is monotone, so
-    the result is bit-equal to it (tests/test_geometry.py)."""
+    the result is bit-equal to it (tests/core/test_geometry.py)."""
     n = len(cs)
     if closed or not 1 <= k <= n:
         return beta_dense(cs, s, k, length, closed)

@@ -102,10 +102,10 @@ def write_trace(path: Path, lost, dt: float = 0.05) -> None:
 
 def replayed_in_process(scenario: Path, events: Path) -> str:
     """The trajectory digest of ``scenario`` with the faults of ``events`` replayed, in one
-    process (launch_scripts/engine.py: the reference the processes are tested against)."""
+    process (launch_scripts/run/engine.py: the reference the processes are tested against)."""
     import dataclasses
 
-    from launch_scripts import engine, fault_cli
+    from launch_scripts.run import engine, fault_cli
     from picket.scenarios.load import read, resolve
 
     sc = read(scenario)
@@ -113,7 +113,7 @@ def replayed_in_process(scenario: Path, events: Path) -> str:
     return engine.run_inprocess(resolve(sc, None, scenario.parent))["digest"]
 
 
-def run_scenario(cli: "Cli", tmp_path: Path, path: Path, timeout: float = 120.0) -> tuple[Path, dict]:
+def run_scenario(cli: Cli, tmp_path: Path, path: Path, timeout: float = 120.0) -> tuple[Path, dict]:
     """``picket run`` a scenario file as real processes (it must succeed): its run dir and summary."""
     out = tmp_path / "runs"
     r = cli.run("run", str(path), "--out", str(out), timeout=timeout)
@@ -129,7 +129,7 @@ def _default_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def start_run(cli: "Cli", tmp_path: Path, scenario_text: str, *extra: str) -> tuple[subprocess.Popen, Path]:
+def start_run(cli: Cli, tmp_path: Path, scenario_text: str, *extra: str) -> tuple[subprocess.Popen, Path]:
     """Start ``picket run`` on a scenario text and wait (deadline 60 s) for its run_start event."""
     sc = tmp_path / "long.toml"
     sc.write_text(scenario_text)
@@ -143,3 +143,17 @@ def start_run(cli: "Cli", tmp_path: Path, scenario_text: str, *extra: str) -> tu
         assert p.poll() is None, p.communicate()
         time.sleep(0.05)
     raise AssertionError("the run did not start")
+
+
+#: the markers each test folder gives every test in it (the folders mirror the package: tests/core
+#: the pure core, tests/comms, tests/kinds/<kind>, tests/sweep, tests/system the picket command as
+#: a user runs it); a sub-folder's conftest.py would shadow this module's helpers, so the table is here
+FOLDER_MARKERS = {"system": ("processes",)}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    here = Path(__file__).resolve().parent
+    for item in items:
+        rel = item.path.resolve().relative_to(here).parts
+        for name in FOLDER_MARKERS.get(rel[0], ()) if len(rel) > 1 else ():
+            item.add_marker(getattr(pytest.mark, name))

@@ -14,7 +14,7 @@ From one range scan (hit points ``hits`` (n_rays, 2) m, NaN = no hit):
   extension, a goal attraction k_goal·(goal − robot)/|goal − robot| (k_goal = 0 reproduces the
   thesis). (11.11) reads |F| as a speed, so ψ0 carries length³ per sojourn interval: the thesis's
   ψ = 1 is 1 in its unit (dm³), and a scenario in dm sets psi0 = 1 dm³ = 10⁻³ m³. With ψ0 a
-  length³ every reading but ``literal`` is unit-invariant (tests/test_vff.py);
+  length³ every reading but ``literal`` is unit-invariant (tests/kinds/nav/test_vff.py);
 - the move (11.11): heading θ̂ = the angle of F, and a displacement |F| (m) over the next sojourn
   interval, bounded by (11.12)/(11.16) with d = inf d_i^j, the nearest visible point. Readings
   (``psi_rule``, one of PSI_RULES):

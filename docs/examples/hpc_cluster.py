@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
+
+import dask
+import dask_jobqueue
+
+from launch_scripts.sweep.cluster import PROCS_PER_CORE, RESOURCE
 
 
 def cluster(system: str, cores: int, memory: str, walltime: str, queue: str | None, host: str | None):
-    import dask
-    import dask_jobqueue
-
-    from launch_scripts.sweep.cluster import PROCS_PER_CORE, RESOURCE
-
     dask.config.set({"distributed.scheduler.allowed-failures": 0})  # picket counts the retries
     cls, tmp = {"slurm": (dask_jobqueue.SLURMCluster, "${SLURM_TMPDIR:-/tmp}"),
                 "pbs": (dask_jobqueue.PBSCluster, "${TMPDIR:-/tmp}")}[system]
@@ -51,8 +52,6 @@ def main() -> int:
             return 0
         c.scale(jobs=a.jobs)
         print(f"picket: cluster up: picket sweep EXPERIMENT --cluster {c.scheduler_address}", flush=True)
-        import threading
-
         threading.Event().wait()  # until Ctrl-C
     except KeyboardInterrupt:
         pass

@@ -3,7 +3,7 @@ multi-process run, driven in one thread over an in-memory bus.
 
 It exists for large seeded studies (hundreds of runs in seconds) and as the reference that the
 multi-process runtime is tested against: for the same scenario and seed both give the same events
-and trajectories (tests/test_e2e.py). It is not the main path: ``picket run`` always starts one
+and trajectories (tests/system/test_e2e.py). It is not the main path: ``picket run`` always starts one
 OS process per node.
 """
 
@@ -124,7 +124,7 @@ def run_to_dir(scenario_path: str, seed: int | None, out: str, run_id: str) -> d
     """One run with this engine, written like a ``picket run``: ``<out>/<run_id>/summary.json``
     (the launcher's fields that do not depend on processes, ``"engine": "inprocess"``) and
     ``events.jsonl``. For experiment sweeps too large for real processes; the sweep's rows are
-    the same for either engine (same trajectory digest, tests/test_sweep.py)."""
+    the same for either engine (same trajectory digest, tests/sweep/test_sweep.py)."""
     t0 = time.monotonic()
     rng.reset_drawn()
     sc = resolve(validate_file(scenario_path), seed, Path(scenario_path).parent)

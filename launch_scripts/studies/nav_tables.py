@@ -2,7 +2,7 @@
 
 Runs scenarios/pesa_one.toml (Table 8.1), mpesa_three.toml (Table 9.1) and trap_table101.toml
 (Table 10.1), each as the thesis has it (``safety = "off"``) with the in-process engine (the same
-nodes and frames as ``picket run``, the same trajectory digest — tests/test_nav.py), and writes
+nodes and frames as ``picket run``, the same trajectory digest — tests/kinds/nav/test_nav.py), and writes
 markdown: per switching step the world's minimum distance of the planning robot to each obstacle
 (on the fine step, over the segment that step planned), its rule, the claim ε − μ0, and the
 sensor samples against sampling every 100 ms (10.21); then each claim at dt/5 and dt/25. The

@@ -1,7 +1,7 @@
 """The re-targeting prober as a plug-in: every tick it runs at the arg-sup point of (3.7)/(4.9)
 (on the siege ring, (5.10)) from where the robots are now, through the helper the plug-in
 interface offers (agents.intruders.threat_point; docs/plugins.md). It moves exactly as the
-built-in ``prober`` does (tests/test_falsify.py checks the digests)."""
+built-in ``prober`` does (tests/sweep/test_falsify.py checks the digests)."""
 
 import math
 

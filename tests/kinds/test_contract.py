@@ -6,7 +6,7 @@ Per kind, on its shortest shipped scenario cut to a few ticks: the scenario and 
 Protocols of picket/contracts.py; the same seed gives the same digest and events; every node's
 zero command is accepted; summary.json has the kind's fields; a sweep row has the kind's columns
 and every metric, shown metric and figure resolves. The blueprint of every built-in kind is checked
-against a real recording in tests/test_review.py (which covers every kind); the toy kind's here.
+against a real recording in tests/system/test_review.py (which covers every kind); the toy kind's here.
 """
 
 from __future__ import annotations
@@ -18,12 +18,13 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from conftest import SCENARIOS, load_summary, only_run_dir
 
 from comms.telemetry import blueprint as bp
 from comms.telemetry.core import TelemetryCore
-from conftest import SCENARIOS, load_summary, only_run_dir
-from launch_scripts.engine import _Bus, run_inprocess, run_to_dir
-from launch_scripts.kinds import Outcomes, of as outcomes
+from launch_scripts.outcomes import Outcomes
+from launch_scripts.outcomes import of as outcomes
+from launch_scripts.run.engine import _Bus, run_inprocess, run_to_dir
 from launch_scripts.sweep import table as T
 from picket import contracts, kinds
 
@@ -60,7 +61,7 @@ def toy_registered():
 @pytest.fixture(params=[*kinds.KINDS.names(), TOY])
 def kind_sc(request, toy_registered, tmp_path):
     """(kind name, path of its short scenario as JSON, the resolved scenario)."""
-    from launch_scripts.launcher import validate_file
+    from launch_scripts.run.launcher import validate_file
     from launch_scripts.sweep import scenario_for
     from picket.scenarios.load import resolve
 
@@ -76,7 +77,7 @@ def test_the_scenario_and_nodes_satisfy_the_protocols(kind_sc):
     name, _, sc = kind_sc
     k = kinds.of(sc)
     assert k.name == name and isinstance(sc, contracts.ScenarioSpec)
-    assert issubclass(kinds.node_class(sc, "telemetry"), TelemetryCore)
+    assert issubclass(kinds.telemetry_class(k), TelemetryCore)
     assert isinstance(outcomes(name), Outcomes)
     b = _Bus(sc, "contract", None)
     assert isinstance(b.world, contracts.WorldNode) and isinstance(b.world.core, contracts.WorldCore)

@@ -6,7 +6,7 @@ Each layer is one module, as a kind inside picket has one folder per layer:
     world.py      the world node: truth, observations, commands, events     (world/<kind>/)
     robot.py      the robot node: a pure law and its shell                  (agents/<kind>/)
     telemetry.py  its Rerun stream and blueprint                            (comms/telemetry/<kind>.py)
-    outcomes.py   its sweep columns, metrics, report, `picket run` line     (launch_scripts/kinds/<kind>.py)
+    outcomes.py   its sweep columns, metrics, report, `picket run` line     (launch_scripts/outcomes/<kind>.py)
 and this file is its entry in the switchboard. Inside picket the entry goes in picket/kinds.py;
 this one is registered from outside with ``PICKET_KINDS=pursuit`` (and ``tests/kinds`` on the
 Python path), which every process of a run inherits.

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from launch_scripts.kinds import Outcomes
-from launch_scripts.kinds.metric import Metric, flag, num
+from launch_scripts.outcomes import Outcomes
+from launch_scripts.outcomes.metric import Metric, flag, num
 
 COLUMNS = ("captured", "capture_time", "min_distance")
 
