@@ -182,7 +182,7 @@ def cmd_bench_tick(a: argparse.Namespace) -> int:
             print(f"run {k}: {s['ticks']} ticks, {s['tick_rate_hz']:.1f} ticks/s, wall {s['wall_s']} s",
                   file=sys.stderr)
     sc = launcher.validate_file(path)
-    res = {"scenario": Path(path).stem, "robots": sc.robots.n, "intruders": len(sc.intruders),
+    res = {"scenario": Path(path).stem, "robots": sc.n_robots, "intruders": len(sc.intruders),
            "cores": os.cpu_count(), "telemetry": not a.no_telemetry, "runs": a.runs,
            "ticks_per_s": rates, "median_ticks_per_s": sorted(rates)[len(rates) // 2]}
     print(json.dumps(res, indent=1))

@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -389,7 +390,7 @@ def print_table(res: dict[str, Any], f: Any = sys.stdout) -> None:
                             for x in r.get("runs", []))
             print(f"N = {r['n']}: the runs' trajectories differ ({why})", file=f)
     g = res["growth_exponent"]
-    fmt = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
+    fmt: Callable[[float | None], str] = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
     print(f"growth exponents vs N: frames sent {fmt(g['frames_sent'])}, received {fmt(g['frames_received'])}, "
           f"puts {fmt(g['batches'])}, CPU per tick {fmt(g['cpu_per_tick'])}", file=f)
     if "rerun" in res:

@@ -113,8 +113,9 @@ def main(argv: list[str] | None = None) -> int:
             res.append(m)
             print(json.dumps(m), flush=True)
     figures = {"experiment": str(a.experiment), "seeds": a.seeds, "cores": os.cpu_count(), "configs": res}
-    if a.out:
-        out_file(a.out, OUT_NAME).write_text(json.dumps(figures, indent=1))
+    dest = out_file(a.out, OUT_NAME) if a.out else None
+    if dest is not None:
+        dest.write_text(json.dumps(figures, indent=1))
     return exits.OK if all(m["same_table"] and not m["failed"] for m in res) else exits.FAILED
 
 

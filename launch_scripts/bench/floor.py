@@ -29,7 +29,7 @@ from picket.proc import usage
 OUT_NAME = "floor.json"
 
 
-def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
+def _spawn(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
     with open(log, "wb") as lf:
         return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT)
 
@@ -45,7 +45,7 @@ def run(n: int, ticks: int, out: Path, lease_s: float, timeout: float = 600.0) -
     base = [sys.executable, "-m", "comms.floor"]
     common = ["--run-id", rid, "--endpoints", ep, "--out", str(out)]
     cpu_spawn = usage()["cpu_s"]
-    kids: dict[str, subprocess.Popen] = {}
+    kids: dict[str, subprocess.Popen[bytes]] = {}
     try:  # a failed spawn too ends the children already started
         kids["world"] = _spawn(base + ["world", *common, "--names", ",".join(names), "--ticks", str(ticks),
                                        "--deadline", str(max(60.0, 3.0 * n))], out / "world.log")

@@ -155,7 +155,7 @@ def soak(ticks: int, robots: int, telemetry: bool, out: Path | None, period: flo
     per = {k: {"start_kib": v[len(v) // 10] if v else None, "end_kib": v[-1] if v else None,
                "peak_kib": max(v) if v else None, "samples": len(v), "growth": growth(v)}
            for k, v in sorted(series.items())}
-    res = {
+    res: dict[str, Any] = {
         "benchmark": "soak", "ticks_requested": ticks, "robots": robots, "telemetry": telemetry,
         "status": summ.get("status"), "ticks": summ.get("ticks"), "tick_rate_hz": summ.get("tick_rate_hz"),
         "wall_s": round(wall, 1), "sample_period_s": period, "samples": len(totals),

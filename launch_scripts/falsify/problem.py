@@ -134,7 +134,7 @@ def objective(ev: dict[str, Any], premise: bool) -> float:
     return float(ev["robustness"])
 
 
-def _eval_task(args: tuple) -> dict[str, Any]:
+def _eval_task(args: tuple[Any, ...]) -> dict[str, Any]:
     return evaluate(*args)
 
 

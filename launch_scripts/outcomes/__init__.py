@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from launch_scripts.outcomes.metric import Metric
@@ -38,7 +39,7 @@ class Outcomes:
     shown: tuple[str, ...]
     figures: tuple[Figure, ...]
     brief: Callable[[dict[str, Any]], str]
-    extra_figures: Callable[..., list] | None = None
+    extra_figures: Callable[..., list[Path]] | None = None
     exact: Callable[[dict[str, Any], Any], dict[str, Any]] | None = None
     exact_drive: str = ""
     exact_words: tuple[str, str, str] = ("", "", "")  # over what; how it is computed; its column

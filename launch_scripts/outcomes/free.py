@@ -22,7 +22,7 @@ class Free:
     encode: Callable[[Any], np.ndarray]
 
 
-def box(lo: np.ndarray, hi: np.ndarray) -> tuple[Callable, Callable]:
+def box(lo: np.ndarray, hi: np.ndarray) -> tuple[Callable[[np.ndarray], Any], Callable[[Any], np.ndarray]]:
     def dec(u: np.ndarray) -> Any:
         v = lo + np.clip(u, 0, 1) * (hi - lo)
         return float(v[0]) if len(v) == 1 else [float(x) for x in v]

@@ -133,8 +133,7 @@ def _intruder_start(path: str, sc: Any) -> Any:
 
         return Free(path, 2, dec, enc)
     vs = np.asarray(rg.vertices, float)
-    dec, enc = box(vs.min(axis=0), vs.max(axis=0))
-    return Free(path, 2, dec, enc)
+    return Free(path, 2, *box(vs.min(axis=0), vs.max(axis=0)))
 
 
 OUTCOMES = Outcomes(

@@ -21,7 +21,8 @@ def flag(v: Any) -> bool | None:
     return None if v in ("", None) else str(v) == "True"
 
 
-def when(cond: Callable[[dict[str, Any]], bool], value: Callable[[dict[str, Any]], Any]) -> Callable:
+def when(cond: Callable[[dict[str, Any]], bool],
+         value: Callable[[dict[str, Any]], Any]) -> Callable[[dict[str, Any]], Any]:
     return lambda r: value(r) if cond(r) else None
 
 

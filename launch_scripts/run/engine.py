@@ -47,7 +47,8 @@ class _Bus:
         self.wlink = Link(MemoryTransport(bus), nodes.WORLD, nodes.WORLD_SYSID, table, decode_memo=self.memo)
         self.wlink.subscribe(keys.cmd_all(run_id))
         self.robots = [robot_cls(sc, run_id, i) for i in range(1, n + 1)]
-        intruders = [intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
+        intruders = ([intruder_cls(sc, run_id, j) for j in range(1, len(sc.intruders) + 1)]
+                     if intruder_cls is not None else [])
         self.links: dict[str, Link] = {}
         for node in [*self.robots, *intruders]:
             fm = (fault_model or FaultTimeline(sc.seed, sc.dt, base_faults)) if node in self.robots else None

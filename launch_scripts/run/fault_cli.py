@@ -25,7 +25,7 @@ from picket.faultspec import FaultKind, FaultSpec
 from picket.scenarios.load import loads
 
 
-def replayed_faults(events: str | Path) -> tuple:
+def replayed_faults(events: str | Path) -> tuple[FaultSpec, ...]:
     """The runtime fault injections recorded in an events.jsonl, as timeline entries, and the
     batches lost on a real radio plane (``radio_lost``), each a drop (p = 1) of its one directed
     link for its one tick."""
@@ -85,7 +85,7 @@ def add_parser(sub: Any) -> None:
 
 def spec_of(a: argparse.Namespace, n_robots: int) -> FaultSpec:
     """The timeline entry the options describe (ConfigError naming the option when one is missing)."""
-    kw: dict = {"kind": a.kind, "start": 0.0, "end": a.for_s, "source": "runtime"}
+    kw: dict[str, Any] = {"kind": a.kind, "start": 0.0, "end": a.for_s, "source": "runtime"}
     if a.kind == "jam":
         if a.at is None or a.radius is None:
             raise ConfigError("jam", "needs --at X,Y and --radius R")
@@ -150,7 +150,7 @@ def cmd_fault(a: argparse.Namespace) -> int:
     return exits.OK
 
 
-def _inject(info: Any, spec: FaultSpec, dt: float, table: dict, key: bytes | None, wait: float,
+def _inject(info: Any, spec: FaultSpec, dt: float, table: dict[int, str], key: bytes | None, wait: float,
             run_dir: Any) -> tuple[Any, str]:
     """Send the request until its FAULT_ACK comes: (ack, "") or (None, why not)."""
     from comms.faults import event_from_spec  # noqa: PLC0415 - pymavlink: only to send a fault (--help stays fast)

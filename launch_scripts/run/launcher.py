@@ -204,7 +204,7 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     names = list(table.values())
     rsession, endpoints, widened = router.open_router(
         connect, listen, place, lease_ms, run_dir,
-        (access.dictionary(run_key, names), access.acl(rid, names)) if auth else None, tls)
+        (access.dictionary(run_key, names), access.acl(rid, names)) if auth and run_key is not None else None, tls)
     radio_session, radio = radio_plane.open_radio_plane(sc, rid, radio_listen, lease_ms, run_dir,
                                                         run_key if auth else None, rsession)
     RunInfo(rid, endpoints, telemetry, grpc_url, signed, auth, radio).write(run_dir)
@@ -264,7 +264,8 @@ def _prepare(scenario_path: str | Path, seed: int | None, connect: tuple[str, ..
     router.check_tls(listen, tls)
     if replay_faults is not None:
         replayed = fault_cli.replayed_faults(replay_faults)
-        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed)
+        # ScenarioSpec is a Protocol (no __dataclass_fields__) over the kinds' frozen dataclasses
+        sc0 = dataclasses.replace(sc0, faults=sc0.faults + replayed)  # type: ignore[type-var]
         if any(f.source == "trace" for f in replayed):
             sc0 = fault_cli.waiting_for_every_batch(sc0)
     rng.reset_drawn()

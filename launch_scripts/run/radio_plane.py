@@ -66,7 +66,7 @@ def check_radio(listen: tuple[str, ...], runtime: Any, n_robots: int) -> None:
 
 
 def open_radio(listen: tuple[str, ...], link: str, lease_ms: int, run_dir: Path,
-               auth: tuple[str, dict] | None = None) -> tuple[Any, dict[str, Any]]:
+               auth: tuple[str, dict[str, Any]] | None = None) -> tuple[Any, dict[str, Any]]:
     """The radio router: on ``listen``, else on a free loopback port of ``link``. Returns (session,
     the endpoints the robots connect to). ``auth`` as router.open_router's."""
     lease = lease_ms * RADIO_LEASE_FACTOR

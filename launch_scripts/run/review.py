@@ -61,4 +61,3 @@ def cmd_review(a: argparse.Namespace) -> int:
     if not a.web and (why := display()):
         raise ConfigError("review", f"{why}: use --web (a browser), or --print for the command")
     os.execv(argv[0], argv)
-    return exits.OK  # pragma: no cover

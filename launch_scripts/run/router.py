@@ -42,7 +42,7 @@ def check_tls(listen: tuple[str, ...], tls: tuple[str, str, str] | None) -> None
 
 
 def open_router(connect: tuple[str, ...], listen: tuple[str, ...], place: dict[str, list[str]],
-                 lease_ms: int, run_dir: Path, auth: tuple[str, dict] | None = None,
+                 lease_ms: int, run_dir: Path, auth: tuple[str, dict[str, Any]] | None = None,
                  tls: tuple[str, str, str] | None = None) -> tuple[Any, dict[str, Any], bool]:
     """The run's Zenoh session: a client of an external router (``connect``), a router on the
     ``listen`` endpoints, or a router on a free loopback port. Returns (session, the endpoints

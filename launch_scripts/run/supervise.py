@@ -26,7 +26,7 @@ from picket.proc import PARENT_ENV
 class Child:
     node: str
     argv: list[str]
-    proc: subprocess.Popen
+    proc: subprocess.Popen[bytes]
     log: Path
     exit_code: int | None = None
     t_exit: float | None = None
@@ -81,7 +81,7 @@ class Spawner:
         env.setdefault("PYTHONUNBUFFERED", "1")
         self.env, self.pgid = env, 0
 
-    def __call__(self, argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen:
+    def __call__(self, argv: list[str], log: Path, mode: str = "wb") -> subprocess.Popen[bytes]:
         with open(log, mode) as lf:
             p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=lf, stderr=subprocess.STDOUT,
                                  env=self.env, process_group=self.pgid, close_fds=True)

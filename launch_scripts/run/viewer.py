@@ -29,7 +29,7 @@ class Live:
     the web viewer's address (--serve) and, when live viewing is off, the one-line reason."""
 
     grpc_url: str | None = None
-    proc: subprocess.Popen | None = None
+    proc: subprocess.Popen[bytes] | None = None
     web_url: str | None = None
     note: str | None = None
 
@@ -82,7 +82,7 @@ def probe(url: str, timeout: float = PROBE_TIMEOUT) -> str | None:
     return None
 
 
-def _wait_port(proc: subprocess.Popen, port: int, timeout: float) -> str | None:
+def _wait_port(proc: subprocess.Popen[bytes], port: int, timeout: float) -> str | None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -93,7 +93,7 @@ def _wait_port(proc: subprocess.Popen, port: int, timeout: float) -> str | None:
     return f"the viewer did not listen on port {port} within {timeout:g} s"
 
 
-def _start(args: list[str], port: int, log: Path | None) -> tuple[subprocess.Popen | None, str | None]:
+def _start(args: list[str], port: int, log: Path | None) -> tuple[subprocess.Popen[bytes] | None, str | None]:
     out = open(log, "ab") if log is not None else subprocess.DEVNULL
     try:
         p = subprocess.Popen([rerun_exe(), "--bind", "127.0.0.1", "--port", str(port), *args],
@@ -101,7 +101,7 @@ def _start(args: list[str], port: int, log: Path | None) -> tuple[subprocess.Pop
     except OSError as e:
         return None, f"cannot start the viewer ({e})"
     finally:
-        if log is not None:
+        if not isinstance(out, int):  # a log file, not DEVNULL
             out.close()
     why = _wait_port(p, port, START_TIMEOUT)
     if why is not None:

@@ -23,12 +23,13 @@ import os
 import signal
 import sys
 import traceback
+from typing import Any
 
 from launch_scripts import exits
 from picket.proc import PARENT_ENV, die_with_parent, die_with_parent_pid
 
 
-def _child(req: dict, zygote: int, ready: int) -> int:
+def _child(req: dict[str, Any], zygote: int, ready: int) -> int:
     """In the forked child: a new session and the Ctrl-C handler, then ``ready`` is written (the
     zygote names the pid only after, so a SIGINT to the pid's group is never lost), stdio
     redirected, and the engine's main; returns its code (exits.INTERRUPTED for a SIGINT at any point)."""

@@ -34,7 +34,7 @@ OUT_NAME = "obstacles_tables.md"
 
 #: (label, scenario file, the readings changed from the file's defaults); each table is made under the
 #: default reading and under the earlier one it replaced (docs/nav.md)
-SETUPS = (("Table 8.1, PESA", "pesa_one.toml", {}),
+SETUPS: tuple[tuple[str, str, dict[str, str]], ...] = (("Table 8.1, PESA", "pesa_one.toml", {}),
           ("Table 8.1, PESA, p1 the nearest point", "pesa_one.toml", {"pesa_points": "nearest"}),
           ("Table 9.1, modified PESA", "mpesa_three.toml", {}),
           ("Table 10.1, trapping", "trap_table101.toml", {}),
@@ -184,7 +184,7 @@ def energy_table(sc: Any, r: dict[str, Any]) -> list[str]:
 
 def render(factors: tuple[int, ...] = (5, 25)) -> tuple[str, float]:
     t0 = time.monotonic()
-    runs = {label: _run(name, **readings) for label, name, readings in SETUPS}
+    runs = {label: _run(name, dt_factor=1, **readings) for label, name, readings in SETUPS}
     tables = {"pesa_one.toml": table_81, "mpesa_three.toml": table_91, "trap_table101.toml": table_101}
     out: list[str] = []
     for label, name, _ in SETUPS:

@@ -17,7 +17,7 @@ def _ci(lo: float, hi: float) -> list[float]:
     return [round(lo, 4), round(hi, 4)]
 
 
-def _links(traces: dict[str, list[int]], p: float) -> dict[str, Any]:
+def _links(traces: list[dict[str, list[int]]], p: float) -> dict[str, Any]:
     """Pooled over every link and seed of one p: the loss rate (Clopper–Pearson), the mean of the
     per-link rates (t), the burst lengths and the fitted Gilbert model, against Bernoulli(p)'s."""
     seqs = [s for tr in traces for s in tr.values()]
@@ -35,10 +35,11 @@ def _links(traces: dict[str, list[int]], p: float) -> dict[str, Any]:
             "gilbert": [pgb, pbg], "gilbert_bernoulli": [p, 1 - p]}
 
 
-def summarise(rows: list[dict], traces: dict, transport: dict, params: dict) -> dict[str, Any]:
+def summarise(rows: list[dict[str, Any]], traces: dict[tuple[float, int], dict[str, list[int]]],
+              transport: dict[str, dict[str, Any]], params: dict[str, Any]) -> dict[str, Any]:
     """Everything radio.md shows, as data (radio.json); ``params``: the study's, with ``mark`` (the
     tick the loss starts from)."""
-    out = {"params": dict(params), "rows": rows, "transport": transport, "by_p": {}}
+    out: dict[str, Any] = {"params": dict(params), "rows": rows, "transport": transport, "by_p": {}}
     for p in sorted({r["p"] for r in rows}):
         arm = {a: sorted((r for r in rows if r["p"] == p and r["arm"] == a), key=lambda r: r["seed"])
                for a in ("injected", "real")}

@@ -159,7 +159,8 @@ class _Runs:
             self.lab.down()
 
 
-def study(ps: list[float], seeds: int, runs: _Runs) -> tuple[list[dict], dict, dict]:
+def study(ps: list[float], seeds: int, runs: _Runs) -> tuple[
+        list[dict[str, Any]], dict[tuple[float, int], dict[str, list[int]]], dict[str, dict[str, Any]]]:
     """Every (p, seed, arm) row, each real run's link traces, and the transport comparison."""
     rows, traces, transport = [], {}, {}
     for p in ps:

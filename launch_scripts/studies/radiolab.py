@@ -38,6 +38,7 @@ import subprocess
 import sys
 from collections import OrderedDict
 from pathlib import Path
+from typing import Any
 
 from launch_scripts import exits
 
@@ -84,7 +85,7 @@ class Lab:
         self.groups = groups or [list(self.robots)]
         if sorted(i for g in self.groups for i in g) != list(self.robots):
             raise ValueError(f"groups must hold each of robots 1..{self.n} once, not {self.groups}")
-        self._helper: subprocess.Popen | None = None  # sets the nftables rules (``serve``)
+        self._helper: subprocess.Popen[str] | None = None  # sets the nftables rules (``serve``)
 
     # ---- plumbing
     def ip(self, ns: str, *args: str) -> str:
@@ -237,13 +238,13 @@ class Lab:
 TABLE, CHAIN = "picket_radio", "loss"
 
 
-def loss_rule(ifname: str, threshold: int) -> list:
+def loss_rule(ifname: str, threshold: int) -> list[Any]:
     """The nftables expressions of ``iifname IFNAME numgen random mod LOSS_MOD < THRESHOLD drop``
     (with a counter), as pyroute2 encodes them: the number drawn is in host order, so it is
     turned to network order before the comparison, which the kernel makes byte by byte."""
     from pyroute2.nftables.expressions import genex, verdict  # noqa: PLC0415 - pyroute2: optional, Linux only (reason_unavailable says so)
 
-    def expr(name: str, attrs: list) -> list:
+    def expr(name: str, attrs: list[tuple[str, Any]]) -> list[dict[str, Any]]:
         return [{"attrs": [("NFTA_EXPR_NAME", name), ("NFTA_EXPR_DATA", {"attrs": attrs})]}]
 
     name = ifname.encode().ljust(16, b"\0")

@@ -23,7 +23,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from picket.faultspec import FaultSpec
 from picket.geometry import cell_condition, threat
 from picket.runinfo import write_text_atomic
 from picket.scenarios import load as S
+from picket.scenarios.common import TelemetrySpec
 from picket.scenarios.intercept import CurveSpec, IntruderSpec, RegionSpec, RobotsSpec, Scenario
 from picket.scenarios.load import resolve
 from picket.stats import CONF, rate_diff_paired, wilson
@@ -78,7 +79,8 @@ def random_config(seed: int, curve: str = "straight", k: int = 1, n: int = 5, v_
                                 params=dict(params or {}), plugin=str(Path(plugin).resolve()) if plugin else "",
                                 plugin_class=plugin_class),),
         seed=seed, dt=dt, duration=duration,
-        telemetry=dataclasses.replace(Scenario.__dataclass_fields__["telemetry"].default, enabled=telemetry),
+        telemetry=dataclasses.replace(cast(TelemetrySpec, Scenario.__dataclass_fields__["telemetry"].default),
+                                      enabled=telemetry),
     )
     return resolve(sc)
 
@@ -92,7 +94,7 @@ def condition_t0(sc: Scenario) -> float:
 def configs(n_wanted: int, condition: str, first_seed: int = 0, max_tries: int = 200000,
             **kw: Any) -> list[Scenario]:
     """The first ``n_wanted`` random configurations (seeds from ``first_seed``) meeting ``condition``."""
-    out = []
+    out: list[Scenario] = []
     seed = first_seed
     while len(out) < n_wanted and seed < first_seed + max_tries:
         sc = random_config(seed, **kw)
@@ -153,7 +155,7 @@ def _cell(task: dict[str, Any]) -> dict[str, Any]:
     dt_factors = tuple(task.pop("dt_factors", ()))
     dt_seeds = int(task.pop("dt_seeds", 0))
     if cond == "C":
-        scs = []
+        scs: list[Scenario] = []
         seed = 0
         while len(scs) < n_seeds and seed < 200000:
             sc = random_config(seed, **task)
@@ -384,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="a plug-in intruder's sufficiency cells too (docs/plugins.md)")
     a = ap.parse_args(argv)
     out = out_file(a.out, OUT_NAMES[a.study])
+    assert out is not None  # --out has a default
     plugins = []
     for item in a.plugin:
         f, _, rest = item.partition(":")

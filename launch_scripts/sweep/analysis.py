@@ -230,7 +230,9 @@ def exact_points(data: SweepData, sets: dict[str, Any] | None = None) -> dict[st
 
 
 def _exact_one(kind: str, cfg: dict[str, Any], cfg_dir: str) -> dict[str, Any]:
-    return outcomes(kind).exact(cfg, Path(cfg_dir))
+    exact = outcomes(kind).exact
+    assert exact is not None  # _exact_cases yields no case for a kind without one
+    return exact(cfg, Path(cfg_dir))
 
 
 def _keep_exact(cache: Path, res: dict[str, Any]) -> None:

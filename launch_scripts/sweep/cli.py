@@ -48,7 +48,7 @@ def warn_versions(recorded: dict[str, str] | None, current: dict[str, str] | Non
         print(f"picket: warning: versions differ {what}: {'; '.join(diff)}", file=sys.stderr)
 
 
-def _sets(items: list[str] | None) -> dict:
+def _sets(items: list[str] | None) -> dict[str, Any]:
     """``--set KEY=VALUE`` items (VALUE as JSON, else a string). ConfigError on a malformed one."""
     sets = {}
     for item in items or []:

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -154,7 +155,7 @@ def _compare_section(data: A.SweepData) -> list[str]:
         if c["metric"] not in outcomes(data.kind).shown or not c["better"]:
             continue
         at = ", ".join(f"{axis_words(k)} = {short(v)}" for k, v in json.loads(c["at"]).items()) or "–"
-        f = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
+        f: Callable[[Any], str] = (lambda v: pct(v)) if c["kind"] == "rate" else (lambda v: f"{v:.3f}")
         d = fmt_diff(c, ".3f")
         n = f", {c['pairs']} pairs" if c["paired"] else ""
         lines.append(f"| {c['compare']} | {at} | {c['label']} | {f(c['a_value'])} | {f(c['b_value'])} | {d}{n} | "
@@ -205,12 +206,12 @@ def _robust_section(data: A.SweepData) -> list[str]:
         base = next(iter(per.values()))["base"]
         cells = [short(pt[k]) for k in data.ex.grid] + [pct(base)]
         for label in labels:
-            r = per.get(label)
-            if r is None:
+            pr = per.get(label)
+            if pr is None:
                 cells.append("–")
                 continue
-            big = r["value"] <= 0.5 * base or r["value"] >= 2 * base > 0
-            txt = f"{pct(r['value'])} ({100 * r['change']:+.1f})"
+            big = pr["value"] <= 0.5 * base or pr["value"] >= 2 * base > 0
+            txt = f"{pct(pr['value'])} ({100 * pr['change']:+.1f})"
             cells.append(f"**{txt}**" if big else txt)
         lines.append("| " + " | ".join(cells) + " |")
     sets = "; ".join(f"{label}: {', '.join(f'`{k} = {json.dumps(v)}`' for k, v in s.items())}"

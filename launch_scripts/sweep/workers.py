@@ -75,7 +75,8 @@ class Zygotes:
     """This sweep's warm workers, one per thread."""
 
     def __init__(self, sd: Path):
-        self.sd, self._local, self._all = sd, threading.local(), []
+        self.sd, self._local = sd, threading.local()
+        self._all: list[Zygote] = []
         self._lock = threading.Lock()
 
     def get(self) -> Zygote:
