@@ -20,6 +20,34 @@ SCENARIOS = ROOT / "scenarios"
 PICKET = [sys.executable, "-m", "launch_scripts.cli"]
 
 
+#: a 60-s intercept run of at least 15 s of wall time: still running when a test signals it
+LONG = """
+name = "long"
+seed = 3
+dt = 0.05
+duration = 60.0
+[curve]
+kind = "segment"
+points = [[0.0, 0.0], [20.0, 0.0]]
+[region]
+kind = "polygon"
+vertices = [[0.0, 0.0], [20.0, 0.0], [20.0, 15.0], [0.0, 15.0]]
+[robots]
+n = 5
+v_max = 3.0
+eps = 0.5
+[[intruders]]
+policy = "waypoints"
+v_max = 4.2
+start = [10.0, 10.0]
+[intruders.params]
+points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0],
+          [4.0, 6.0]]
+[runtime]
+real_time = 0.25  # at least 15 s of wall time: still running when the test signals it, however fast the machine
+"""
+
+
 def kill_all(text: str) -> None:
     for pid in procs_mentioning(text):
         try:

@@ -5,6 +5,7 @@ import os
 import signal
 import time
 
+import pytest
 from conftest import ROOT, procs_mentioning, wait_gone
 
 SMOKE = ROOT / "experiments" / "smoke.toml"
@@ -30,6 +31,8 @@ class Unbuildable:
 '''
 
 
+@pytest.mark.slow  # the full tier only; the default tier: a sweep re-run reuses its finished rows
+# (test_sweep_identity), a Ctrl-C of picket run (test_e2e)
 def test_interrupted_and_resumed_sweep_gives_the_same_table(cli, tmp_path):
     """Ctrl-C, then kill -9, then a resume: the same table as an uninterrupted sweep, and no finished
     run is run again."""

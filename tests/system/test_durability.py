@@ -6,19 +6,15 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
+from conftest import LONG, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 
 from comms import telemetry
-
-_SRC = (ROOT / "tests" / "system" / "test_e2e.py").read_text()
-LONG = re.search(r'LONG = """(.*?)"""', _SRC, re.S).group(1)
 
 
 def _whole_outputs(run_dir: Path) -> dict:

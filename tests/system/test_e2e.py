@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
+from conftest import LONG, SCENARIOS, load_summary, only_run_dir, procs_mentioning, start_run, wait_gone
 
 from comms import telemetry
 from launch_scripts.bench import bench
@@ -147,30 +147,6 @@ def test_every_scenario_runs_multiprocess(cli, tmp_path, name):
     assert not s["missing_commands"]
 
 
-LONG = """
-name = "long"
-seed = 3
-dt = 0.05
-duration = 60.0
-[curve]
-kind = "segment"
-points = [[0.0, 0.0], [20.0, 0.0]]
-[region]
-kind = "polygon"
-vertices = [[0.0, 0.0], [20.0, 0.0], [20.0, 15.0], [0.0, 15.0]]
-[robots]
-n = 5
-v_max = 3.0
-eps = 0.5
-[[intruders]]
-policy = "waypoints"
-v_max = 4.2
-start = [10.0, 10.0]
-params = { points = [[4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], [4.0, 6.0], [16.0, 6.0], \
-[4.0, 6.0], [16.0, 6.0], [4.0, 6.0]] }
-[runtime]
-real_time = 0.25  # at least 15 s of wall time: still running when the test signals it, however fast the machine
-"""
 
 
 def _start_long(cli, tmp_path):

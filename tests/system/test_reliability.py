@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import random
-import re
 import signal
 import subprocess
 import sys
@@ -16,15 +15,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT, load_summary, procs_mentioning, start_run, wait_gone
+from conftest import LONG, ROOT, load_summary, procs_mentioning, start_run, wait_gone
 
 from comms import telemetry
 from launch_scripts.run.engine import run_inprocess
 from picket.scenarios.load import loads
 
 #: The long intercept scenario of test_e2e.py, shortened: 200 ticks paced at 0.25 (>= 2.5 s of wall).
-_SRC = (ROOT / "tests" / "system" / "test_e2e.py").read_text()
-LONG = re.search(r'LONG = """(.*?)"""', _SRC, re.S).group(1)
 SHORT = LONG.replace("duration = 60.0", "duration = 10.0")
 #: SHORT with its router open to any local client: the signing layer alone is under test
 OPEN = SHORT.replace("real_time = 0.25", "real_time = 0.25\nauth = false")
