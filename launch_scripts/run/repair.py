@@ -52,7 +52,7 @@ def repair(run_dir: Path) -> dict[str, Any]:
     table = nodes.sysid_table(sc.n_robots, len(sc.intruders))
     names = [n for n in table.values() if n != nodes.OPERATOR]
     results = {n: _load(run_dir / runinfo.RESULTS / f"{n}.json") for n in names}
-    children = [Child(n, [], types.SimpleNamespace(pid=None),  # type: ignore[arg-type]
+    children = [Child(n, [], types.SimpleNamespace(pid=None),  # type: ignore[arg-type]  # no process: repair only reads names and codes
                       run_dir / runinfo.LOGS / f"{n}.log", exit_code=(r or {}).get("exit_code"))
                 for n, r in results.items()]
     world = results.get(nodes.WORLD) or {}

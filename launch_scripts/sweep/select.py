@@ -100,7 +100,7 @@ class Selector:
             if n.id in self._names:
                 return self._names[n.id](row)
             return _value(row.get(n.id))
-        return n.value  # type: ignore[attr-defined]
+        return n.value  # type: ignore[attr-defined]  # an ast.Constant: the only node the checker lets reach here
 
     def __call__(self, row: dict[str, Any]) -> bool:
         return bool(self._eval(self._tree, row))
