@@ -183,9 +183,8 @@ def run(scenario_path: str | Path, seed: int | None = None, out: str | Path = "r
     children can reach (not 0.0.0.0). ``place``: node -> a command prefix put before that node's
     ``python -m ...`` (``parse_place``), e.g. ``["ip", "netns", "exec", "A"]`` or ``["ssh", "hostB"]``;
     a restart or a kill fault of a placed node uses the same process (and so the same prefix).
-    ``tls``: (certificate, private key, CA) PEM files of a router listening on ``tls/`` endpoints;
-    the children trust that CA only (docs/multihost.md).
-    ``radio_listen``: the radio router's endpoints with ``runtime.radio = "separate"`` (docs/radio.md).
+    ``tls``: (certificate, private key, CA) PEM files of a router on ``tls/`` endpoints, the only CA
+    the children trust (docs/multihost.md). ``radio_listen``: the radio router's endpoints (docs/radio.md).
     ``quiet_after``: SIGINT and SIGTERM stay ignored once the outputs are written (``picket run``
     prints its last lines then). ConfigError (nothing started) for bad ``place``/``listen``."""
     sc, resolve_draws = _prepare(scenario_path, seed, connect, listen, place, tls, replay_faults)
