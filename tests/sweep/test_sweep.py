@@ -80,6 +80,7 @@ def test_interrupted_and_resumed_sweep_gives_the_same_table(cli, tmp_path):
     assert wait_gone(str(tmp_path), 5) == []
 
 
+@pytest.mark.slow  # the full tier only; a plug-in that fails a run: test_hardening
 def test_failed_run_is_recorded_and_does_not_stop_the_sweep(cli, tmp_path):
     (tmp_path / "adv.py").write_text(PLUGIN)
     exp = tmp_path / "exp.toml"

@@ -43,6 +43,7 @@ def test_version_and_completion(cli):
     assert {"burst", "kill", "--wait", "--p-gb"} <= words, words
 
 
+@pytest.mark.slow  # the full tier only; a reused run id: test_hardening
 def test_save_router_progress_and_run_id_reuse(cli, tmp_path):
     sc = tmp_path / "paced.toml"
     sc.write_text(PACED)

@@ -18,7 +18,7 @@ SCEN = ROOT / "scenarios"
 @pytest.mark.parametrize("point", [
     {"intruders[0].kind": "crosser"},
     pytest.param({"intruders[0].kind": "hider", "corridor.k": 1}, marks=pytest.mark.slow),
-    {"intruders[0].kind": "crosser", "robots.policy": "sweep"},
+    pytest.param({"intruders[0].kind": "crosser", "robots.policy": "sweep"}, marks=pytest.mark.slow),
     {"intruders[0].kind": "crosser", "faults": [{"kind": "kill", "node": "r2", "start": 5.0}]},
 ])
 def test_exact_outcome_of_every_appearance_tick_matches_the_engine(tmp_path, point):
